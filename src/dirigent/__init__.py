@@ -1,0 +1,8 @@
+"""DIRIGENt: end-to-end robotic imitation of human demonstrations with a conditional diffusion model.
+
+Data flow: robot model (`dirigent.robots`) -> dataset (`dirigent.data`, `dirigent.sim`) -> model
+(`dirigent.models`) -> train / eval (`dirigent.training`, `dirigent.evaluation`) -> report; and
+camera -> model -> safe command (`dirigent.inference`).
+"""
+
+__version__ = "0.1.0"

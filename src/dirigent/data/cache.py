@@ -1,0 +1,95 @@
+"""The decoded uint8 training cache: [N, S, S, 3] .npy under DIR/cache/, memory-mapped by every reader.
+
+The file name holds the resolution and a fingerprint of the data files (name, size, mtime of every parquet
+and image file), so a changed dataset gets a new cache; it is written under a temporary name and renamed.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import hashlib
+import os
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+from PIL import Image
+
+from dirigent.data import format as fmt
+from dirigent.data.errors import DatasetError
+from dirigent.data.meta import DatasetMeta
+from dirigent.utils.progress import progress
+
+# Bump when the decoding/resizing changes, so old caches are not reused.
+CACHE_VERSION = 1
+
+
+def load_image(path: Path, size: int) -> np.ndarray:
+    """Decode one stored frame and resize it to size x size (PIL, antialiased) -> uint8 [S, S, 3]."""
+    try:
+        with Image.open(path) as img:
+            # Let libjpeg decode at a reduced scale, but never below 2x the target, then resample properly.
+            img.draft("RGB", (2 * size, 2 * size))
+            img = img.convert("RGB")
+            if img.size != (size, size):
+                img = img.resize((size, size), Image.Resampling.BICUBIC)
+            return np.array(img, dtype=np.uint8)
+    except FileNotFoundError:
+        raise DatasetError(f"{path}: image file not found") from None
+    except (OSError, SyntaxError, ValueError) as e:
+        raise DatasetError(f"{path}: cannot decode image: {e}") from None
+
+
+def fingerprint(meta: DatasetMeta) -> str:
+    """Hash of the names, sizes and modification times of the episodes table, data files and images."""
+    h = hashlib.sha256(f"v{CACHE_VERSION}".encode())
+    files = [meta.root / fmt.EPISODES_PATH, *meta.data_files()]
+    for ep in meta.episodes:
+        d = meta.root / fmt.image_dir_relpath(meta.image_key, ep["episode_index"])
+        if d.is_dir():
+            with os.scandir(d) as it:
+                files += sorted(Path(e.path) for e in it)
+    for f in files:
+        try:
+            st = f.stat()
+        except FileNotFoundError:
+            raise DatasetError(f"{f}: file not found") from None
+        h.update(f"{f.relative_to(meta.root)}|{st.st_size}|{st.st_mtime_ns}\n".encode())
+    return h.hexdigest()[:16]
+
+
+def cache_path(meta: DatasetMeta, size: int) -> Path:
+    return meta.root / "cache" / f"images_{size}px_{fingerprint(meta)}.npy"
+
+
+def ensure_cache(meta: DatasetMeta, size: int, workers: int | None = None) -> Path:
+    """Return the cache file for `size`, building it (once, under a lock) if it is missing or stale."""
+    path = cache_path(meta, size)
+    if path.exists():
+        return path
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path.parent / f".build_{size}px.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)  # another process building the same cache: wait, then reuse it
+        if path.exists():
+            return path
+        rel = meta.read_column(meta.image_key)
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        out = np.lib.format.open_memmap(tmp, mode="w+", dtype=np.uint8, shape=(len(rel), size, size, 3))
+        try:
+            workers = workers or min(8, os.cpu_count() or 1)
+            bar = progress(total=len(rel), desc=f"cache {size}px", unit="img")
+            with ThreadPoolExecutor(workers) as pool:
+                for i, img in enumerate(pool.map(lambda r: load_image(meta.root / r, size), rel)):
+                    out[i] = img
+                    bar.update(1)
+            bar.close()
+            out.flush()
+            del out
+            os.replace(tmp, path)
+        finally:
+            if tmp.exists():
+                tmp.unlink()
+        for old in path.parent.glob(f"images_{size}px_*.npy"):
+            if old != path:
+                old.unlink()
+    return path

@@ -1,0 +1,146 @@
+"""`load_meta`: everything about a dataset except the pixels (splits, evaluation, the reader)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dirigent.data import format as fmt
+from dirigent.data.errors import DatasetError
+from dirigent.data.stats import column_array
+
+
+@dataclasses.dataclass
+class DatasetMeta:
+    """A dataset's metadata and per-frame labels; arrays are indexed by the global frame `index`."""
+
+    root: Path
+    info: dict[str, Any]
+    episodes: list[dict[str, Any]]
+    tasks: list[str]
+    """Task names; position = task_index."""
+    stats: dict[str, Any] | None
+    frame_episode: np.ndarray
+    """[N] int64 episode_index of each frame."""
+    frame_index: np.ndarray
+    """[N] int64 position of each frame in its episode."""
+    frame_participant: np.ndarray
+    """[N] str participant of each frame."""
+    frame_task: np.ndarray
+    """[N] str task name of each frame."""
+
+    @property
+    def robot(self) -> str:
+        return self.info["robot_type"]
+
+    @property
+    def action_names(self) -> list[str]:
+        return list(self.info["features"]["action"]["names"])
+
+    @property
+    def n_actions(self) -> int:
+        return len(self.action_names)
+
+    @property
+    def fps(self) -> float:
+        return float(self.info["fps"])
+
+    @property
+    def image_key(self) -> str:
+        return self.info["image_key"]
+
+    @property
+    def camera(self) -> str:
+        return self.info["camera"]
+
+    @property
+    def n_frames(self) -> int:
+        return len(self.frame_episode)
+
+    @property
+    def n_episodes(self) -> int:
+        return len(self.episodes)
+
+    @property
+    def participants(self) -> list[str]:
+        """Participant ids in natural order ("p2" before "p10"); fold k leaves out participants[k]."""
+        return sorted({ep["participant"] for ep in self.episodes}, key=fmt.natural_key)
+
+    @property
+    def extra_features(self) -> dict[str, int]:
+        return fmt.extra_features(self.info)
+
+    def episode_start(self) -> np.ndarray:
+        """[N] int64 global index of the first frame of each frame's episode."""
+        starts = np.array([ep["dataset_from_index"] for ep in self.episodes], dtype=np.int64)
+        return starts[self.frame_episode]
+
+    def data_files(self) -> list[Path]:
+        return [self.root / fmt.data_relpath(ep["episode_index"]) for ep in self.episodes]
+
+    def read_column(self, name: str) -> np.ndarray:
+        """One per-frame column of the whole dataset: [N] or [N, D] (image column: relative paths)."""
+        if name not in self.info["features"]:
+            raise DatasetError(f"{self.root}: no feature {name!r}; have {sorted(self.info['features'])}")
+        parts = []
+        for ep, path in zip(self.episodes, self.data_files(), strict=True):
+            table = fmt.read_parquet(path, "data")
+            if name not in table.column_names:
+                raise DatasetError(f"{path}: column {name!r} missing")
+            if len(table) != ep["length"]:
+                raise DatasetError(f"{path}: {len(table)} rows, episodes table says {ep['length']}")
+            if name == self.image_key:
+                parts.append(np.array(table.column(name).to_pylist(), dtype=str))
+            else:
+                parts.append(column_array(table, name))
+        return np.concatenate(parts)
+
+    def image_path(self, index: int) -> Path:
+        """Absolute path of frame `index`'s image (from the path template; the data files hold the same)."""
+        ep = int(self.frame_episode[index])
+        ext = self.info["features"][self.image_key]["info"]["format"]
+        return self.root / fmt.image_relpath(self.image_key, ep, int(self.frame_index[index]), ext)
+
+
+def load_meta(root: str | os.PathLike) -> DatasetMeta:
+    """Read info, episodes, tasks and stats; build per-frame label arrays without touching any image."""
+    root = Path(root)
+    info = fmt.read_info(root)
+    episodes = fmt.read_episodes(root)
+    if not episodes:
+        raise DatasetError(f"{root}: the dataset is empty (no episodes in {fmt.EPISODES_PATH})")
+    expected = 0
+    for ep in episodes:
+        if ep["dataset_from_index"] != expected or ep["dataset_to_index"] != expected + ep["length"]:
+            raise DatasetError(
+                f"{root / fmt.EPISODES_PATH}: episode {ep['episode_index']} covers "
+                f"[{ep['dataset_from_index']}, {ep['dataset_to_index']}), expected [{expected}, "
+                f"{expected + ep['length']})"
+            )
+        expected += ep["length"]
+    tasks_table = fmt.read_parquet(root / fmt.TASKS_PATH, "tasks")
+    tasks = [str(t) for t in tasks_table.column("task").to_pylist()]
+    stats_path = root / fmt.STATS_PATH
+    stats = json.loads(stats_path.read_text()) if stats_path.exists() else None
+    lengths = np.array([ep["length"] for ep in episodes], dtype=np.int64)
+    frame_episode = np.repeat(np.arange(len(episodes), dtype=np.int64), lengths)
+    starts = np.concatenate([[0], np.cumsum(lengths)[:-1]])
+    frame_index = np.arange(int(lengths.sum()), dtype=np.int64) - np.repeat(starts, lengths)
+    participants = np.array([ep["participant"] for ep in episodes], dtype=str)
+    task_names = np.array([ep["task"] for ep in episodes], dtype=str)
+    return DatasetMeta(
+        root=root,
+        info=info,
+        episodes=episodes,
+        tasks=tasks,
+        stats=stats,
+        frame_episode=frame_episode,
+        frame_index=frame_index,
+        frame_participant=participants[frame_episode],
+        frame_task=task_names[frame_episode],
+    )

@@ -1,0 +1,463 @@
+"""`DatasetWriter`: append episodes to a LeRobotDataset v3.0 folder, atomically and resumably.
+
+An episode counts only once its data file, its image folder and its row in the episodes table are all
+written; each is written under a temporary name and renamed, and the episodes table is renamed last (the
+commit). Re-opening a folder removes what an interrupted episode left behind and appends after the last
+committed episode.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import json
+import os
+import shutil
+import sys
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+from PIL import Image
+
+from dirigent.data import format as fmt
+from dirigent.data.errors import DatasetError
+from dirigent.data.stats import compute_stats
+from dirigent.utils.io import atomic_path, write_json_atomic
+
+
+class RobotLike(Protocol):
+    name: str
+    action_names: list[str]
+
+
+def resolve_robot(robot: RobotLike | str) -> RobotLike:
+    if isinstance(robot, str):
+        from dirigent.robots import load_robot
+
+        try:
+            return load_robot(robot)
+        except (KeyError, FileNotFoundError, ValueError) as e:
+            raise DatasetError(f"unknown robot {robot!r}: {e}") from None
+    return robot
+
+
+FrameSource = Iterable[np.ndarray | str | os.PathLike]
+
+
+class DatasetWriter:
+    """Write episodes of (frame, action) pairs. Use as a context manager or call `finalize()`."""
+
+    _lock_fh = None
+
+    def __init__(
+        self,
+        root: str | os.PathLike,
+        robot: RobotLike | str,
+        fps: float,
+        camera: str = "left_eye",
+        image_format: str = "jpg",
+    ) -> None:
+        self.root = Path(root)
+        self.robot = resolve_robot(robot)
+        self.action_names = list(self.robot.action_names)
+        if image_format not in fmt.IMAGE_FORMATS:
+            raise DatasetError(f"image_format must be one of {fmt.IMAGE_FORMATS}, got {image_format!r}")
+        if not fps or fps <= 0:
+            raise DatasetError(f"fps must be positive, got {fps!r}")
+        self.fps = float(fps)
+        self.camera = camera
+        self.image_key = fmt.image_key(camera)
+        self.image_format = image_format
+        self.image_shape: list[int] | None = None
+        self.extras: dict[str, int] | None = None
+        self.recovered: list[str] = []
+        (self.root / "meta").mkdir(parents=True, exist_ok=True)
+        self.episodes: list[dict[str, Any]] = []
+        self._lock()
+        try:
+            if (self.root / fmt.INFO_PATH).exists():
+                self._open_existing()
+            self._clean_partial()
+            self._write_info()
+        except BaseException:
+            self.close()
+            raise
+
+    # ------------------------------------------------------------------ opening
+    def _lock(self) -> None:
+        self._lock_fh = open(self.root / "meta" / ".writer.lock", "w")  # noqa: SIM115
+        try:
+            fcntl.flock(self._lock_fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            self._lock_fh.close()
+            self._lock_fh = None
+            raise DatasetError(f"{self.root}: another DatasetWriter has this dataset open") from None
+
+    def _open_existing(self) -> None:
+        info = fmt.read_info(self.root)
+        path = self.root / fmt.INFO_PATH
+        checks = [
+            ("robot_type", info["robot_type"], self.robot.name),
+            ("fps", float(info["fps"]), self.fps),
+            ("camera", info["camera"], self.camera),
+            ("image format", info["features"][info["image_key"]]["info"]["format"], self.image_format),
+            ("action names", info["features"]["action"]["names"], self.action_names),
+        ]
+        for what, have, want in checks:
+            if have != want:
+                raise DatasetError(f"{path}: existing dataset has {what} {have!r}, writer was given {want!r}")
+        self.image_shape = info["features"][self.image_key]["shape"]
+        self.episodes = fmt.read_episodes(self.root)
+        if self.episodes:
+            self.extras = fmt.extra_features(info)
+        for ep in self.episodes:
+            data = self.root / fmt.data_relpath(ep["episode_index"])
+            images = self.root / fmt.image_dir_relpath(self.image_key, ep["episode_index"])
+            if not data.exists() or not images.is_dir():
+                raise DatasetError(
+                    f"{self.root}: committed episode {ep['episode_index']} ({ep['recording']!r}) is missing "
+                    f"{data if not data.exists() else images}; the dataset is damaged"
+                )
+
+    def _clean_partial(self) -> None:
+        """Remove files of episodes that were being written when a previous run stopped."""
+        n = len(self.episodes)
+        img_root = self.root / "images" / self.image_key
+        if img_root.is_dir():
+            for d in sorted(img_root.iterdir()):
+                name = d.name
+                idx = int(name[8:]) if name.startswith("episode-") and name[8:].isdigit() else None
+                if idx is None or idx >= n:
+                    self.recovered.append(str(d.relative_to(self.root)))
+                    shutil.rmtree(d) if d.is_dir() else d.unlink()
+        data_root = self.root / "data"
+        if data_root.is_dir():
+            for f in sorted(data_root.glob("chunk-*/*")):
+                stem = f.name
+                ok = stem.startswith("file-") and stem.endswith(".parquet") and stem[5:-8].isdigit()
+                idx = int(f.parent.name[6:]) * fmt.CHUNKS_SIZE + int(stem[5:-8]) if ok else None
+                if idx is None or idx >= n:
+                    self.recovered.append(str(f.relative_to(self.root)))
+                    f.unlink()
+        for f in (self.root / "meta").rglob(".*.tmp"):
+            f.unlink()
+        if self.recovered:
+            print(
+                f"{self.root}: removed {len(self.recovered)} leftover file(s) of an interrupted episode: "
+                + ", ".join(self.recovered[:5]),
+                file=sys.stderr,
+            )
+
+    # ------------------------------------------------------------------ queries
+    @property
+    def num_episodes(self) -> int:
+        return len(self.episodes)
+
+    @property
+    def num_frames(self) -> int:
+        return self.episodes[-1]["dataset_to_index"] if self.episodes else 0
+
+    def has_episode(self, recording: str) -> bool:
+        """True if a committed episode came from `recording` (recorders skip it on resume)."""
+        return any(ep["recording"] == recording for ep in self.episodes)
+
+    def tasks(self) -> list[str]:
+        """Task names; the position is the task_index (order of first appearance)."""
+        seen: dict[str, int] = {}
+        for ep in self.episodes:
+            seen.setdefault(ep["task"], len(seen))
+        return list(seen)
+
+    # ------------------------------------------------------------------ writing
+    def add_episode(
+        self,
+        frames: FrameSource,
+        actions: np.ndarray,
+        timestamps: np.ndarray,
+        participant: str,
+        recording: str,
+        task: str,
+        extra: Mapping[str, np.ndarray] | None = None,
+        report: Mapping[str, Any] | None = None,
+    ) -> int:
+        """Write one episode and return its episode_index.
+
+        frames: HxWx3 uint8 arrays or image file paths (copied when already in the dataset's format).
+        actions: [T, n_actions] in the robot's action order; timestamps: [T] seconds, strictly increasing
+        (stored relative to the first frame; the absolute start goes to the episode row).
+        extra: optional per-frame float features, name -> [T, D]. report: what an importer wants kept with
+        the episode (e.g. {"frames_dropped": 3}).
+        """
+        if self._lock_fh is None:
+            raise DatasetError(f"{self.root}: writer is closed")
+        where = f"{self.root}: episode {len(self.episodes)} (recording {recording!r})"
+        for name, value in (("participant", participant), ("recording", recording), ("task", task)):
+            if not isinstance(value, str) or not value:
+                raise DatasetError(f"{where}: {name} must be a non-empty string, got {value!r}")
+        if self.has_episode(recording):
+            raise DatasetError(f"{where}: recording {recording!r} is already in the dataset")
+        actions = self._check_actions(actions, where)
+        length = len(actions)
+        ts = self._check_timestamps(timestamps, length, where)
+        extras = self._check_extra(extra or {}, length, where)
+        ep = len(self.episodes)
+        tasks = self.tasks()
+        task_index = tasks.index(task) if task in tasks else len(tasks)
+        start = self.num_frames
+
+        img_dir = self.root / fmt.image_dir_relpath(self.image_key, ep)
+        tmp_dir = img_dir.parent / f".tmp-{img_dir.name}"
+        if tmp_dir.exists():
+            shutil.rmtree(tmp_dir)
+        tmp_dir.mkdir(parents=True)
+        try:
+            paths, shape = self._write_images(frames, length, tmp_dir, ep, where)
+            if self.image_shape is not None and shape != self.image_shape:
+                raise DatasetError(f"{where}: frames are {shape}, the dataset's are {self.image_shape}")
+            if img_dir.exists():
+                shutil.rmtree(img_dir)
+            os.replace(tmp_dir, img_dir)
+        finally:
+            if tmp_dir.exists():
+                shutil.rmtree(tmp_dir)
+
+        cols: dict[str, pa.Array] = {
+            "timestamp": pa.array((ts - ts[0]).astype(np.float32)),
+            "frame_index": pa.array(np.arange(length, dtype=np.int64)),
+            "episode_index": pa.array(np.full(length, ep, dtype=np.int64)),
+            "index": pa.array(np.arange(start, start + length, dtype=np.int64)),
+            "task_index": pa.array(np.full(length, task_index, dtype=np.int64)),
+            "action": _fixed_list(actions),
+            self.image_key: pa.array(paths, pa.string()),
+        }
+        for name, values in extras.items():
+            cols[name] = _fixed_list(values)
+        schema = fmt.frame_schema(
+            len(self.action_names), self.image_key, {k: v.shape[1] for k, v in extras.items()}
+        )
+        table = pa.Table.from_arrays(list(cols.values()), schema=schema)
+        data_path = self.root / fmt.data_relpath(ep)
+        with atomic_path(data_path) as tmp:
+            pq.write_table(table, tmp)
+
+        chunk, file = fmt.chunk_file(ep)
+        report = dict(report or {})
+        row = {
+            "episode_index": ep,
+            "length": length,
+            "dataset_from_index": start,
+            "dataset_to_index": start + length,
+            "data/chunk_index": chunk,
+            "data/file_index": file,
+            "tasks": [task],
+            "task_index": task_index,
+            "task": task,
+            "participant": participant,
+            "recording": recording,
+            "start_time": float(ts[0]),
+            "frames_dropped": int(report.get("frames_dropped", 0)),
+            "report": json.dumps(report, sort_keys=True, default=_json_default),
+        }
+        self.image_shape = shape
+        self.extras = {k: v.shape[1] for k, v in extras.items()}
+        self._commit(self.episodes + [row])
+        return ep
+
+    def _check_actions(self, actions: np.ndarray, where: str) -> np.ndarray:
+        a = np.asarray(actions)
+        n = len(self.action_names)
+        if a.ndim != 2 or a.shape[1] != n:
+            raise DatasetError(
+                f"{where}: actions must be [T, {n}] ({self.robot.name}), got shape {list(a.shape)}"
+            )
+        if len(a) == 0:
+            raise DatasetError(f"{where}: episode has no frames")
+        a = a.astype(np.float32)
+        bad = ~np.isfinite(a)
+        if bad.any():
+            r, c = np.argwhere(bad)[0]
+            raise DatasetError(
+                f"{where}: action row {r}, {self.action_names[c]!r} is {a[r, c]} "
+                f"({int(bad.any(1).sum())} bad rows)"
+            )
+        return a
+
+    def _check_timestamps(self, timestamps: np.ndarray, length: int, where: str) -> np.ndarray:
+        ts = np.asarray(timestamps, dtype=np.float64).reshape(-1)
+        if len(ts) != length:
+            raise DatasetError(f"{where}: {len(ts)} timestamps for {length} actions")
+        bad = np.flatnonzero(~np.isfinite(ts))
+        if len(bad):
+            raise DatasetError(f"{where}: timestamp of frame {bad[0]} is {ts[bad[0]]}")
+        back = np.flatnonzero(np.diff(ts) <= 0)
+        if len(back):
+            i = back[0] + 1
+            raise DatasetError(f"{where}: timestamps not increasing at frame {i} ({ts[i]} after {ts[i - 1]})")
+        return ts
+
+    def _check_extra(self, extra: Mapping[str, np.ndarray], length: int, where: str) -> dict[str, np.ndarray]:
+        out: dict[str, np.ndarray] = {}
+        for name, values in extra.items():
+            if name in fmt.RESERVED or name == self.image_key or not name:
+                raise DatasetError(f"{where}: extra feature name {name!r} is reserved")
+            v = np.asarray(values, dtype=np.float32)
+            v = v.reshape(len(v), -1) if v.ndim != 2 else v
+            if len(v) != length:
+                raise DatasetError(f"{where}: extra {name!r} has {len(v)} rows for {length} frames")
+            bad = ~np.isfinite(v)
+            if bad.any():
+                r, c = np.argwhere(bad)[0]
+                raise DatasetError(f"{where}: extra {name!r} row {r}, column {c} is {v[r, c]}")
+            out[name] = v
+        if self.extras is not None:
+            have = {k: v.shape[1] for k, v in out.items()}
+            if have != self.extras:
+                raise DatasetError(f"{where}: extra features {have} differ from the dataset's {self.extras}")
+        return out
+
+    def _write_images(
+        self, frames: FrameSource, length: int, tmp_dir: Path, ep: int, where: str
+    ) -> tuple[list[str], list[int]]:
+        ext = self.image_format
+        paths: list[str] = []
+        shape: list[int] | None = None
+        for i, frame in enumerate(frames):
+            if i >= length:
+                raise DatasetError(f"{where}: more frames than the {length} actions")
+            rel = fmt.image_relpath(self.image_key, ep, i, ext)
+            dest = tmp_dir / Path(rel).name
+            if isinstance(frame, np.ndarray):
+                if frame.dtype != np.uint8 or frame.ndim != 3 or frame.shape[2] != 3:
+                    raise DatasetError(
+                        f"{where}: frame {i} must be an HxWx3 uint8 array, "
+                        f"got {frame.dtype} {list(frame.shape)}"
+                    )
+                fshape = list(frame.shape)
+                _save(Image.fromarray(frame), dest, ext)
+            else:
+                fshape = _copy_image(Path(frame), dest, ext, f"{where}: frame {i}")
+            if shape is None:
+                shape = fshape
+            elif fshape != shape:
+                raise DatasetError(f"{where}: frame {i} is {fshape}, earlier frames are {shape}")
+            paths.append(rel)
+        if len(paths) != length:
+            raise DatasetError(f"{where}: {len(paths)} frames for {length} actions")
+        assert shape is not None
+        return paths, shape
+
+    def _commit(self, episodes: list[dict[str, Any]]) -> None:
+        table = pa.Table.from_pylist(episodes, schema=fmt.EPISODES_SCHEMA)
+        with atomic_path(self.root / fmt.EPISODES_PATH) as tmp:
+            pq.write_table(table, tmp)
+        self.episodes = episodes
+        self._write_info()
+
+    def _write_info(self) -> None:
+        tasks = self.tasks()
+        with atomic_path(self.root / fmt.TASKS_PATH) as tmp:
+            pq.write_table(
+                pa.Table.from_pydict(
+                    {"task_index": list(range(len(tasks))), "task": tasks}, schema=fmt.TASKS_SCHEMA
+                ),
+                tmp,
+            )
+        n_ep = len(self.episodes)
+        info = {
+            "codebase_version": fmt.CODEBASE_VERSION,
+            "robot_type": self.robot.name,
+            "fps": self.fps,
+            "camera": self.camera,
+            "image_key": self.image_key,
+            "image_storage": {"storage": "file", "format": self.image_format, "path": fmt.IMAGE_PATH},
+            "total_episodes": n_ep,
+            "total_frames": self.num_frames,
+            "total_tasks": len(tasks),
+            "total_participants": len({ep["participant"] for ep in self.episodes}),
+            "chunks_size": fmt.CHUNKS_SIZE,
+            "data_path": fmt.DATA_PATH,
+            "video_path": None,
+            "image_path": fmt.IMAGE_PATH,
+            "splits": {"train": f"0:{n_ep}"},
+            "features": fmt.features_dict(
+                self.action_names, self.image_key, self.image_shape, self.image_format, self.extras or {}
+            ),
+        }
+        write_json_atomic(self.root / fmt.INFO_PATH, info)
+
+    # ------------------------------------------------------------------ closing
+    def finalize(self) -> dict[str, Any]:
+        """Recompute meta/stats.json and meta/info.json from the committed episodes; release the dataset."""
+        if not self.episodes:
+            self.close()
+            raise DatasetError(f"{self.root}: no episodes were written; the dataset is empty")
+        self._write_info()
+        stats = compute_stats(self.root)
+        write_json_atomic(self.root / fmt.STATS_PATH, stats)
+        info = fmt.read_info(self.root)
+        self.close()
+        return info
+
+    def close(self) -> None:
+        if self._lock_fh is not None:
+            fcntl.flock(self._lock_fh, fcntl.LOCK_UN)
+            self._lock_fh.close()
+            self._lock_fh = None
+
+    def __enter__(self) -> DatasetWriter:
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is None and self._lock_fh is not None and self.episodes:
+            self.finalize()
+        else:
+            self.close()
+
+    def __del__(self) -> None:
+        self.close()
+
+
+def _fixed_list(values: np.ndarray) -> pa.FixedSizeListArray:
+    v = np.ascontiguousarray(values, dtype=np.float32)
+    return pa.FixedSizeListArray.from_arrays(pa.array(v.reshape(-1)), type=pa.list_(pa.float32(), v.shape[1]))
+
+
+def _save(img: Image.Image, dest: Path, ext: str) -> None:
+    if ext == "jpg":
+        # 4:4:4 chroma: at 256 px the size cost is small and skin/clothing colours stay sharp.
+        img.save(dest, format="JPEG", quality=fmt.JPEG_QUALITY, subsampling=0)
+    else:
+        img.save(dest, format="PNG")
+
+
+def _copy_image(src: Path, dest: Path, ext: str, where: str) -> list[int]:
+    """Copy (same format) or re-encode an image file; the source is fully decoded to prove it is readable."""
+    if not src.exists():
+        raise DatasetError(f"{where}: image file {src} not found")
+    try:
+        with Image.open(src) as img:
+            img.load()
+            fmt_name = img.format
+            if img.mode != "RGB":
+                img = img.convert("RGB")
+                fmt_name = None
+            shape = [img.height, img.width, 3]
+            same = (ext == "jpg" and fmt_name == "JPEG") or (ext == "png" and fmt_name == "PNG")
+            if not same:
+                _save(img, dest, ext)
+    except (OSError, SyntaxError, ValueError) as e:
+        raise DatasetError(f"{where}: cannot read image {src}: {e}") from None
+    if same:
+        shutil.copyfile(src, dest)
+    return shape
+
+
+def _json_default(obj: Any) -> Any:
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    return str(obj)

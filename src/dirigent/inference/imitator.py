@@ -1,0 +1,159 @@
+"""`Imitator`: one camera frame of a human -> the robot's joint command (radians, inside the limits).
+
+    imitator = Imitator.from_pretrained("runs/demo")          # a run folder or a pretrained_model folder
+    q = imitator("frame.jpg")                                  # np.float32 [n]; also HxWx3 uint8 arrays, PIL images
+    dict(zip(imitator.action_names, q))
+
+Images of any size are resized to the model's input size exactly like the training cache does (PIL bicubic,
+antialiased). Models trained with past frames keep a history of the frames they were called with (`reset()`
+clears it); models with a pose condition take COCO-17 keypoints through `from_keypoints`.
+"""
+
+from __future__ import annotations
+
+import collections
+import os
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from PIL import Image, UnidentifiedImageError
+
+from dirigent.models.policy import CONFIG_NAME, DirigentPolicy
+
+ImageLike = str | os.PathLike | np.ndarray | Image.Image
+
+
+class ImageError(ValueError):
+    """An input that is not a usable image; the message names it."""
+
+
+def resolve_checkpoint(path: str | os.PathLike) -> Path:
+    """RUN, RUN/checkpoints/last, or a pretrained_model folder -> the folder holding config.json."""
+    path = Path(path)
+    for candidate in (path, path / "pretrained_model", path / "checkpoints" / "last" / "pretrained_model"):
+        if (candidate / CONFIG_NAME).is_file():
+            return candidate
+    if not path.exists():
+        raise FileNotFoundError(f"{path}: no such run or checkpoint folder")
+    raise FileNotFoundError(f"{path}: no checkpoint found (looked for {CONFIG_NAME} in it, in pretrained_model/ "
+                            "and in checkpoints/last/pretrained_model/)")
+
+
+def load_rgb(image: ImageLike, size: int, name: str | None = None) -> np.ndarray:
+    """Any image input -> uint8 [size, size, 3]; errors name the file (or `name`)."""
+    label = name or (str(image) if isinstance(image, (str, os.PathLike)) else type(image).__name__)
+    if isinstance(image, (str, os.PathLike)):
+        path = Path(image)
+        if not path.is_file():
+            raise ImageError(f"{path}: image file not found")
+        try:
+            with Image.open(path) as img:
+                img.draft("RGB", (2 * size, 2 * size))
+                pil = img.convert("RGB")
+        except (UnidentifiedImageError, OSError, SyntaxError, ValueError) as e:
+            raise ImageError(f"{path}: not a readable image ({e})") from None
+    elif isinstance(image, Image.Image):
+        pil = image.convert("RGB")
+    elif isinstance(image, np.ndarray):
+        arr = image
+        if arr.ndim == 2:
+            arr = np.stack([arr] * 3, axis=-1)
+        if arr.ndim != 3 or arr.shape[2] not in (3, 4):
+            raise ImageError(f"{label}: expected an HxWx3 image array, got shape {arr.shape}")
+        if arr.dtype != np.uint8:
+            if np.issubdtype(arr.dtype, np.floating) and np.isfinite(arr).all() and arr.min() >= 0 \
+                    and arr.max() <= 1:
+                arr = np.round(arr * 255.0)
+            elif not (np.issubdtype(arr.dtype, np.integer) and arr.min() >= 0 and arr.max() <= 255):
+                raise ImageError(f"{label}: expected uint8 values (or floats in [0, 1]), got {arr.dtype}")
+            arr = arr.astype(np.uint8)
+        pil = Image.fromarray(np.ascontiguousarray(arr[..., :3]))
+    else:
+        raise ImageError(f"{label}: unsupported image type {type(image).__name__}")
+    if pil.size != (size, size):
+        pil = pil.resize((size, size), Image.Resampling.BICUBIC)
+    return np.asarray(pil, dtype=np.uint8)
+
+
+class Imitator:
+    """A loaded policy that turns images into joint commands (see the module docstring)."""
+
+    def __init__(self, policy: DirigentPolicy, steps: int | None = None, seed: int | None = 0):
+        self.policy = policy.eval()
+        self.steps = policy.cfg.inference_steps if steps is None else int(steps)
+        self.seed = seed
+        self._history: collections.deque[torch.Tensor] = collections.deque(maxlen=max(policy.cfg.past_frames, 1))
+
+    @classmethod
+    def from_pretrained(cls, path: str | os.PathLike, steps: int | None = None, device: str | None = None,
+                        robot: Any = None, precision: str | None = None, seed: int | None = 0) -> Imitator:
+        """Load from a run folder (RUN/checkpoints/last/pretrained_model) or a pretrained_model folder."""
+        policy = DirigentPolicy.from_pretrained(resolve_checkpoint(path), robot=robot, device=device,
+                                                precision=precision)
+        return cls(policy, steps=steps, seed=seed)
+
+    @property
+    def action_names(self) -> list[str]:
+        return list(self.policy.action_names)
+
+    @property
+    def image_size(self) -> int:
+        return self.policy.cfg.image_size
+
+    def reset(self) -> None:
+        """Forget the past frames (start of a new demonstration)."""
+        self._history.clear()
+
+    def _generator(self) -> torch.Generator | None:
+        if self.seed is None:
+            return None
+        return torch.Generator(device=self.policy.device).manual_seed(self.seed)
+
+    def _tensor(self, images: Sequence[ImageLike]) -> torch.Tensor:
+        arrays = [load_rgb(img, self.image_size) for img in images]
+        return torch.from_numpy(np.stack(arrays)).permute(0, 3, 1, 2).float().div_(255.0)
+
+    def _run(self, batch: dict[str, Any]) -> np.ndarray:
+        q = self.policy.predict(batch, steps=self.steps, generator=self._generator())
+        return q.float().cpu().numpy().astype(np.float32)
+
+    def __call__(self, image: ImageLike) -> np.ndarray:
+        """One frame -> np.float32 [n] (radians; hand motors in motor units), inside the robot's limits."""
+        if self.policy.cfg.condition != "rgb":
+            raise ValueError(f"this model is conditioned on {self.policy.cfg.condition} keypoints, "
+                             "not on images: use Imitator.from_keypoints")
+        img = self._tensor([image])
+        batch: dict[str, Any] = {"image": img}
+        k = self.policy.cfg.past_frames
+        if k > 0:
+            # The first frames of a demonstration use the current frame as their own past, as the dataset does.
+            past = list(self._history) or [img[0]]
+            past = [past[0]] * (k - len(past)) + past
+            batch["past_images"] = torch.stack(past).unsqueeze(0)
+            self._history.append(img[0])
+        return self._run(batch)[0]
+
+    def predict_batch(self, images: Sequence[ImageLike]) -> np.ndarray:
+        """Independent frames -> np.float32 [len(images), n] (no past-frame history)."""
+        if self.policy.cfg.condition != "rgb":
+            raise ValueError(f"this model is conditioned on {self.policy.cfg.condition} keypoints: "
+                             "use Imitator.from_keypoints")
+        if len(images) == 0:
+            return np.zeros((0, len(self.action_names)), dtype=np.float32)
+        img = self._tensor(images)
+        batch: dict[str, Any] = {"image": img}
+        if self.policy.cfg.past_frames > 0:
+            batch["past_images"] = img.unsqueeze(1).repeat(1, self.policy.cfg.past_frames, 1, 1, 1)
+        return self._run(batch)
+
+    def from_keypoints(self, keypoints: np.ndarray | torch.Tensor) -> np.ndarray:
+        """COCO-17 keypoints [17, 3] or [B, 17, 3] (u, v in [0, 1], visibility or depth) -> actions."""
+        if self.policy.cfg.condition == "rgb":
+            raise ValueError("this model is conditioned on RGB images: call the imitator with an image")
+        kp = torch.as_tensor(np.asarray(keypoints, dtype=np.float32))
+        single = kp.ndim == 2
+        out = self._run({"observation.human_keypoints": kp.reshape(1 if single else kp.shape[0], -1)})
+        return out[0] if single else out

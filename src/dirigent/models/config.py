@@ -1,0 +1,125 @@
+"""`DirigentConfig`: every switch of the DIRIGENt network, its diffusion and its loss, with presets.
+
+Presets (`DirigentConfig.preset(name)`):
+
+- ``paper``: the paper's configuration (widths 64/128/128, self-attention at 32x32 and 16x16, 1-step inference).
+- ``fast``: the same network without the 32x32 self-attention (about 2x faster on CPU, see the benchmark).
+- ``tiny``: widths 8/16/16 on 32x32 images, for tests and smoke runs.
+
+The ablations of the paper map to fields: ``condition`` (pose 2D / 3D), ``past_frames`` (overlaid past frames),
+``noisy_input=False`` (no noisy input in training), ``w_joint`` / ``w_cartesian`` (loss ablations),
+``cartesian_in_diffusion`` (direct Cartesian generation), ``cartesian_consistency``, ``inference_steps=50``
+(iterative denoising).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any, Literal
+
+ConditionKind = Literal["rgb", "pose2d", "pose3d"]
+Precision = Literal["auto", "bf16", "fp32"]
+
+
+@dataclass
+class DirigentConfig:
+    image_size: int = 64
+    """Side of the square condition image (and of the lifted action map), pixels."""
+    widths: tuple[int, int, int] = (64, 128, 128)
+    """Channels of the contracting paths at full, 1/2 and 1/4 resolution (the paper: 64, 128, 128)."""
+    bottleneck_width: int = 384
+    """Channels inside the bottleneck double convolutions (16x16 in the paper configuration)."""
+    head_channels: int = 6
+    """Channels of the 1x1 convolution before the linear head to the action vector."""
+    attention_heads: int = 4
+    """Heads of every multi-head self-attention block."""
+    attention_32: bool = True
+    """Self-attention at half resolution (32x32 in the paper configuration); the CPU hot spot."""
+    attention_16: bool = True
+    """Self-attention at quarter resolution (16x16)."""
+    time_embedding_dim: int = 256
+    """Size of the sinusoidal noise-level embedding."""
+    legacy_time_embedding: bool = False
+    """Reproduce the predecessor code's embedding bug (frequencies 10000^-k, k = 0, 2, ..), for ablation."""
+    lift: Literal["linear", "repeat"] = "linear"
+    """How the noisy action vector becomes a 3xSxS map: a learned linear layer or repeat-and-zero-pad."""
+    condition: ConditionKind = "rgb"
+    """Condition image: the RGB frame, or an image drawn from COCO-17 keypoints (2D, or coloured by depth)."""
+    past_frames: int = 0
+    """Number of past frames blended into the condition image (the paper's 'time' ablation uses 10)."""
+    past_opacity: float = 0.5
+    """Opacity of the past frames' mean laid over the current frame."""
+    keypoint_radius: float = 1.5
+    """Radius of a drawn keypoint for pose conditions, in model pixels (limbs are half as thick)."""
+    noisy_input: bool = True
+    """Train on noisy copies of the target (diffusion); False always trains at the highest noise level."""
+    cartesian_in_diffusion: bool = False
+    """Add each arm's end-effector position + quaternion (7 values) to the diffused vector (direct Cartesian)."""
+    cartesian_consistency: bool = False
+    """Add a loss between the directly generated end-effector positions and FK of the predicted joints."""
+    w_joint: float = 1.0
+    """Weight of the joint MSE (normalised action units)."""
+    w_cartesian: float = 1.0
+    """Weight of the end-effector position MSE from forward kinematics (metres squared)."""
+    w_direct_cartesian: float = 1.0
+    """Weight of the MSE of the directly generated Cartesian values (normalised units; direct Cartesian only)."""
+    w_consistency: float = 1.0
+    """Weight of the consistency MSE (metres squared; needs cartesian_consistency)."""
+    num_train_timesteps: int = 1000
+    """Noise levels of the diffusion."""
+    beta_schedule: str = "squaredcos_cap_v2"
+    """diffusers beta schedule (the cosine schedule of Nichol and Dhariwal)."""
+    inference_steps: int = 1
+    """Default denoising steps at inference: 1 (the paper: x0 straight from pure noise) or e.g. 50 (DDIM)."""
+    ddim_eta: float = 0.0
+    """DDIM eta for iterative sampling (0 = deterministic)."""
+    channels_last: bool = True
+    """Run convolutions in channels_last memory format (faster with oneDNN and on GPUs)."""
+    precision: Precision = "auto"
+    """auto: bf16 autocast on GPUs and AMX CPUs, fp32 elsewhere; or force bf16 / fp32."""
+
+    def __post_init__(self) -> None:
+        self.widths = tuple(int(w) for w in self.widths)  # type: ignore[assignment]
+        errors = []
+        if len(self.widths) != 3 or min(self.widths) < 1:
+            errors.append(f"widths must be 3 positive ints, got {self.widths}")
+        if self.image_size < 8 or self.image_size % 4:
+            errors.append(f"image_size must be a multiple of 4 and >= 8, got {self.image_size}")
+        for name in ("widths", "bottleneck_width"):
+            vals = self.widths if name == "widths" else (self.bottleneck_width,)
+            if any(v % self.attention_heads for v in vals):
+                errors.append(f"{name} {vals} must be divisible by attention_heads={self.attention_heads}")
+        if self.time_embedding_dim % 2:
+            errors.append(f"time_embedding_dim must be even, got {self.time_embedding_dim}")
+        if self.condition not in ("rgb", "pose2d", "pose3d"):
+            errors.append(f"condition must be rgb, pose2d or pose3d, got {self.condition!r}")
+        if self.lift not in ("linear", "repeat"):
+            errors.append(f"lift must be linear or repeat, got {self.lift!r}")
+        if self.precision not in ("auto", "bf16", "fp32"):
+            errors.append(f"precision must be auto, bf16 or fp32, got {self.precision!r}")
+        if self.past_frames < 0 or not 0.0 <= self.past_opacity <= 1.0:
+            errors.append("past_frames must be >= 0 and past_opacity in [0, 1]")
+        if self.cartesian_consistency and not self.cartesian_in_diffusion:
+            errors.append("cartesian_consistency needs cartesian_in_diffusion=True")
+        if self.inference_steps < 1 or self.inference_steps > self.num_train_timesteps:
+            errors.append(f"inference_steps must be in 1..{self.num_train_timesteps}")
+        if min(self.w_joint, self.w_cartesian, self.w_direct_cartesian, self.w_consistency) < 0:
+            errors.append("loss weights must be >= 0")
+        if errors:
+            raise ValueError("DirigentConfig: " + "; ".join(errors))
+
+    @classmethod
+    def preset(cls, name: str, **overrides: Any) -> DirigentConfig:
+        """A named preset (`paper`, `fast`, `tiny`) with optional field overrides."""
+        if name not in PRESETS:
+            raise ValueError(f"unknown model preset {name!r}; choose one of {sorted(PRESETS)}")
+        return dataclasses.replace(cls(**PRESETS[name]), **overrides)
+
+
+PRESETS: dict[str, dict[str, Any]] = {
+    "paper": {},
+    "fast": {"attention_32": False},
+    "tiny": {"image_size": 32, "widths": (8, 16, 16), "bottleneck_width": 16, "head_channels": 2,
+             "time_embedding_dim": 32},
+}

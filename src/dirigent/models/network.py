@@ -1,0 +1,211 @@
+"""The DIRIGENt network: a conditional U-Net that maps (noisy action vector, noise level, condition image) to x0.
+
+Wiring (paper section 3.2, the perspective-taking predecessor, and the 8.17M benchmark model of
+research/cpu-envelope.md), for image size S = 64 and widths (64, 128, 128):
+
+- Path A (noisy input): the diffused vector (normalised actions, optionally + Cartesian values) is lifted to
+  3xSxS by ``Linear(D -> 3*S*S)`` (or a parameter-free repeat-and-zero-pad, ``lift="repeat"``) and encoded:
+  DoubleConv(3->64) at 64x64, Down(64->128) + self-attention at 32x32, Down(128->128) + self-attention at 16x16.
+  Its Down blocks receive the noise-level embedding.
+- Path B (condition): the same encoder layout on the RGB (or pose) image. It does NOT see the noise level, so
+  its features are computed once per frame and reused by every denoising step (`encode_condition`).
+- Bottleneck: concat(A 16x16, B 16x16) = 256 ch -> DoubleConv(256->384) -> DoubleConv(384->128): path A leads
+  through two double-conv blocks into the first up block.
+- Expanding path: Up(128+128 -> 64) with B's 32x32 skip, then self-attention(64) at 32x32; Up(64+64 -> 64) with
+  B's 64x64 skip. Both Up blocks receive the noise-level embedding.
+- Head: Conv1x1(64 -> 6), flatten, Linear(6*64*64 -> D).
+
+Blocks: DoubleConv = Conv3x3 (no bias), GroupNorm(1), GELU, Conv3x3, GroupNorm(1), and GELU(x + block(x)) when
+residual; Down = MaxPool2 + DoubleConv(residual) + DoubleConv, plus SiLU -> Linear(256 -> C) of the embedding added
+over H, W; Up = bilinear x2 (align_corners) + concat [skip, x] + DoubleConv(residual) + DoubleConv(mid = in/2) +
+embedding. Self-attention = LayerNorm + nn.MultiheadAttention(4 heads, need_weights=False) + residual, then
+LayerNorm, Linear, GELU, Linear + residual.
+
+Parameter count of the paper configuration with NICOL's 26 actions: **8,103,840**. This is the 8,169,632 wiring of
+cpu-envelope.md less the two time-embedding projections of path B (2 x 32,896), which path B must not have so that
+it can run once per frame. (The alternative 8.02M wiring, with path A skips in the Up blocks, is not used: the paper
+connects only the condition path to the expanding path at several resolutions.)
+
+Noise-level embedding: 256-d sinusoidal [sin(t f_i), cos(t f_i)], f_i = 10000^(-i/128), i = 0..127 (for the tiny
+preset 10000^(-i/(d/2))). ``legacy_time_embedding=True`` reproduces the predecessor's bug, f_k = 10000^(-k) for
+k = 0, 2, .., 254, which leaves the noise level almost invisible.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from dirigent.models.config import DirigentConfig
+
+
+def timestep_embedding(t: torch.Tensor, dim: int, legacy: bool = False) -> torch.Tensor:
+    """Sinusoidal embedding [B, dim] of integer noise levels t [B]."""
+    half = dim // 2
+    t = t.float().unsqueeze(1)
+    if legacy:
+        exponent = torch.arange(0, dim, 2, device=t.device, dtype=torch.float32)
+        freqs = 1.0 / (10000.0**exponent)
+    else:
+        freqs = torch.exp(-math.log(10000.0) * torch.arange(half, device=t.device, dtype=torch.float32) / half)
+    args = t * freqs.unsqueeze(0)
+    return torch.cat([torch.sin(args), torch.cos(args)], dim=1)
+
+
+class DoubleConv(nn.Module):
+    def __init__(self, cin: int, cout: int, cmid: int | None = None, residual: bool = False):
+        super().__init__()
+        cmid = cmid or cout
+        self.residual = residual and cin == cout
+        self.block = nn.Sequential(
+            nn.Conv2d(cin, cmid, 3, padding=1, bias=False),
+            nn.GroupNorm(1, cmid),
+            nn.GELU(),
+            nn.Conv2d(cmid, cout, 3, padding=1, bias=False),
+            nn.GroupNorm(1, cout),
+        )
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return F.gelu(x + self.block(x)) if self.residual else self.block(x)
+
+
+class SelfAttention(nn.Module):
+    """Token self-attention over all H*W positions (no positional encoding, as in the predecessor)."""
+
+    def __init__(self, channels: int, heads: int):
+        super().__init__()
+        self.norm = nn.LayerNorm(channels)
+        self.mha = nn.MultiheadAttention(channels, heads, batch_first=True)
+        self.ff = nn.Sequential(
+            nn.LayerNorm(channels), nn.Linear(channels, channels), nn.GELU(), nn.Linear(channels, channels)
+        )
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        b, c, h, w = x.shape
+        tokens = x.flatten(2).transpose(1, 2)
+        normed = self.norm(tokens)
+        tokens = tokens + self.mha(normed, normed, normed, need_weights=False)[0]
+        tokens = tokens + self.ff(tokens)
+        out = tokens.transpose(1, 2).reshape(b, c, h, w)
+        if x.is_contiguous(memory_format=torch.channels_last):
+            out = out.contiguous(memory_format=torch.channels_last)
+        return out
+
+
+class Down(nn.Module):
+    def __init__(self, cin: int, cout: int, emb_dim: int | None):
+        super().__init__()
+        self.pool = nn.MaxPool2d(2)
+        self.conv = nn.Sequential(DoubleConv(cin, cin, residual=True), DoubleConv(cin, cout))
+        self.emb = nn.Sequential(nn.SiLU(), nn.Linear(emb_dim, cout)) if emb_dim else None
+
+    def forward(self, x: torch.Tensor, emb: torch.Tensor | None = None) -> torch.Tensor:
+        x = self.conv(self.pool(x))
+        if self.emb is not None:
+            x = x + self.emb(emb)[:, :, None, None].to(x.dtype)
+        return x
+
+
+class Up(nn.Module):
+    def __init__(self, cin: int, cout: int, emb_dim: int):
+        super().__init__()
+        self.conv = nn.Sequential(DoubleConv(cin, cin, residual=True), DoubleConv(cin, cout, cmid=cin // 2))
+        self.emb = nn.Sequential(nn.SiLU(), nn.Linear(emb_dim, cout))
+
+    def forward(self, x: torch.Tensor, skip: torch.Tensor, emb: torch.Tensor) -> torch.Tensor:
+        x = F.interpolate(x, scale_factor=2, mode="bilinear", align_corners=True)
+        x = self.conv(torch.cat([skip, x.to(skip.dtype)], dim=1))
+        return x + self.emb(emb)[:, :, None, None].to(x.dtype)
+
+
+class Encoder(nn.Module):
+    """Contracting path: full -> 1/2 -> 1/4 resolution, self-attention after each Down."""
+
+    def __init__(self, cfg: DirigentConfig, emb_dim: int | None):
+        super().__init__()
+        w0, w1, w2 = cfg.widths
+        self.inc = DoubleConv(3, w0)
+        self.down1 = Down(w0, w1, emb_dim)
+        self.sa1 = SelfAttention(w1, cfg.attention_heads) if cfg.attention_32 else nn.Identity()
+        self.down2 = Down(w1, w2, emb_dim)
+        self.sa2 = SelfAttention(w2, cfg.attention_heads) if cfg.attention_16 else nn.Identity()
+
+    def forward(self, x: torch.Tensor, emb: torch.Tensor | None = None) -> list[torch.Tensor]:
+        x1 = self.inc(x)
+        x2 = self.sa1(self.down1(x1, emb))
+        x3 = self.sa2(self.down2(x2, emb))
+        return [x1, x2, x3]
+
+
+class DirigentNetwork(nn.Module):
+    """x0-predicting conditional U-Net. `forward(x_t, t, cond)` = `denoise(x_t, t, encode_condition(cond))`."""
+
+    def __init__(self, cfg: DirigentConfig, vector_dim: int):
+        super().__init__()
+        self.cfg = cfg
+        self.vector_dim = vector_dim
+        s, (w0, w1, w2) = cfg.image_size, cfg.widths
+        emb = cfg.time_embedding_dim
+        self.map_size = 3 * s * s
+        if cfg.lift == "linear":
+            self.lift = nn.Linear(vector_dim, self.map_size)
+        else:
+            self.lift = None
+            self.repeats = self.map_size // vector_dim
+            if self.repeats < 1:
+                raise ValueError(f"repeat lift: {vector_dim} values do not fit a 3x{s}x{s} map")
+        self.encoder_x = Encoder(cfg, emb)
+        self.encoder_c = Encoder(cfg, None)
+        self.bottleneck = nn.Sequential(
+            DoubleConv(2 * w2, cfg.bottleneck_width), DoubleConv(cfg.bottleneck_width, w2)
+        )
+        self.up1 = Up(w2 + w1, w0, emb)
+        self.sa_up = SelfAttention(w0, cfg.attention_heads) if cfg.attention_32 else nn.Identity()
+        self.up2 = Up(w0 + w0, w0, emb)
+        self.head_conv = nn.Conv2d(w0, cfg.head_channels, 1)
+        self.head = nn.Linear(cfg.head_channels * s * s, vector_dim)
+
+    def _memory_format(self, x: torch.Tensor) -> torch.Tensor:
+        return x.contiguous(memory_format=torch.channels_last) if self.cfg.channels_last else x.contiguous()
+
+    def lift_vector(self, x: torch.Tensor) -> torch.Tensor:
+        """[B, D] -> [B, 3, S, S]."""
+        s = self.cfg.image_size
+        if self.lift is not None:
+            flat = self.lift(x)
+        else:
+            flat = x.repeat_interleave(self.repeats, dim=1)
+            flat = F.pad(flat, (0, self.map_size - flat.shape[1]))
+        return self._memory_format(flat.reshape(x.shape[0], 3, s, s))
+
+    def encode_condition(self, cond: torch.Tensor) -> list[torch.Tensor]:
+        """Features of the condition image [B, 3, S, S] at full, 1/2, 1/4 resolution (independent of t)."""
+        s = self.cfg.image_size
+        if cond.shape[1:] != (3, s, s):
+            raise ValueError(f"condition image must be [B, 3, {s}, {s}], got {list(cond.shape)}")
+        return self.encoder_c(self._memory_format(cond))
+
+    def denoise(self, x_t: torch.Tensor, t: torch.Tensor, cond_feats: list[torch.Tensor]) -> torch.Tensor:
+        """Predict x0 [B, D] from the noisy vector x_t [B, D], noise levels t [B] and condition features."""
+        if x_t.ndim != 2 or x_t.shape[1] != self.vector_dim:
+            raise ValueError(f"noisy input must be [B, {self.vector_dim}], got {list(x_t.shape)}")
+        emb = timestep_embedding(t, self.cfg.time_embedding_dim, self.cfg.legacy_time_embedding)
+        c1, c2, c3 = cond_feats
+        x3 = self.encoder_x(self.lift_vector(x_t), emb)[2]
+        h = self.bottleneck(torch.cat([x3, c3.to(x3.dtype)], dim=1))
+        h = self.sa_up(self.up1(h, c2, emb))
+        h = self.up2(h, c1, emb)
+        feats = self.head_conv(h).flatten(1)
+        # The output layer runs in float32 even under autocast: bf16 would quantise actions to ~0.4% of range.
+        with torch.autocast(device_type=feats.device.type, enabled=False):
+            return self.head(feats.float())
+
+    def forward(self, x_t: torch.Tensor, t: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
+        return self.denoise(x_t, t, self.encode_condition(cond))
+
+
+def count_parameters(module: nn.Module) -> int:
+    return sum(p.numel() for p in module.parameters())

@@ -1,0 +1,350 @@
+"""`DirigentPolicy`: the DIRIGENt network + diffusion + the robot's FK + normalisation, with safe checkpoints.
+
+Loss and units (what `compute_loss` returns in `info`):
+
+- ``joint_mse``: MSE between predicted and target actions, **normalised units**: every action is mapped from
+  its limits [low, high] to [-1, 1] (so 1 unit = half the joint's range).
+- ``cartesian_mse``: MSE between the end-effector positions (metres, robot base frame) from the robot's
+  differentiable forward kinematics of the denormalised predicted actions and of the target actions, in **m^2**
+  (averaged over arms and x, y, z).
+- ``loss`` = w_joint * joint_mse + w_cartesian * cartesian_mse (defaults 1 and 1), plus, with direct Cartesian
+  generation, w_direct_cartesian * ``direct_cartesian_mse`` (normalised units: positions mapped to [-1, 1] over
+  the workspace box stored in the checkpoint, quaternions as is) and, with the consistency ablation,
+  w_consistency * ``consistency_mse`` (m^2, direct positions vs FK of the predicted joints).
+
+FK runs in float32 outside autocast; the network runs under bf16 autocast where `precision` allows.
+
+Checkpoint folder (`save_pretrained`): ``model.safetensors`` (network weights) and ``config.json`` (format and
+version, model config, robot name + action names, normalisation = the limits used, scheduler config, size and
+sha256 of the weights). `from_pretrained` reads only these (no pickles, no code).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import hashlib
+from pathlib import Path
+from typing import Any
+
+import torch
+import torch.nn.functional as F
+from safetensors import SafetensorError
+from safetensors.torch import load_file, save_file
+from torch import nn
+
+from dirigent import __version__
+from dirigent.models.conditions import draw_keypoint_batch, overlay_past_frames
+from dirigent.models.config import DirigentConfig
+from dirigent.models.diffusion import ActionDiffusion
+from dirigent.models.network import DirigentNetwork
+from dirigent.utils.config import from_dict, to_dict
+from dirigent.utils.device import use_bf16
+from dirigent.utils.io import atomic_path, read_json, write_json_atomic
+
+FORMAT = "dirigent-policy"
+FORMAT_VERSION = 1
+WEIGHTS_NAME = "model.safetensors"
+CONFIG_NAME = "config.json"
+KEYPOINT_KEYS = ("observation.human_keypoints", "keypoints")
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+class DirigentPolicy(nn.Module):
+    """Image (+ optional past frames / keypoints) -> robot actions, by x0-predicting diffusion."""
+
+    def __init__(self, cfg: DirigentConfig, robot: Any, normalization: dict[str, Any] | None = None,
+                 scheduler: dict[str, Any] | None = None):
+        super().__init__()
+        self.cfg = cfg
+        self.robot = robot
+        self.action_names = list(robot.action_names)
+        self.n_actions = len(self.action_names)
+        self.n_arms = len(robot.arms)
+        self.cartesian_dim = 7 * self.n_arms if cfg.cartesian_in_diffusion else 0
+        self.network = DirigentNetwork(cfg, self.n_actions + self.cartesian_dim)
+        if cfg.channels_last:
+            self.network.to(memory_format=torch.channels_last)
+        self.diffusion = ActionDiffusion(cfg, scheduler)
+        self.normalization = normalization or self.default_normalization(robot, cfg)
+        norm = self.normalization
+        self.register_buffer("action_low", torch.tensor(norm["action_low"], dtype=torch.float32), persistent=False)
+        self.register_buffer("action_high", torch.tensor(norm["action_high"], dtype=torch.float32),
+                             persistent=False)
+        if self.action_low.shape != (self.n_actions,) or self.action_high.shape != (self.n_actions,):
+            raise ValueError(f"normalization limits must have {self.n_actions} values")
+        if cfg.cartesian_in_diffusion:
+            self.register_buffer("position_low", torch.tensor(norm["position_low"], dtype=torch.float32),
+                                 persistent=False)
+            self.register_buffer("position_high", torch.tensor(norm["position_high"], dtype=torch.float32),
+                                 persistent=False)
+        self.precision: str = cfg.precision
+
+    # ------------------------------------------------------------------ normalisation
+    @staticmethod
+    def default_normalization(robot: Any, cfg: DirigentConfig) -> dict[str, Any]:
+        """Action limits from the robot; with direct Cartesian generation also a workspace box per arm and axis
+        (min/max of FK over 512 seeded uniform configurations, widened by 10%)."""
+        low, high = robot.limits
+        norm: dict[str, Any] = {"action_low": [float(v) for v in low], "action_high": [float(v) for v in high]}
+        if cfg.cartesian_in_diffusion:
+            gen = torch.Generator().manual_seed(0)
+            q = robot.sample(512, generator=gen)
+            with torch.no_grad():
+                pos = robot.forward_kinematics(q).position.float()
+            lo, hi = pos.amin(0), pos.amax(0)
+            pad = 0.10 * (hi - lo) + 1e-3
+            norm["position_low"] = (lo - pad).tolist()
+            norm["position_high"] = (hi + pad).tolist()
+        return norm
+
+    def normalize_actions(self, q: torch.Tensor) -> torch.Tensor:
+        return 2 * (q - self.action_low) / (self.action_high - self.action_low) - 1
+
+    def denormalize_actions(self, x: torch.Tensor) -> torch.Tensor:
+        return self.action_low + (x + 1) * (self.action_high - self.action_low) / 2
+
+    def clamp_actions(self, q: torch.Tensor) -> torch.Tensor:
+        """Clamp into the robot's limits (which may be narrower than the normalisation limits)."""
+        low, high = self.robot.limits
+        return torch.clamp(q, low.to(q.device, q.dtype), high.to(q.device, q.dtype))
+
+    def _normalize_positions(self, p: torch.Tensor) -> torch.Tensor:
+        return 2 * (p - self.position_low) / (self.position_high - self.position_low) - 1
+
+    def _denormalize_positions(self, x: torch.Tensor) -> torch.Tensor:
+        return self.position_low + (x + 1) * (self.position_high - self.position_low) / 2
+
+    # ------------------------------------------------------------------ runtime
+    @property
+    def device(self) -> torch.device:
+        return next(self.network.parameters()).device
+
+    def bf16_enabled(self) -> bool:
+        if self.precision == "bf16":
+            return True
+        if self.precision == "fp32":
+            return False
+        return use_bf16(self.device)
+
+    def autocast(self) -> contextlib.AbstractContextManager:
+        """bf16 autocast where `precision` allows it, else a no-op."""
+        if self.bf16_enabled():
+            return torch.autocast(device_type=self.device.type, dtype=torch.bfloat16)
+        return contextlib.nullcontext()
+
+    def condition_image(self, batch: dict[str, Any]) -> torch.Tensor:
+        """The model's condition [B, 3, S, S] float32 on the policy's device, from a batch dict."""
+        s, device = self.cfg.image_size, self.device
+        if self.cfg.condition == "rgb":
+            img = self._image(batch, "image")
+            past = batch.get("past_images")
+            if self.cfg.past_frames > 0 and past is not None:
+                past = torch.as_tensor(past).to(device)
+                past = past.float() / 255.0 if past.dtype == torch.uint8 else past.float()
+                if past.shape[-1] != img.shape[-1]:
+                    b, k = past.shape[:2]
+                    past = self._resize(past.flatten(0, 1)).reshape(b, k, 3, s, s)
+            return overlay_past_frames(img, past, self.cfg.past_frames, self.cfg.past_opacity)
+        if "keypoint_image" in batch:
+            return self._image(batch, "keypoint_image")
+        for key in KEYPOINT_KEYS:
+            if key in batch:
+                return draw_keypoint_batch(batch[key], s, self.cfg.condition, self.cfg.keypoint_radius).to(device)
+        raise KeyError(f"condition {self.cfg.condition!r} needs 'keypoint_image' or "
+                       f"'observation.human_keypoints' in the batch; it has {sorted(batch)}")
+
+    def _resize(self, img: torch.Tensor) -> torch.Tensor:
+        s = self.cfg.image_size
+        return F.interpolate(img, size=(s, s), mode="bilinear", align_corners=False, antialias=True)
+
+    def _image(self, batch: dict[str, Any], key: str) -> torch.Tensor:
+        if key not in batch:
+            raise KeyError(f"the batch has no {key!r} (keys: {sorted(batch)})")
+        img = torch.as_tensor(batch[key]).to(self.device)
+        if img.ndim != 4 or img.shape[1] != 3:
+            raise ValueError(f"batch[{key!r}] must be [B, 3, H, W], got {list(img.shape)}")
+        img = img.float() / 255.0 if img.dtype == torch.uint8 else img.float()
+        if img.shape[-2:] != (self.cfg.image_size, self.cfg.image_size):
+            img = self._resize(img)
+        return img
+
+    def _fk(self, q: torch.Tensor) -> Any:
+        with torch.autocast(device_type=q.device.type, enabled=False):
+            return self.robot.forward_kinematics(q.float())
+
+    def target_vector(self, q: torch.Tensor) -> tuple[torch.Tensor, Any]:
+        """Diffusion target x0 [B, D] (normalised actions [+ normalised Cartesian]) and the target FK."""
+        with torch.no_grad():
+            fk = self._fk(q)
+            x0 = self.normalize_actions(q).clamp(-1.0, 1.0)
+            if self.cfg.cartesian_in_diffusion:
+                pos = self._normalize_positions(fk.position.float()).clamp(-1.0, 1.0)
+                x0 = torch.cat([x0, pos.flatten(1), fk.quaternion.float().flatten(1)], dim=1)
+        return x0, fk
+
+    # ------------------------------------------------------------------ training
+    def compute_loss(self, batch: dict[str, Any], generator: torch.Generator | None = None
+                     ) -> tuple[torch.Tensor, dict[str, float]]:
+        """Loss of one batch ("image" [B,3,S,S] in [0,1], "action" [B,n] radians); see the module docstring."""
+        device, n, cfg = self.device, self.n_actions, self.cfg
+        q = torch.as_tensor(batch["action"]).to(device=device, dtype=torch.float32)
+        if q.ndim != 2 or q.shape[1] != n:
+            raise ValueError(f"batch['action'] must be [B, {n}], got {list(q.shape)}")
+        cond = self.condition_image(batch)
+        x0, fk_target = self.target_vector(q)
+        b = q.shape[0]
+        t = self.diffusion.sample_timesteps(b, device, generator)
+        gen_device = generator.device if generator is not None else device
+        noise = torch.randn(x0.shape, generator=generator, device=gen_device).to(device)
+        x_t = self.diffusion.add_noise(x0, noise, t)
+        with self.autocast():
+            pred = self.network(x_t, t, cond)
+        pred = pred.float()
+        joint_mse = F.mse_loss(pred[:, :n], x0[:, :n])
+        fk_pred = self._fk(self.denormalize_actions(pred[:, :n]))
+        cartesian_mse = F.mse_loss(fk_pred.position, fk_target.position.float())
+        loss = cfg.w_joint * joint_mse + cfg.w_cartesian * cartesian_mse
+        info = {"joint_mse": float(joint_mse.detach()), "cartesian_mse": float(cartesian_mse.detach())}
+        if cfg.cartesian_in_diffusion:
+            direct = pred[:, n:]
+            direct_mse = F.mse_loss(direct, x0[:, n:])
+            loss = loss + cfg.w_direct_cartesian * direct_mse
+            info["direct_cartesian_mse"] = float(direct_mse.detach())
+            if cfg.cartesian_consistency:
+                direct_pos = self._denormalize_positions(direct[:, : 3 * self.n_arms].reshape(b, self.n_arms, 3))
+                consistency = F.mse_loss(direct_pos, fk_pred.position)
+                loss = loss + cfg.w_consistency * consistency
+                info["consistency_mse"] = float(consistency.detach())
+        info["loss"] = float(loss.detach())
+        return loss, info
+
+    # ------------------------------------------------------------------ inference
+    @torch.no_grad()
+    def predict_vector(self, batch: dict[str, Any], steps: int | None = None,
+                       generator: torch.Generator | None = None, eta: float | None = None) -> torch.Tensor:
+        """The sampled diffusion vector x0 [B, D] in [-1, 1] (normalised actions [+ Cartesian])."""
+        cond = self.condition_image(batch)
+        with self.autocast():
+            feats = self.network.encode_condition(cond)
+
+        def denoise(x: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+            with self.autocast():
+                return self.network.denoise(x, t, feats).float()
+
+        steps = self.cfg.inference_steps if steps is None else int(steps)
+        shape = (cond.shape[0], self.n_actions + self.cartesian_dim)
+        return self.diffusion.sample(denoise, shape, steps=steps, eta=eta, generator=generator,
+                                     device=self.device)
+
+    @torch.no_grad()
+    def predict(self, batch: dict[str, Any], steps: int | None = None, generator: torch.Generator | None = None,
+                eta: float | None = None) -> torch.Tensor:
+        """Actions [B, n] in radians (hand motors in motor units), always inside the robot's limits."""
+        x0 = self.predict_vector(batch, steps=steps, generator=generator, eta=eta)
+        q = self.denormalize_actions(x0[:, : self.n_actions].clamp(-1.0, 1.0))
+        return self.clamp_actions(q)
+
+    # ------------------------------------------------------------------ checkpoints
+    def checkpoint_config(self) -> dict[str, Any]:
+        return {
+            "format": FORMAT,
+            "format_version": FORMAT_VERSION,
+            "dirigent_version": __version__,
+            "model": to_dict(self.cfg),
+            "robot": {"name": self.robot.name, "action_names": self.action_names},
+            "normalization": self.normalization,
+            "scheduler": dict(self.diffusion.config),
+        }
+
+    def save_pretrained(self, directory: str | Path) -> Path:
+        """Write model.safetensors then config.json (each atomically) into `directory`; returns it."""
+        directory = Path(directory)
+        directory.mkdir(parents=True, exist_ok=True)
+        state = {k: v.detach().to("cpu").contiguous() for k, v in self.network.state_dict().items()}
+        weights = directory / WEIGHTS_NAME
+        with atomic_path(weights) as tmp:
+            save_file(state, str(tmp), metadata={"format": "pt", "dirigent": FORMAT})
+            digest, size = _sha256(tmp), tmp.stat().st_size
+        config = self.checkpoint_config()
+        config["weights"] = {"file": WEIGHTS_NAME, "bytes": size, "sha256": digest}
+        write_json_atomic(directory / CONFIG_NAME, config)
+        return directory
+
+    @classmethod
+    def from_pretrained(cls, directory: str | Path, robot: Any = None, device: torch.device | str | None = None,
+                        precision: str | None = None) -> DirigentPolicy:
+        """Load a `save_pretrained` folder. `robot` defaults to the checkpoint's built-in robot; a robot whose
+        name or action names differ is refused, as are unknown config fields and truncated/corrupt weights."""
+        directory = Path(directory)
+        config_path = directory / CONFIG_NAME
+        if not config_path.is_file():
+            raise FileNotFoundError(f"{config_path}: not found (expected a save_pretrained folder)")
+        meta = read_json(config_path)
+        if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+            raise ValueError(f"{config_path}: not a DIRIGENt policy config (format {meta.get('format')!r})"
+                             if isinstance(meta, dict) else f"{config_path}: not a JSON object")
+        if int(meta.get("format_version", 0)) > FORMAT_VERSION:
+            raise ValueError(f"{config_path}: format_version {meta['format_version']} is newer than this "
+                             f"dirigent supports ({FORMAT_VERSION})")
+        known = {"format", "format_version", "dirigent_version", "model", "robot", "normalization", "scheduler",
+                 "weights"}
+        unknown = sorted(set(meta) - known)
+        if unknown:
+            raise ValueError(f"{config_path}: unknown top-level field(s) {unknown}")
+        cfg = from_dict(DirigentConfig, meta["model"], source=f"{config_path} model")
+        if precision is not None:
+            cfg = dataclasses.replace(cfg, precision=precision)
+        saved_robot = meta["robot"]
+        if robot is None:
+            from dirigent.robots import load_robot
+
+            robot = load_robot(saved_robot["name"])
+        if robot.name != saved_robot["name"] or list(robot.action_names) != list(saved_robot["action_names"]):
+            raise ValueError(
+                f"{config_path}: checkpoint is for robot {saved_robot['name']!r} "
+                f"({len(saved_robot['action_names'])} actions), not for robot {robot.name!r} "
+                f"({len(robot.action_names)} actions{_first_difference(saved_robot['action_names'], robot)})")
+        state = _load_weights(directory, meta.get("weights"))
+        policy = cls(cfg, robot, normalization=meta["normalization"], scheduler=meta["scheduler"])
+        expected = policy.network.state_dict()
+        missing, extra = sorted(set(expected) - set(state)), sorted(set(state) - set(expected))
+        bad = [k for k in expected if k in state and state[k].shape != expected[k].shape]
+        if missing or extra or bad:
+            raise ValueError(f"{directory / WEIGHTS_NAME}: weights do not match the config "
+                             f"(missing {missing[:5]}, unexpected {extra[:5]}, wrong shape {bad[:5]})")
+        policy.network.load_state_dict(state)
+        if device is not None:
+            policy.to(device)
+        return policy.eval()
+
+
+def _first_difference(saved: list[str], robot: Any) -> str:
+    for i, (a, b) in enumerate(zip(saved, robot.action_names, strict=False)):
+        if a != b:
+            return f"; action {i} is {a!r} in the checkpoint, {b!r} in the robot"
+    return ""
+
+
+def _load_weights(directory: Path, info: dict[str, Any] | None) -> dict[str, torch.Tensor]:
+    path = directory / WEIGHTS_NAME
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: not found")
+    if info:
+        size = path.stat().st_size
+        if size != info.get("bytes", size):
+            raise ValueError(f"{path}: truncated or corrupt weights file ({size} bytes, config.json says "
+                             f"{info['bytes']})")
+        if "sha256" in info and _sha256(path) != info["sha256"]:
+            raise ValueError(f"{path}: corrupt weights file (sha256 differs from config.json)")
+    try:
+        return load_file(str(path), device="cpu")
+    except (SafetensorError, OSError, ValueError) as e:
+        raise ValueError(f"{path}: cannot read safetensors file (truncated or corrupt?): {e}") from None

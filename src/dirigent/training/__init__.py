@@ -1,0 +1,1 @@
+"""Training: `TrainConfig`, the accelerate loop (`train`), safetensors/JSON checkpoints with exact resume."""

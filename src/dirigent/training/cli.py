@@ -1,0 +1,73 @@
+"""`dirigent train`: train a DIRIGENt model (also `python -m dirigent.training.cli`, e.g. under torchrun).
+
+    dirigent train --data DIR --out RUN [--split random|person=<id>|task=<name>|fold=<k>] [--epochs 20]
+                   [--batch-size 6] [--lr 1e-4] [--seed 0] [--resume] [--max-steps N] [--time-budget MIN]
+                   [--preset paper|fast|tiny] [--model.<field> VALUE ...]
+    torchrun --nproc-per-node=2 -m dirigent.training.cli --data DIR --out RUN ...
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from dirigent.training.config import CONFIG_FILE, TrainConfig, load_train_config
+from dirigent.utils.config import add_dataclass_arguments, dataclass_from_args
+
+# Model fields that may change when a run is resumed (they do not change the weights' meaning).
+RESUMABLE_MODEL_FIELDS = ("precision", "channels_last")
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.description = (
+        "Train a DIRIGENt model (Adam, batch 6, 20 epochs, lr 1e-4 by default, as in the paper). Writes "
+        "RUN/train_config.json, RUN/split.json, RUN/checkpoints/{last,epoch-XXX}/ and RUN/tb/. Multi-GPU / "
+        "multi-node: run the same command under torchrun."
+    )
+    add_dataclass_arguments(parser, TrainConfig)
+
+
+def config_from_args(args: argparse.Namespace) -> TrainConfig:
+    """The TrainConfig of this invocation: defaults (or the preset, or the saved run config on --resume),
+    overridden by the flags that were given."""
+    from dirigent.models import DirigentConfig
+
+    out = getattr(args, "out", None)
+    resume = bool(getattr(args, "resume", False))
+    preset = getattr(args, "preset", None)
+    if resume and out is not None and (Path(out) / CONFIG_FILE).exists():
+        base = load_train_config(out)
+        changed = sorted(k[len("model__"):] for k in vars(args) if k.startswith("model__")
+                         and k[len("model__"):] not in RESUMABLE_MODEL_FIELDS)
+        if changed or (preset is not None and preset != base.preset):
+            raise ValueError(f"{Path(out) / CONFIG_FILE}: the model of a run cannot change on --resume "
+                             f"(given: {changed or ['--preset ' + str(preset)]}); start a new --out instead")
+    else:
+        base = TrainConfig(model=DirigentConfig.preset(preset) if preset else DirigentConfig())
+    return dataclass_from_args(TrainConfig, args, base=base)
+
+
+def run(args: argparse.Namespace) -> int:
+    from dirigent.training.loop import train
+
+    try:
+        cfg = config_from_args(args)
+        cfg.validate()
+    except ValueError as e:
+        print(f"dirigent train: {e}", file=sys.stderr)
+        return 2
+    result = train(cfg)
+    print(f"{result.run_dir}: {result.stopped} at epoch {result.state.epoch}, step {result.state.step}",
+          file=sys.stderr)
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="dirigent train")
+    configure(parser)
+    return run(parser.parse_args(argv))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

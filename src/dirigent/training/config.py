@@ -1,0 +1,125 @@
+"""`TrainConfig`: one training run (data, split, optimisation, limits, checkpoints) with the model config nested.
+
+Defaults follow the paper: Adam, batch 6, 20 epochs, lr 1e-4. The field docstrings are the `dirigent train`
+help text; `--model.<field>` sets a field of the nested `DirigentConfig`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+from dirigent.models import DirigentConfig
+from dirigent.utils.config import from_dict, to_dict
+from dirigent.utils.io import read_json, write_json_atomic
+
+CONFIG_FILE = "train_config.json"
+# Limits of one invocation: a resumed run does not inherit them from train_config.json.
+SESSION_FIELDS = ("resume", "max_steps", "time_budget")
+
+
+@dataclass
+class TrainConfig:
+    data: Path | None = None
+    """Dataset folder (LeRobotDataset v3.0 layout, e.g. from `dirigent sim record`)."""
+    out: Path | None = None
+    """Run folder: train_config.json, split.json, checkpoints/, tb/ and later the evaluation."""
+    split: str = "random"
+    """Held-out split: random (seeded 90:10), random:<train fraction>, person=<id>, fold=<k> or task=<name>."""
+    epochs: int = 20
+    """Passes over the training split (the paper: 20)."""
+    batch_size: int = 6
+    """Samples per optimizer step and process (the paper: 6); the effective batch is this times processes."""
+    lr: float = 1e-4
+    """Adam learning rate."""
+    weight_decay: float = 0.0
+    """Adam weight decay (L2)."""
+    warmup_steps: int = 0
+    """Linear learning-rate warm-up over this many steps (0: constant lr, as in the paper)."""
+    grad_clip: float = 0.0
+    """Clip the gradient norm to this value (0: no clipping)."""
+    seed: int = 0
+    """Seed of the split, the weight init, the sampler and the diffusion noise."""
+    resume: bool = False
+    """Continue the run in --out from checkpoints/last (its saved config is used; flags given now override)."""
+    max_steps: int | None = None
+    """Stop once the run has made this many optimizer steps in total (this invocation only; not inherited)."""
+    time_budget: float | None = None
+    """Stop after this many minutes of training in this invocation (a checkpoint is written; not inherited)."""
+    val_frames: int = 1000
+    """Held-out frames used by the per-epoch validation (evenly spaced; 0 = all). `dirigent eval` uses all."""
+    val_batch_size: int = 32
+    """Batch size of the validation."""
+    save_every_epoch: bool = False
+    """Also keep checkpoints/epoch-XXX after every epoch (checkpoints/last is always written)."""
+    save_best: bool = False
+    """Also keep checkpoints/best: the epoch with the lowest validation end-effector error."""
+    log_every: int = 10
+    """Write training scalars to TensorBoard every this many steps."""
+    num_workers: int = 2
+    """DataLoader worker processes (0: load in the training process)."""
+    cache: bool = True
+    """Decode the frames once into the dataset's uint8 cache and memory-map it."""
+    device: str = "auto"
+    """auto (cuda if available), cpu or cuda; under torchrun every process takes its own GPU."""
+    ddp_find_unused_parameters: bool = False
+    """Multi-process only: let DDP tolerate parameters without gradients (slower; needed by some ablations)."""
+    preset: Literal["paper", "fast", "tiny"] | None = None
+    """Model preset giving the --model.* defaults: paper, fast (no 32x32 attention) or tiny (tests)."""
+    model: DirigentConfig = field(default_factory=DirigentConfig)
+    """The DIRIGENt network, diffusion and loss."""
+
+    def validate(self) -> None:
+        """Raise ValueError naming every bad field."""
+        errors = []
+        if self.data is None:
+            errors.append("--data is required")
+        if self.out is None:
+            errors.append("--out is required")
+        for name in ("epochs", "batch_size", "val_batch_size", "log_every"):
+            if getattr(self, name) < 1:
+                errors.append(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.lr <= 0:
+            errors.append(f"lr must be > 0, got {self.lr}")
+        for name in ("warmup_steps", "val_frames", "num_workers"):
+            if getattr(self, name) < 0:
+                errors.append(f"{name} must be >= 0, got {getattr(self, name)}")
+        if self.grad_clip < 0 or self.weight_decay < 0:
+            errors.append("grad_clip and weight_decay must be >= 0")
+        if self.max_steps is not None and self.max_steps < 0:
+            errors.append(f"max_steps must be >= 0, got {self.max_steps}")
+        if self.time_budget is not None and self.time_budget <= 0:
+            errors.append(f"time_budget must be > 0 minutes, got {self.time_budget}")
+        if self.device not in ("auto", "cpu", "cuda") and not self.device.startswith("cuda:"):
+            errors.append(f"device must be auto, cpu or cuda, got {self.device!r}")
+        if errors:
+            raise ValueError("train config: " + "; ".join(errors))
+
+    def dataset_kwargs(self) -> dict:
+        """What DiriDataset needs for this model: image size, past frames, keypoints for pose conditions."""
+        return dataset_kwargs(self.model, self.cache)
+
+
+def dataset_kwargs(model: DirigentConfig, cache: bool = True) -> dict:
+    """DiriDataset arguments matching a model config."""
+    extra = ("observation.human_keypoints",) if model.condition != "rgb" else ()
+    return {"image_size": model.image_size, "past_frames": model.past_frames, "extra_keys": extra, "cache": cache}
+
+
+def save_train_config(cfg: TrainConfig, run_dir: Path) -> None:
+    data = to_dict(cfg)
+    for name in SESSION_FIELDS:
+        data.pop(name, None)
+    write_json_atomic(run_dir / CONFIG_FILE, data)
+
+
+def load_train_config(run_dir: str | Path) -> TrainConfig:
+    """The TrainConfig saved in a run folder (session limits left at their defaults)."""
+    path = Path(run_dir) / CONFIG_FILE
+    data = read_json(path)
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: expected a JSON object")
+    for name in SESSION_FIELDS:
+        data.pop(name, None)
+    return from_dict(TrainConfig, data, source=str(path))

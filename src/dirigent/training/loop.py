@@ -1,0 +1,421 @@
+"""The training loop: accelerate (one process, or many under torchrun), exact resume, validation, TensorBoard.
+
+Exactness: the sampler's order is a pure function of (seed, epoch) and its position is saved, the DataLoader has
+its own generator (so iterating it never touches the global RNG), validation draws its noise from a private
+generator, and weights, Adam state and every rank's RNG states are checkpointed. A run stopped after K steps
+and resumed therefore ends with the same weights as an uninterrupted one (fp32, deterministic kernels).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import math
+import os
+import random
+import sys
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from dirigent.training.checkpoint import (
+    PRETRAINED,
+    TrainingState,
+    capture_rng,
+    load_training_state,
+    resolve_checkpoint,
+    restore_rng,
+    save_checkpoint,
+)
+from dirigent.training.config import TrainConfig, save_train_config
+from dirigent.utils.config import to_dict
+from dirigent.utils.io import read_json, write_json_atomic
+from dirigent.utils.progress import progress
+
+SPLIT_FILE = "split.json"
+HISTORY_FILE = "history.json"
+
+
+# ---------------------------------------------------------------------------------------------- split record
+def index_hash(indices: np.ndarray) -> str:
+    return hashlib.sha256(np.asarray(indices, dtype="<i8").tobytes()).hexdigest()
+
+
+def split_record(spec: str, seed: int, train_idx: np.ndarray, test_idx: np.ndarray, meta: Any) -> dict[str, Any]:
+    """What a run stores about its split: the held-out indices in full, the training side as count + hash."""
+    return {
+        "spec": spec,
+        "seed": seed,
+        "dataset": {"root": str(meta.root), "n_frames": int(meta.n_frames), "n_episodes": int(meta.n_episodes)},
+        "n_train": int(len(train_idx)),
+        "n_test": int(len(test_idx)),
+        "train_sha256": index_hash(train_idx),
+        "test_sha256": index_hash(test_idx),
+        "test_indices": [int(i) for i in test_idx],
+    }
+
+
+def check_split(record: dict[str, Any], train_idx: np.ndarray, test_idx: np.ndarray, where: Path) -> None:
+    if record["train_sha256"] != index_hash(train_idx) or record["test_sha256"] != index_hash(test_idx):
+        raise ValueError(
+            f"{where}: the split {record['spec']!r} (seed {record['seed']}) now gives other frames than when the run "
+            f"started ({record['n_train']}/{record['n_test']} then, {len(train_idx)}/{len(test_idx)} now): "
+            "has the dataset changed?"
+        )
+
+
+def evenly_spaced(indices: np.ndarray, k: int) -> np.ndarray:
+    """At most k entries of `indices`, evenly spaced (all when k is 0 or larger than the array)."""
+    if k <= 0 or k >= len(indices):
+        return np.asarray(indices)
+    pos = np.unique(np.linspace(0, len(indices) - 1, k).round().astype(np.int64))
+    return np.asarray(indices)[pos]
+
+
+# ---------------------------------------------------------------------------------------------- sampler
+class EpochBatchSampler:
+    """Shuffled batches of dataset positions for one rank: the order depends only on (seed, epoch).
+
+    DistributedSampler-style sharding: the permutation is padded (by wrapping) to a multiple of the world size
+    and rank r takes every world-th entry, so all ranks make the same number of steps.
+    `set_epoch(e, start_batch=b)` makes the next iteration start at batch b of epoch e (resume).
+    """
+
+    def __init__(self, n: int, batch_size: int, seed: int, rank: int = 0, world_size: int = 1,
+                 shuffle: bool = True):
+        if n < 1:
+            raise ValueError("the training split is empty")
+        self.n, self.batch_size, self.seed = n, batch_size, seed
+        self.rank, self.world_size, self.shuffle = rank, world_size, shuffle
+        self.per_rank = math.ceil(n / world_size)
+        self.epoch, self.start_batch = 0, 0
+
+    @property
+    def batches_per_epoch(self) -> int:
+        return math.ceil(self.per_rank / self.batch_size)
+
+    def set_epoch(self, epoch: int, start_batch: int = 0) -> None:
+        self.epoch, self.start_batch = epoch, start_batch
+
+    def epoch_batches(self, epoch: int) -> list[list[int]]:
+        if self.shuffle:
+            g = torch.Generator().manual_seed((self.seed * 1_000_003 + epoch) % (2**63))
+            order = torch.randperm(self.n, generator=g).tolist()
+        else:
+            order = list(range(self.n))
+        total = self.per_rank * self.world_size
+        padded = [order[i % self.n] for i in range(total)]
+        shard = padded[self.rank : total : self.world_size]
+        return [shard[i : i + self.batch_size] for i in range(0, len(shard), self.batch_size)]
+
+    def __iter__(self) -> Iterator[list[int]]:
+        yield from self.epoch_batches(self.epoch)[self.start_batch :]
+
+    def __len__(self) -> int:
+        return max(self.batches_per_epoch - self.start_batch, 0)
+
+
+class LossModule(nn.Module):
+    """`forward(batch) = policy.compute_loss(batch)`, so DDP sees (and synchronises) the training call."""
+
+    def __init__(self, policy: nn.Module):
+        super().__init__()
+        self.policy = policy
+
+    def forward(self, batch: dict[str, Any]) -> tuple[torch.Tensor, dict[str, float]]:
+        return self.policy.compute_loss(batch)
+
+
+# ---------------------------------------------------------------------------------------------- helpers
+def seed_everything(seed: int) -> None:
+    random.seed(seed)
+    np.random.seed(seed % (2**32))
+    torch.manual_seed(seed)
+
+
+def to_device(batch: dict[str, Any], device: torch.device) -> dict[str, Any]:
+    non_blocking = device.type == "cuda"
+    return {k: v.to(device, non_blocking=non_blocking) if isinstance(v, torch.Tensor) else v
+            for k, v in batch.items()}
+
+
+def make_accelerator(cfg: TrainConfig) -> Any:
+    from accelerate import Accelerator
+    from accelerate.utils import DistributedDataParallelKwargs
+
+    cpu = cfg.device == "cpu" or not torch.cuda.is_available()
+    ddp = DistributedDataParallelKwargs(find_unused_parameters=cfg.ddp_find_unused_parameters)
+    # The policy runs its own bf16 autocast (DirigentConfig.precision), so accelerate adds none.
+    return Accelerator(cpu=cpu, mixed_precision="no", kwargs_handlers=[ddp])
+
+
+def gather_rng(accelerator: Any) -> list[dict[str, Any]]:
+    """Every rank's RNG states, on every rank (all ranks must call this together)."""
+    mine = capture_rng()
+    if accelerator.num_processes == 1:
+        return [mine]
+    out: list[Any] = [None] * accelerator.num_processes
+    torch.distributed.all_gather_object(out, mine)
+    return out
+
+
+@dataclass
+class TrainResult:
+    run_dir: Path
+    state: TrainingState
+    history: list[dict[str, Any]] = field(default_factory=list)
+    stopped: str = "finished"
+    """finished, max_steps or time_budget."""
+
+
+@dataclass
+class _Accum:
+    """Running sums of the training scalars over one epoch (kept in checkpoints so resume logs the same)."""
+
+    n: int = 0
+    loss: float = 0.0
+    joint_mse: float = 0.0
+    cartesian_mse: float = 0.0
+
+    def add(self, info: dict[str, float]) -> None:
+        self.n += 1
+        self.loss += info["loss"]
+        self.joint_mse += info.get("joint_mse", 0.0)
+        self.cartesian_mse += info.get("cartesian_mse", 0.0)
+
+    def means(self) -> dict[str, float]:
+        n = max(self.n, 1)
+        return {"train_loss": self.loss / n, "train_joint_mse": self.joint_mse / n,
+                "train_cartesian_mse": self.cartesian_mse / n}
+
+
+# ---------------------------------------------------------------------------------------------- validation
+@torch.no_grad()
+def validate(policy: Any, loader: Any, accelerator: Any, seed: int) -> dict[str, float]:
+    """Held-out loss and mean absolute end-effector error (x, y, z averaged over arms), over all ranks."""
+    device = accelerator.device
+    gen = torch.Generator(device=device).manual_seed(seed)
+    was_training = policy.training
+    policy.eval()
+    sums = torch.zeros(7, dtype=torch.float64, device=device)  # n, loss, joint, cart, |dx|+|dy|+|dz|, dist, arms
+    for batch in loader:
+        batch = to_device(batch, device)
+        b = batch["action"].shape[0]
+        loss, info = policy.compute_loss(batch, generator=gen)
+        pred = policy.predict(batch, generator=gen)
+        target = batch["action"].float()
+        pos_pred = policy.robot.forward_kinematics(pred.float()).position
+        pos_true = policy.robot.forward_kinematics(target).position
+        diff = (pos_pred - pos_true).double()
+        sums += torch.tensor([b, info["loss"] * b, info["joint_mse"] * b, info["cartesian_mse"] * b,
+                              diff.abs().sum().item(), diff.norm(dim=-1).sum().item(), diff.shape[1] * b],
+                             dtype=torch.float64, device=device)
+    policy.train(was_training)
+    if accelerator.num_processes > 1:
+        sums = accelerator.reduce(sums, reduction="sum")
+    n, loss, joint, cart, abs_sum, dist, arm_frames = sums.tolist()
+    if n == 0:
+        return {}
+    return {"val_loss": loss / n, "val_joint_mse": joint / n, "val_cartesian_mse": cart / n,
+            "val_ee_error_m": abs_sum / (3 * arm_frames), "val_ee_distance_m": dist / arm_frames,
+            "val_frames": int(n)}
+
+
+# ---------------------------------------------------------------------------------------------- training
+def train(cfg: TrainConfig) -> TrainResult:
+    """Train (or resume) the run in `cfg.out`; see the module docstring and `TrainConfig`."""
+    from torch.utils.data import DataLoader
+
+    from dirigent.data import DiriDataset, load_meta, make_split
+    from dirigent.models import DirigentPolicy
+    from dirigent.robots import load_robot
+
+    cfg.validate()
+    run_dir = Path(cfg.out)  # type: ignore[arg-type]
+    accelerator = make_accelerator(cfg)
+    rank, world, main = accelerator.process_index, accelerator.num_processes, accelerator.is_main_process
+    device = accelerator.device
+    say = accelerator.print
+
+    last = run_dir / "checkpoints" / "last"
+    has_ckpt = (last / PRETRAINED).is_dir() or (run_dir / "checkpoints" / ".old-last" / PRETRAINED).is_dir()
+    if cfg.resume and not has_ckpt:
+        raise FileNotFoundError(f"{last}: nothing to resume (no checkpoint); drop --resume to start the run")
+    if not cfg.resume and has_ckpt:
+        raise FileExistsError(f"{run_dir}: the run already has checkpoints; pass --resume to continue it "
+                              "or choose another --out")
+
+    meta = load_meta(cfg.data)
+    robot = load_robot(meta.robot)
+    train_idx, test_idx = make_split(meta, cfg.split, cfg.seed)
+    if len(test_idx) == 0:
+        raise ValueError(f"split {cfg.split!r} holds out no frames of {cfg.data}")
+    record = split_record(cfg.split, cfg.seed, train_idx, test_idx, meta)
+    if cfg.resume and (run_dir / SPLIT_FILE).exists():
+        check_split(read_json(run_dir / SPLIT_FILE), train_idx, test_idx, run_dir / SPLIT_FILE)
+
+    # Same initial weights on every rank (DDP also broadcasts rank 0's); then per-rank streams for the noise.
+    seed_everything(cfg.seed)
+    state = TrainingState(world_size=world)
+    extra: dict[str, Any] = {}
+    if cfg.resume:
+        ckpt = resolve_checkpoint(run_dir, "last")
+        policy = DirigentPolicy.from_pretrained(ckpt / PRETRAINED, robot=robot, precision=cfg.model.precision)
+        state, opt_state, rng, extra = load_training_state(ckpt, rank)
+    else:
+        policy = DirigentPolicy(cfg.model, robot)
+    policy.to(device)
+    policy.robot.to(device)
+    policy.train()
+    optimizer = torch.optim.Adam(policy.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    seed_everything(cfg.seed + rank)
+    if cfg.resume:
+        optimizer.load_state_dict(opt_state)
+        restore_rng(rng)
+        if state.world_size != world:
+            done = state.batch_in_epoch * cfg.batch_size * state.world_size
+            say(f"resuming with {world} processes (the checkpoint had {state.world_size}): the sampler continues "
+                "at the same fraction of the epoch, but not bit-exactly", file=sys.stderr)
+            state.batch_in_epoch = done // (cfg.batch_size * world)
+            state.world_size = world
+    model = accelerator.prepare(LossModule(policy))
+
+    if main:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        save_train_config(cfg, run_dir)
+        write_json_atomic(run_dir / SPLIT_FILE, record)
+    ds_kw = cfg.dataset_kwargs()
+    with accelerator.main_process_first():  # rank 0 builds the uint8 cache, the others reuse it
+        train_ds = DiriDataset(cfg.data, train_idx, meta=meta, **ds_kw)
+        val_idx = evenly_spaced(test_idx, cfg.val_frames)
+        val_ds = DiriDataset(cfg.data, val_idx[rank::world], meta=meta, **ds_kw)
+    sampler = EpochBatchSampler(len(train_ds), cfg.batch_size, cfg.seed, rank, world)
+    pin = device.type == "cuda"
+    loader = DataLoader(train_ds, batch_sampler=sampler, num_workers=cfg.num_workers, pin_memory=pin,
+                        generator=torch.Generator().manual_seed(cfg.seed), persistent_workers=False)
+    val_loader = DataLoader(val_ds, batch_size=cfg.val_batch_size, shuffle=False, num_workers=cfg.num_workers,
+                            pin_memory=pin)
+
+    steps_per_epoch = sampler.batches_per_epoch
+    total_steps = cfg.epochs * steps_per_epoch
+    if cfg.max_steps is not None:
+        total_steps = min(total_steps, cfg.max_steps)
+    effective = cfg.batch_size * world
+    n_params = sum(p.numel() for p in policy.parameters())
+    say(f"train: {len(train_idx)} frames, held out ({cfg.split}): {len(test_idx)} (validating on {len(val_idx)}); "
+        f"{n_params / 1e6:.2f} M parameters; device {device}, "
+        f"{'bf16 autocast' if policy.bf16_enabled() else 'fp32'}; effective batch {effective} = {cfg.batch_size} "
+        f"x {world} process(es); {steps_per_epoch} steps/epoch x {cfg.epochs} epochs"
+        + (f"; resuming at epoch {state.epoch}, step {state.step}" if cfg.resume else ""), file=sys.stderr)
+
+    writer = None
+    if main:
+        from torch.utils.tensorboard import SummaryWriter
+
+        writer = SummaryWriter(str(run_dir / "tb"), purge_step=state.step if cfg.resume else None)
+
+    history: list[dict[str, Any]] = list(extra.get("history", []))
+    accum = _Accum(**extra.get("epoch_accum", {}))
+    saved_step = state.step if cfg.resume else -1
+
+    def checkpoint(names: list[str]) -> None:
+        nonlocal saved_step
+        rngs = gather_rng(accelerator)
+        if main:
+            payload = {"history": history, "epoch_accum": dataclasses.asdict(accum), "split_spec": cfg.split,
+                       "train_config": to_dict(cfg)}
+            for name in names:
+                save_checkpoint(run_dir / "checkpoints" / name, policy, optimizer, state, rngs, payload)
+            write_json_atomic(run_dir / HISTORY_FILE, history)
+        accelerator.wait_for_everyone()
+        saved_step = state.step
+
+    session_start = time.monotonic()
+    budget_s = cfg.time_budget * 60 if cfg.time_budget else None
+    stopped = "finished"
+    bar = progress(total=total_steps, initial=min(state.step, total_steps), unit="sample", unit_scale=effective,
+                   desc="train", disable=not main or os.environ.get("DIRIGENT_PROGRESS", "1") == "0")
+    rate_t, rate_steps = time.monotonic(), 0
+    while state.epoch < cfg.epochs and stopped == "finished":
+        if cfg.max_steps is not None and state.step >= cfg.max_steps:
+            stopped = "max_steps"
+            break
+        sampler.set_epoch(state.epoch, state.batch_in_epoch)
+        t_session = time.monotonic()
+        for batch in loader:
+            batch = to_device(batch, device)
+            if cfg.warmup_steps:
+                for g in optimizer.param_groups:
+                    g["lr"] = cfg.lr * min(1.0, (state.step + 1) / cfg.warmup_steps)
+            loss, info = model(batch)
+            accelerator.backward(loss)
+            if cfg.grad_clip > 0:
+                accelerator.clip_grad_norm_(policy.parameters(), cfg.grad_clip)
+            optimizer.step()
+            optimizer.zero_grad(set_to_none=True)
+            state.step += 1
+            state.batch_in_epoch += 1
+            state.samples_seen += batch["action"].shape[0] * world
+            accum.add(info)
+            rate_steps += 1
+            bar.update(1)
+            if state.step % cfg.log_every == 0 or state.step == 1:
+                now = time.monotonic()
+                sps = rate_steps * effective / max(now - rate_t, 1e-9)
+                rate_t, rate_steps = now, 0
+                bar.set_postfix(epoch=state.epoch, loss=f"{info['loss']:.4f}")
+                if writer is not None:
+                    for key in ("loss", "joint_mse", "cartesian_mse"):
+                        if key in info:
+                            writer.add_scalar(f"train/{key}", info[key], state.step)
+                    writer.add_scalar("train/lr", optimizer.param_groups[0]["lr"], state.step)
+                    writer.add_scalar("train/samples_per_s", sps, state.step)
+            if cfg.max_steps is not None and state.step >= cfg.max_steps:
+                stopped = "max_steps"
+                break
+            if budget_s is not None and time.monotonic() - session_start >= budget_s:
+                stopped = "time_budget"
+                break
+        state.train_seconds += time.monotonic() - t_session
+        if state.batch_in_epoch < steps_per_epoch:
+            break  # stopped inside the epoch
+        val = validate(policy, val_loader, accelerator, cfg.seed)
+        row = {"epoch": state.epoch, "step": state.step, **accum.means(), **val}
+        history.append(row)
+        state.epoch += 1
+        state.batch_in_epoch = 0
+        accum = _Accum()
+        names = ["last"]
+        if cfg.save_every_epoch:
+            names.append(f"epoch-{state.epoch:03d}")
+        metric = val.get("val_ee_error_m")
+        if metric is not None and (state.best_metric is None or metric < state.best_metric):
+            state.best_metric, state.best_epoch = metric, row["epoch"]
+            if cfg.save_best:
+                names.append("best")
+        state.finished = state.epoch >= cfg.epochs
+        if writer is not None:
+            for key, value in row.items():
+                if key.startswith("val_") and key != "val_frames":
+                    writer.add_scalar(f"val/{key[4:]}", value, state.step)
+            writer.add_scalar("train/epoch_loss", row["train_loss"], state.step)
+        say(f"epoch {row['epoch'] + 1}/{cfg.epochs}: train loss {row['train_loss']:.4f}"
+            + (f", val loss {val['val_loss']:.4f}, val end-effector error {1000 * metric:.1f} mm"
+               if metric is not None else ""), file=sys.stderr)
+        checkpoint(names)
+    bar.close()
+    if state.step != saved_step:
+        checkpoint(["last"])
+    if writer is not None:
+        writer.close()
+    if stopped != "finished":
+        say(f"stopped ({stopped}) at epoch {state.epoch}, step {state.step}; continue with --resume",
+            file=sys.stderr)
+    accelerator.wait_for_everyone()
+    return TrainResult(run_dir=run_dir, state=state, history=history, stopped=stopped)

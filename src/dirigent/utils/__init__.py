@@ -1,0 +1,1 @@
+"""Small shared helpers: dataclass CLIs, atomic files, progress bars, devices."""

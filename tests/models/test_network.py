@@ -1,0 +1,111 @@
+"""The DIRIGENt network: parameter count, shapes of every ablation variant, the noise-level embedding."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+from model_helpers import SIZE, make_batch, tiny_config, tiny_policy
+
+from dirigent.models import DirigentConfig
+from dirigent.models.network import DirigentNetwork, count_parameters, timestep_embedding
+
+
+def test_paper_parameter_count_is_pinned():
+    # 8.17M wiring of research/cpu-envelope.md without path B's two time projections (see network.py).
+    assert count_parameters(DirigentNetwork(DirigentConfig.preset("paper"), 26)) == 8_103_840
+    assert count_parameters(DirigentNetwork(DirigentConfig.preset("fast"), 26)) == 7_879_456
+    assert 8_103_840 - 7_879_456 == 2 * 99_584 + 25_216  # the three 32x32 attention blocks
+
+
+def test_repeat_lift_has_no_parameters_and_pads():
+    net = DirigentNetwork(tiny_config(lift="repeat"), 26)
+    lin = DirigentNetwork(tiny_config(lift="linear"), 26)
+    assert count_parameters(lin) - count_parameters(net) == 26 * 3 * SIZE * SIZE + 3 * SIZE * SIZE
+    x = torch.arange(26, dtype=torch.float32).unsqueeze(0)
+    m = net.lift_vector(x).flatten()
+    reps = 3 * SIZE * SIZE // 26
+    assert torch.equal(m[: 26 * reps], x[0].repeat_interleave(reps))
+    assert torch.count_nonzero(m[26 * reps :]) == 0
+
+
+VARIANTS = {
+    "rgb": {},
+    "pose2d": {"condition": "pose2d"},
+    "pose3d": {"condition": "pose3d"},
+    "past_frames": {"past_frames": 3},
+    "no_noisy_input": {"noisy_input": False},
+    "direct_cartesian": {"cartesian_in_diffusion": True},
+    "cartesian_consistency": {"cartesian_in_diffusion": True, "cartesian_consistency": True},
+    "joint_loss_only": {"w_cartesian": 0.0},
+    "cartesian_loss_only": {"w_joint": 0.0},
+    "repeat_lift": {"lift": "repeat"},
+    "legacy_time_embedding": {"legacy_time_embedding": True},
+    "no_attention_32": {"attention_32": False},
+    "contiguous": {"channels_last": False},
+    "bf16": {"precision": "bf16"},
+    "ddim_50": {"inference_steps": 50, "ddim_eta": 0.1},
+}
+
+
+@pytest.mark.parametrize("name", sorted(VARIANTS))
+def test_every_ablation_variant_trains_and_predicts(name, nicol):
+    policy = tiny_policy(nicol, **VARIANTS[name])
+    batch = make_batch(nicol, batch=2, past=3)
+    loss, info = policy.compute_loss(batch)
+    assert loss.ndim == 0 and math.isfinite(loss.item())
+    assert {"loss", "joint_mse", "cartesian_mse"} <= set(info)
+    if policy.cfg.cartesian_in_diffusion:
+        assert policy.network.vector_dim == 26 + 14 and "direct_cartesian_mse" in info
+        assert ("consistency_mse" in info) == policy.cfg.cartesian_consistency
+    loss.backward()
+    grads = [p.grad for p in policy.network.parameters() if p.requires_grad]
+    assert all(g is not None and torch.isfinite(g).all() for g in grads)
+    q = policy.predict(batch, steps=min(policy.cfg.inference_steps, 3))
+    low, high = nicol.limits
+    assert q.shape == (2, 26) and q.dtype == torch.float32
+    assert ((q >= low) & (q <= high)).all()
+
+
+def test_denoise_with_cached_condition_equals_forward():
+    net = DirigentNetwork(tiny_config(), 26).eval()
+    x, t, c = torch.randn(2, 26), torch.tensor([5, 900]), torch.rand(2, 3, SIZE, SIZE)
+    feats = net.encode_condition(c)
+    assert torch.allclose(net(x, t, c), net.denoise(x, t, feats), atol=1e-6)
+    # The noise level reaches the output.
+    assert not torch.allclose(net.denoise(x, torch.tensor([5, 5]), feats), net.denoise(x, t, feats))
+
+
+def test_bad_shapes_are_reported():
+    net = DirigentNetwork(tiny_config(), 26)
+    with pytest.raises(ValueError, match=r"\[B, 3, 16, 16\]"):
+        net.encode_condition(torch.rand(1, 3, 8, 8))
+    with pytest.raises(ValueError, match=r"\[B, 26\]"):
+        net.denoise(torch.rand(1, 20), torch.tensor([1]), net.encode_condition(torch.rand(1, 3, SIZE, SIZE)))
+
+
+def test_time_embedding_is_correct_and_legacy_reproduces_the_bug():
+    t = torch.arange(1000)
+    emb = timestep_embedding(t, 256)
+    assert emb.shape == (1000, 256)
+    i = 37
+    f = 10000.0 ** (-i / 128)
+    assert torch.allclose(emb[:, i], torch.sin(t * f), atol=1e-4)
+    assert torch.allclose(emb[:, 128 + i], torch.cos(t * f), atol=1e-4)
+    varying = (emb.std(0) > 1e-3).sum().item()
+    legacy = timestep_embedding(t, 256, legacy=True)
+    legacy_varying = (legacy.std(0) > 1e-3).sum().item()
+    assert varying > 200 and legacy_varying <= 6
+    # The legacy embedding aliases: t and t + 44 (~7 * 2 pi) look almost the same; the correct one does not.
+    assert (legacy[900] - legacy[856]).abs().max() < 0.1 < (emb[900] - emb[856]).abs().max()
+
+
+def test_config_validation():
+    with pytest.raises(ValueError, match="cartesian_consistency"):
+        DirigentConfig(cartesian_consistency=True)
+    with pytest.raises(ValueError, match="condition"):
+        DirigentConfig(condition="depth")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="unknown model preset"):
+        DirigentConfig.preset("huge")
+    assert DirigentConfig.preset("fast").attention_32 is False
