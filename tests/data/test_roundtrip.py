@@ -206,3 +206,14 @@ def test_reader_rejects_bad_indices(dataset, bad):
 
     with pytest.raises(DatasetError, match="out of range"):
         DiriDataset(dataset[0], indices=bad, cache=False)
+
+
+def test_cache_with_missing_image_fails_cleanly(dataset):
+    from dirigent.data import DatasetError
+
+    root, _ = dataset
+    victim = root / "images/observation.images.left_eye/episode-000003/frame-000002.jpg"
+    victim.unlink()
+    with pytest.raises(DatasetError, match=f"{victim}: image file not found"):
+        DiriDataset(root, image_size=8, cache=True)
+    assert [p.name for p in (root / "cache").iterdir() if p.suffix in (".npy", ".tmp")] == []

@@ -72,3 +72,15 @@ def test_task(meta):
 def test_bad_specs(meta, spec, match):
     with pytest.raises(DatasetError, match=match):
         make_split(meta, spec)
+
+
+def test_combined_person_and_random(meta):
+    train, test = make_split(meta, "person=p2+random:0.5", seed=3)
+    _partition(meta, train, test)
+    assert "p2" not in set(meta.frame_participant[train])
+    p2 = np.flatnonzero(meta.frame_participant == "p2")
+    assert set(p2) <= set(test.tolist())
+    others_test = np.setdiff1d(test, p2)
+    assert len(others_test) > 0  # held-out frames of seen participants too
+    _, random_test = make_split(meta, "random:0.5", seed=3)
+    np.testing.assert_array_equal(others_test, np.setdiff1d(random_test, p2))

@@ -193,3 +193,34 @@ def test_import_cli_missing_inputs(tmp_path, capsys):
     args = ["data", "import", "--frames", str(tmp_path / "none"), "--joints", str(tmp_path / "j.csv")]
     assert main([*args, "--out", str(tmp_path / "ds"), "--participant", "p1"]) == 1
     assert "frames folder not found" in capsys.readouterr().err
+
+
+def test_import_cli_bad_frames(tmp_path, robot, capsys):
+    out = tmp_path / "ds"
+    d, joints, _ = _folder(tmp_path, robot, "rec_d", csv_index=False, n=4)
+    first = sorted(d.iterdir())[1]
+    first.write_bytes(b"not an image")
+    (d / "frame_x.png").write_bytes(b"")  # not a timestamp name and no frames.csv
+    args = [
+        "data",
+        "import",
+        "--frames",
+        str(d),
+        "--joints",
+        str(joints),
+        "--out",
+        str(out),
+        "--participant",
+        "p1",
+    ]
+    assert main(args) == 1
+    assert f"{d / 'frame_x.png'}: file name is not a timestamp" in capsys.readouterr().err
+    (d / "frame_x.png").unlink()
+    assert main(args) == 1
+    assert f"cannot read image {first}" in capsys.readouterr().err
+    assert not (out / "meta/episodes").exists()  # nothing was committed
+    assert main([*args, "--skip-bad"]) == 0
+    assert (
+        "4 read, 3 kept, 1 dropped (0 without a joint sample within tolerance, 1 bad)"
+        in capsys.readouterr().out
+    )

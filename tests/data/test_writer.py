@@ -30,11 +30,17 @@ def test_resume_after_interrupted_commit(tmp_path, robot, monkeypatch):
     assert (root / "data/chunk-000/file-002.parquet").exists()  # the partial episode's files are there
     w.close()
     monkeypatch.undo()
+    # what a hard kill in the middle of the next episode leaves behind
+    tmp_imgs = root / "images/observation.images.left_eye/.tmp-episode-000003"
+    tmp_imgs.mkdir()
+    (tmp_imgs / "frame-000000.jpg").write_bytes(b"half")
+    (root / "data/chunk-000/.file-003.parquet.x1.tmp").write_bytes(b"half")
 
     w = DatasetWriter(root, robot, fps=10)
     assert w.num_episodes == 2 and w.num_frames == 7 and not w.has_episode("p2_run1")
     assert "data/chunk-000/file-002.parquet" in w.recovered
     assert not (root / "data/chunk-000/file-002.parquet").exists()
+    assert not tmp_imgs.exists() and not (root / "data/chunk-000/.file-003.parquet.x1.tmp").exists()
     assert w.has_episode("p1_run2")
     assert w.add_episode(*_episode(robot, rng, 4), "p2", "p2_run1", "diri") == 2
     w.finalize()

@@ -15,7 +15,7 @@ T = 1000
 
 
 def alpha_bar_by_hand() -> list[float]:
-    """squaredcos_cap_v2: beta_i = min(1 - f((i+1)/T) / f(i/T), 0.999), f(x) = cos((x + 0.008) / 1.008 * pi / 2)^2."""
+    """squaredcos_cap_v2: beta_i = min(1 - f((i+1)/T) / f(i/T), 0.999), f(x) = cos((x+0.008)/1.008 pi/2)^2."""
 
     def f(x: float) -> float:
         return math.cos((x + 0.008) / 1.008 * math.pi / 2) ** 2
@@ -53,8 +53,14 @@ def test_fifty_ddim_steps_match_hand_computed_steps(eta):
     abar = alpha_bar_by_hand()
     diff = ActionDiffusion(tiny_config())
     noise = torch.randn(3, 5, generator=torch.Generator().manual_seed(1))
-    out = diff.sample(fake_denoiser, (3, 5), steps=50, eta=eta, noise=noise,
-                      generator=torch.Generator().manual_seed(7) if eta else None)
+    out = diff.sample(
+        fake_denoiser,
+        (3, 5),
+        steps=50,
+        eta=eta,
+        noise=noise,
+        generator=torch.Generator().manual_seed(7) if eta else None,
+    )
     assert [int(t) for t in diff.sample_scheduler.timesteps] == list(range(999, 0, -20))
     if eta:
         # eta > 0 adds fresh noise each step: different from the deterministic run, still inside [-1, 1].
@@ -83,7 +89,9 @@ def test_training_noise_levels(nicol):
 def test_condition_path_runs_once_per_frame_in_50_step_sampling(nicol):
     policy = tiny_policy(nicol)
     calls = {"condition": 0, "noisy": 0}
-    policy.network.encoder_c.register_forward_hook(lambda *a: calls.__setitem__("condition", calls["condition"] + 1))
+    policy.network.encoder_c.register_forward_hook(
+        lambda *a: calls.__setitem__("condition", calls["condition"] + 1)
+    )
     policy.network.encoder_x.register_forward_hook(lambda *a: calls.__setitem__("noisy", calls["noisy"] + 1))
     q = policy.predict(make_batch(nicol, batch=2), steps=50)
     assert q.shape == (2, 26)

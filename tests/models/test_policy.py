@@ -52,7 +52,9 @@ def test_tiny_config_overfits_a_tiny_batch(nicol):
     first, last = sum(losses[:3]) / 3, sum(losses[-3:]) / 3
     assert last < first / 10, (first, last)
     # The overfitted model also predicts the batch from pure noise in one step.
-    err = F.mse_loss(policy.normalize_actions(policy.predict(batch)), policy.normalize_actions(batch["action"]))
+    err = F.mse_loss(
+        policy.normalize_actions(policy.predict(batch)), policy.normalize_actions(batch["action"])
+    )
     assert err.item() < 0.05
 
 
@@ -90,6 +92,8 @@ def test_saved_and_reloaded_checkpoint_predicts_the_same(nicol, tmp_path):
     assert meta["scheduler"]["beta_schedule"] == "squaredcos_cap_v2" and meta["format_version"] == 1
     assert len(meta["normalization"]["action_low"]) == 26 and "position_low" in meta["normalization"]
     loaded = DirigentPolicy.from_pretrained(tmp_path / "ckpt", robot=nicol)
+    assert not loaded.training
+    policy.eval()  # attention takes a different (fused) path in eval mode
     for steps in (1, 4):
         a = policy.predict(batch, steps=steps, generator=torch.Generator().manual_seed(0))
         b = loaded.predict(batch, steps=steps, generator=torch.Generator().manual_seed(0))
@@ -153,3 +157,21 @@ def test_keypoint_image_condition_is_used(nicol):
     assert drawn.shape == (2, 3, SIZE, SIZE) and drawn.max() > 0
     given = torch.rand(2, 3, SIZE, SIZE)
     assert torch.equal(policy.condition_image({**batch, "keypoint_image": given}), given)
+
+
+def test_bf16_inference_copy_follows_the_weights(nicol):
+    policy = tiny_policy(nicol, precision="bf16").eval()
+    batch = make_batch(nicol, batch=2)
+    net = policy.inference_network()
+    assert net is not policy.network and net is policy.inference_network()  # cached while unchanged
+    assert next(net.encoder_c.parameters()).dtype == torch.bfloat16 and net.head.weight.dtype == torch.float32
+    before = policy.predict(batch, generator=torch.Generator().manual_seed(0))
+    opt = torch.optim.SGD(policy.parameters(), lr=0.5)
+    loss, _ = policy.compute_loss(batch)
+    loss.backward()
+    opt.step()
+    assert policy.inference_network() is not net  # rebuilt after the optimizer changed the weights
+    after = policy.predict(batch, generator=torch.Generator().manual_seed(0))
+    assert not torch.equal(before, after)
+    fp32 = tiny_policy(nicol, precision="fp32")
+    assert fp32.inference_network() is fp32.network

@@ -1,5 +1,20 @@
 """The dataset: LeRobotDataset v3.0 layout on disk, writer, reader, training cache, splits, sync, importer.
 
+    DIR/meta/info.json                      fps, robot_type, features (dtype/shape/names), totals, images
+    DIR/meta/stats.json                     min/max/mean/std/count per numeric feature (written by finalize())
+    DIR/meta/tasks.parquet                  task_index, task
+    DIR/meta/episodes/chunk-000/file-000.parquet   one row per episode (the commit point of each episode)
+    DIR/data/chunk-CCC/file-FFF.parquet     frame rows of episode C*1000+F
+    DIR/images/observation.images.<camera>/episode-EEEEEE/frame-FFFFFF.jpg   (or .png)
+    DIR/cache/images_<S>px_<fingerprint>.npy   decoded uint8 frames at training resolution (DiriDataset)
+
+    with DatasetWriter(DIR, "nicol", fps=30) as w:          # one writer per dataset (file lock)
+        if not w.has_episode("p01_run1"):
+            import_recording(w, frames, frame_times, joint_times, joint_values, joint_names,
+                             "p01", "p01_run1", "diri", tolerance=0.05)
+    meta = load_meta(DIR); train, test = make_split(meta, "fold=9")
+    ds = DiriDataset(DIR, train, image_size=64, past_frames=0)
+
 Names are imported lazily so that recorders do not pay for torch and CLIs stay fast.
 """
 

@@ -22,6 +22,7 @@ from dirigent.utils.progress import progress
 
 # Bump when the decoding/resizing changes, so old caches are not reused.
 CACHE_VERSION = 1
+BLOCK = 512
 
 
 def load_image(path: Path, size: int) -> np.ndarray:
@@ -78,10 +79,12 @@ def ensure_cache(meta: DatasetMeta, size: int, workers: int | None = None) -> Pa
         try:
             workers = workers or min(8, os.cpu_count() or 1)
             bar = progress(total=len(rel), desc=f"cache {size}px", unit="img")
-            with ThreadPoolExecutor(workers) as pool:
-                for i, img in enumerate(pool.map(lambda r: load_image(meta.root / r, size), rel)):
-                    out[i] = img
-                    bar.update(1)
+            with ThreadPoolExecutor(workers) as pool:  # PIL decodes without the GIL
+                for start in range(0, len(rel), BLOCK):  # blocks bound the decoded images held in memory
+                    block = rel[start : start + BLOCK]
+                    for i, img in enumerate(pool.map(lambda r: load_image(meta.root / r, size), block)):
+                        out[start + i] = img
+                    bar.update(len(block))
             bar.close()
             out.flush()
             del out

@@ -28,7 +28,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "--joints",
         type=Path,
         required=True,
-        help="CSV with a `timestamp` column (s) and one column per joint name (radians)",
+        help="CSV with a `timestamp` column (s) and one column per joint name (radians; hand motors in "
+        "the robot's motor units); errors name the file's line number",
     )
     parser.add_argument("--out", type=Path, required=True, help="dataset folder (created, or appended to)")
     parser.add_argument("--robot", default="nicol", help="robot name or spec file (default: nicol)")

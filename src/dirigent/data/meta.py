@@ -33,6 +33,7 @@ class DatasetMeta:
     """[N] str participant of each frame."""
     frame_task: np.ndarray
     """[N] str task name of each frame."""
+    _columns: dict[str, np.ndarray] = dataclasses.field(default_factory=dict, repr=False)
 
     @property
     def robot(self) -> str:
@@ -84,7 +85,9 @@ class DatasetMeta:
         return [self.root / fmt.data_relpath(ep["episode_index"]) for ep in self.episodes]
 
     def read_column(self, name: str) -> np.ndarray:
-        """One per-frame column of the whole dataset: [N] or [N, D] (image column: relative paths)."""
+        """A per-frame column of the whole dataset, read once: [N] or [N, D] (image column: paths)."""
+        if name in self._columns:
+            return self._columns[name]
         if name not in self.info["features"]:
             raise DatasetError(f"{self.root}: no feature {name!r}; have {sorted(self.info['features'])}")
         parts = []
@@ -98,7 +101,10 @@ class DatasetMeta:
                 parts.append(np.array(table.column(name).to_pylist(), dtype=str))
             else:
                 parts.append(column_array(table, name))
-        return np.concatenate(parts)
+        out = np.concatenate(parts)
+        out.setflags(write=False)  # memoised and shared: callers copy before changing it
+        self._columns[name] = out
+        return out
 
     def image_path(self, index: int) -> Path:
         """Absolute path of frame `index`'s image (from the path template; the data files hold the same)."""

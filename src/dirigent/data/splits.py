@@ -7,6 +7,8 @@ Spec strings:
   fold=<k>          leave-one-participant-out fold k (0-based) of the participants in natural order
                     ("p2" before "p10"); `all_folds(meta)` lists them
   task=<name>[,..]  hold the named task(s) out
+  A+B               combine: test = the union of both test sets, e.g. `person=p7+random` holds out an
+                    unseen participant and 10% of the other participants' frames
 """
 
 from __future__ import annotations
@@ -17,7 +19,10 @@ from dirigent.data.errors import DatasetError
 from dirigent.data.meta import DatasetMeta
 
 DEFAULT_TRAIN_FRACTION = 0.9
-SPEC_HELP = "use random, random:<train fraction>, person=<id>, fold=<k> or task=<name>[,<name>...]"
+SPEC_HELP = (
+    "use random, random:<train fraction>, person=<id>, fold=<k> or task=<name>[,<name>...],"
+    " or several joined with '+'"
+)
 
 
 def all_folds(meta: DatasetMeta) -> list[str]:
@@ -37,6 +42,16 @@ def fold_participant(meta: DatasetMeta, k: int) -> str:
 def make_split(meta: DatasetMeta, spec: str, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """(train_indices, test_indices): sorted int64 global frame indices, disjoint, covering the dataset."""
     spec = spec.strip()
+    if "+" in spec:
+        train = np.ones(meta.n_frames, dtype=bool)
+        for part in spec.split("+"):
+            part_train, _ = make_split(meta, part, seed=seed)
+            keep = np.zeros(meta.n_frames, dtype=bool)
+            keep[part_train] = True
+            train &= keep
+        if not train.any():
+            raise DatasetError(f"split {spec!r}: leaves no training frames")
+        return np.flatnonzero(train).astype(np.int64), np.flatnonzero(~train).astype(np.int64)
     n = meta.n_frames
     kind, sep, arg = spec.partition("=") if "=" in spec else spec.partition(":")
     kind = kind.strip()

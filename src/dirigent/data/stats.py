@@ -6,16 +6,15 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pyarrow as pa
 import pyarrow.parquet as pq
 
 from dirigent.data import format as fmt
 
 
-def column_array(table, name: str) -> np.ndarray:
+def column_array(table: pa.Table, name: str) -> np.ndarray:
     """A numeric column as numpy: scalars -> [N], fixed-size lists -> [N, D]."""
     col = table.column(name).combine_chunks()
-    import pyarrow as pa
-
     if pa.types.is_fixed_size_list(col.type):
         width = col.type.list_size
         return col.flatten().to_numpy(zero_copy_only=False).reshape(-1, width)

@@ -138,6 +138,7 @@ class DatasetWriter:
             for f in sorted(data_root.glob("chunk-*/*")):
                 stem = f.name
                 ok = stem.startswith("file-") and stem.endswith(".parquet") and stem[5:-8].isdigit()
+                ok = ok and f.parent.name[6:].isdigit()
                 idx = int(f.parent.name[6:]) * fmt.CHUNKS_SIZE + int(stem[5:-8]) if ok else None
                 if idx is None or idx >= n:
                     self.recovered.append(str(f.relative_to(self.root)))

@@ -1,6 +1,6 @@
 """`dirigent eval`: evaluate a trained run with the paper's metrics.
 
-    dirigent eval --run RUN [--data DIR] [--split SPEC] [--steps 1|50] [--checkpoint last] [--max-frames N]
+dirigent eval --run RUN [--data DIR] [--split SPEC] [--steps 1|50] [--checkpoint last] [--max-frames N]
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from dirigent.utils.config import add_dataclass_arguments, dataclass_from_args
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.description = (
-        "Evaluate a run on its held-out split: joint MSE (normalised), Cartesian MSE and per-axis end-effector "
+        "Evaluate a run on its held-out split: joint MSE (normalised), Cartesian MSE, per-axis end-effector "
         "distance, per arm and per participant, beside the paper's Table 1. Writes RUN/metrics.json, "
         "RUN/metrics.md, RUN/figures/trajectory.png and RUN/report.html."
     )
@@ -30,9 +30,21 @@ def run(args: argparse.Namespace) -> int:
         print("dirigent eval: --run is required", file=sys.stderr)
         return 2
     try:
-        m = evaluate(cfg.run, cfg.data, split=cfg.split, steps=cfg.steps, checkpoint=cfg.checkpoint,
-                     batch_size=cfg.batch_size, max_frames=cfg.max_frames, device=cfg.device,
-                     precision=cfg.precision, num_workers=cfg.num_workers, seed=cfg.seed, figures=cfg.figures)
+        m = evaluate(
+            cfg.run,
+            cfg.data,
+            split=cfg.split,
+            steps=cfg.steps,
+            checkpoint=cfg.checkpoint,
+            batch_size=cfg.batch_size,
+            max_frames=cfg.max_frames,
+            device=cfg.device,
+            precision=cfg.precision,
+            num_workers=cfg.num_workers,
+            cache=cfg.cache,
+            seed=cfg.seed,
+            figures=cfg.figures,
+        )
     except (FileNotFoundError, ValueError) as e:
         print(f"dirigent eval: {e}", file=sys.stderr)
         return 1

@@ -1,9 +1,9 @@
 """`evaluate(run_dir, ...)`: a run's checkpoint on its held-out split with the paper's metrics.
 
-Writes RUN/metrics.json + metrics.md for the run's own split, default steps and `last`; another split, step count
-or checkpoint writes a suffixed pair such as metrics_steps50.json instead (and metrics.json only if there is none
-yet), so evaluations do not overwrite each other. Also RUN/figures/trajectory*.png and RUN/report.html (every
-evaluation of the run).
+Writes RUN/metrics.json + metrics.md for the run's own split, default steps and `last`; another split,
+step count or checkpoint writes a suffixed pair such as metrics_steps50.json instead (and metrics.json only if
+there is none yet), so evaluations do not overwrite each other. Also RUN/figures/trajectory*.png and
+RUN/report.html (every evaluation of the run).
 """
 
 from __future__ import annotations
@@ -47,6 +47,8 @@ class EvalConfig:
     """Override the model's precision: auto, bf16 or fp32."""
     num_workers: int = 0
     """DataLoader worker processes."""
+    cache: bool = True
+    """Decode the frames once into the dataset's uint8 cache (DIR/cache/) and memory-map it."""
     seed: int = 0
     """Seed of the diffusion noise (the metrics are reproducible)."""
     figures: bool = True
@@ -69,30 +71,42 @@ def output_suffix(split: str, run_split: str, steps: int, default_steps: int, ch
     return "".join(f"_{p}" for p in parts)
 
 
-def _held_out(run_dir: Path, meta: Any, split: str, run_cfg: Any) -> tuple[np.ndarray, dict[str, Any]]:
-    """Held-out indices for `split`: the run's saved ones for its own split, else recomputed."""
+def _held_out(
+    run_dir: Path, meta: Any, split: str, run_cfg: Any, max_frames: int | None
+) -> tuple[np.ndarray, dict[str, Any]]:
+    """Held-out indices for `split` (the run's saved ones for its own split, else recomputed), at most
+    `max_frames` of them, evenly spaced."""
     from dirigent.data import make_split
-    from dirigent.training.loop import SPLIT_FILE, index_hash
+    from dirigent.training.loop import SPLIT_FILE, evenly_spaced, index_hash
 
     info: dict[str, Any] = {"spec": split, "seed": run_cfg.seed}
     record_path = run_dir / SPLIT_FILE
+    train = None
     if split == run_cfg.split and record_path.exists():
         record = read_json(record_path)
         if int(record["dataset"]["n_frames"]) != meta.n_frames:
-            raise ValueError(f"{record_path}: the run's split is over {record['dataset']['n_frames']} frames, "
-                             f"{meta.root} has {meta.n_frames}: evaluate on the dataset the run was trained on")
+            raise ValueError(
+                f"{record_path}: the run's split is over {record['dataset']['n_frames']} frames, "
+                f"{meta.root} has {meta.n_frames}: evaluate on the dataset the run was trained on"
+            )
         test = np.asarray(record["test_indices"], dtype=np.int64)
         if index_hash(test) != record["test_sha256"]:
             raise ValueError(f"{record_path}: test_indices do not match test_sha256 (file edited or damaged)")
-        info.update(source=str(record_path), test_sha256=record["test_sha256"], overlap_with_training=0)
-        return test, info
-    _, test = make_split(meta, split, run_cfg.seed)
-    train, _ = make_split(meta, run_cfg.split, run_cfg.seed)
-    overlap = int(np.isin(test, train).sum())
+        info.update(source=str(record_path), test_sha256=record["test_sha256"])
+    else:
+        _, test = make_split(meta, split, run_cfg.seed)
+        train, _ = make_split(meta, run_cfg.split, run_cfg.seed)
+        info.update(source="make_split", test_sha256=index_hash(test))
+    if max_frames:
+        test = evenly_spaced(test, max_frames)
+    overlap = int(np.isin(test, train).sum()) if train is not None else 0
     if overlap:
-        print(f"warning: {overlap} of the {len(test)} frames of split {split!r} were training frames of this run "
-              f"(trained with split {run_cfg.split!r})", file=sys.stderr)
-    info.update(source="make_split", test_sha256=index_hash(test), overlap_with_training=overlap)
+        print(
+            f"warning: {overlap} of the {len(test)} evaluated frames of split {split!r} were training "
+            f"frames of the run (trained with split {run_cfg.split!r})",
+            file=sys.stderr,
+        )
+    info["overlap_with_training"] = overlap
     return test, info
 
 
@@ -107,6 +121,7 @@ def evaluate(
     device: str = "auto",
     precision: str | None = None,
     num_workers: int = 0,
+    cache: bool = True,
     seed: int = 0,
     figures: bool = True,
     write: bool = True,
@@ -118,7 +133,6 @@ def evaluate(
     from dirigent.models import DirigentPolicy
     from dirigent.training.checkpoint import PRETRAINED, STATE, STATE_FILE, resolve_checkpoint
     from dirigent.training.config import dataset_kwargs, load_train_config
-    from dirigent.training.loop import evenly_spaced
     from dirigent.utils.config import to_dict
     from dirigent.utils.device import default_device
 
@@ -136,39 +150,58 @@ def evaluate(
     steps = int(steps or cfg.inference_steps)
     state_path = ckpt / STATE / STATE_FILE
     ck_state = read_json(state_path).get("training_state", {}) if state_path.exists() else {}
-    checkpoint_info = {"name": checkpoint if not Path(checkpoint).is_dir() else ckpt.name, "path": str(ckpt),
-                       "epoch": ck_state.get("epoch"), "step": ck_state.get("step"),
-                       "finished": ck_state.get("finished")}
+    checkpoint_info = {
+        "name": checkpoint if not Path(checkpoint).is_dir() else ckpt.name,
+        "path": str(ckpt),
+        "epoch": ck_state.get("epoch"),
+        "step": ck_state.get("step"),
+        "finished": ck_state.get("finished"),
+    }
 
     meta = load_meta(data_dir)
-    test_idx, split_info = _held_out(run_dir, meta, split, run_cfg)
-    if max_frames:
-        test_idx = evenly_spaced(test_idx, max_frames)
+    test_idx, split_info = _held_out(run_dir, meta, split, run_cfg, max_frames)
     if len(test_idx) == 0:
         raise ValueError(f"split {split!r} holds out no frames of {data_dir}")
-    ds = DiriDataset(data_dir, test_idx, meta=meta, **dataset_kwargs(cfg, cache=True))
-    loader = DataLoader(ds, batch_size=batch_size, shuffle=False, num_workers=num_workers,
-                        pin_memory=dev.type == "cuda")
+    ds = DiriDataset(data_dir, test_idx, meta=meta, **dataset_kwargs(cfg, cache=cache))
+    loader = DataLoader(
+        ds, batch_size=batch_size, shuffle=False, num_workers=num_workers, pin_memory=dev.type == "cuda"
+    )
     gen = torch.Generator(device=dev).manual_seed(seed)
     collector = EvalCollector(arm_names=list(policy.robot.arms))
     t0 = time.perf_counter()
     with torch.no_grad():
-        for batch in progress(loader, desc=f"eval {split} ({steps} step{'s' if steps > 1 else ''})",
-                              unit="batch"):
+        for batch in progress(
+            loader, desc=f"eval {split} ({steps} step{'s' if steps > 1 else ''})", unit="batch"
+        ):
             batch = {k: v.to(dev) if isinstance(v, torch.Tensor) else v for k, v in batch.items()}
             pred = policy.predict(batch, steps=steps, generator=gen).float()
             true = batch["action"].float()
             collector.add(
-                policy.normalize_actions(pred), policy.normalize_actions(true),
-                policy.robot.forward_kinematics(pred).position, policy.robot.forward_kinematics(true).position,
-                batch["participant"], batch["episode_index"], batch["frame_index"], batch["index"],
+                policy.normalize_actions(pred),
+                policy.normalize_actions(true),
+                policy.robot.forward_kinematics(pred).position,
+                policy.robot.forward_kinematics(true).position,
+                batch["participant"],
+                batch["episode_index"],
+                batch["frame_index"],
+                batch["index"],
             )
     seconds = time.perf_counter() - t0
     metrics = collector.metrics()
     metrics.update(
-        run=str(run_dir), data=str(data_dir), split=split, split_info=split_info, steps=steps,
-        checkpoint=checkpoint_info, model=to_dict(cfg), robot=policy.robot.name, seed=seed, device=str(dev),
-        bf16=policy.bf16_enabled(), seconds=round(seconds, 3), frames_per_s=round(len(collector) / seconds, 2),
+        run=str(run_dir),
+        data=str(data_dir),
+        split=split,
+        split_info=split_info,
+        steps=steps,
+        checkpoint=checkpoint_info,
+        model=to_dict(cfg),
+        robot=policy.robot.name,
+        seed=seed,
+        device=str(dev),
+        bf16=policy.bf16_enabled(),
+        seconds=round(seconds, 3),
+        frames_per_s=round(len(collector) / seconds, 2),
     )
     if not write:
         return metrics
@@ -176,9 +209,13 @@ def evaluate(
     metrics["figures"] = []
     if figures:
         fig_rel = f"figures/trajectory{suffix}.png"
-        drawn = trajectory_figure(collector.arrays(), collector.arm_names, run_dir / fig_rel,
-                                  title=f"{run_dir.name} ({split}, {steps} step{'s' if steps > 1 else ''}): "
-                                        "end-effector label vs prediction, normalised")
+        drawn = trajectory_figure(
+            collector.arrays(),
+            collector.arm_names,
+            run_dir / fig_rel,
+            title=f"{run_dir.name} ({split}, {steps} step{'s' if steps > 1 else ''}): "
+            "end-effector label vs prediction, normalised",
+        )
         metrics["figures"].append(fig_rel)
         metrics["trajectory"] = {k: v for k, v in drawn.items() if k != "path"}
     names = [suffix]

@@ -1,5 +1,5 @@
-"""The paper's trajectory figure: label vs prediction of the end-effector position over consecutive frames of one
-held-out episode, each axis normalised to [0, 1]."""
+"""The paper's trajectory figure: label vs prediction of the end-effector position over consecutive frames
+of one held-out episode, each axis normalised to [0, 1]."""
 
 from __future__ import annotations
 
@@ -47,6 +47,7 @@ def trajectory_figure(
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
 
     rows = pick_segment(arrays["episode_index"], arrays["frame_index"], max_frames)
     frames = arrays["frame_index"][rows]
@@ -59,8 +60,11 @@ def trajectory_figure(
         for i, axis in enumerate(AXES):
             ax = axes[i][j]
             ax.plot(frames, label[:, i], color="#1f4e79", lw=1.4, marker=marker, ms=3, label="label")
-            ax.plot(frames, pred[:, i], color="#d9822b", lw=1.1, ls="--", marker=marker, ms=3, label="prediction")
-            ax.set_ylim(-0.1, 1.1)
+            ax.plot(
+                frames, pred[:, i], color="#d9822b", lw=1.1, ls="--", marker=marker, ms=3, label="prediction"
+            )
+            lo, hi = min(-0.1, float(pred[:, i].min()) - 0.05), max(1.1, float(pred[:, i].max()) + 0.05)
+            ax.set_ylim(max(lo, -1.0), min(hi, 2.0))
             ax.grid(alpha=0.3)
             if j == 0:
                 ax.set_ylabel(f"{axis} (normalised)")
@@ -68,6 +72,7 @@ def trajectory_figure(
                 ax.set_title(f"{arm} end effector")
             if i == 2:
                 ax.set_xlabel("frame")
+                ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     axes[0][0].legend(loc="upper right", fontsize=8)
     episode = int(arrays["episode_index"][rows[0]])
     fig.suptitle(title or f"episode {episode}: label vs prediction")
@@ -76,5 +81,10 @@ def trajectory_figure(
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=110)
     plt.close(fig)
-    return {"path": str(path), "episode_index": episode, "n_frames": int(len(rows)),
-            "first_frame": int(frames[0]), "last_frame": int(frames[-1])}
+    return {
+        "path": str(path),
+        "episode_index": episode,
+        "n_frames": int(len(rows)),
+        "first_frame": int(frames[0]),
+        "last_frame": int(frames[-1]),
+    }

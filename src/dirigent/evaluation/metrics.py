@@ -3,7 +3,7 @@
 - ``joint_mse``: MSE of the normalised action vectors (``robot.normalize``), the paper's "Joint Loss".
 - ``cartesian_mse``: MSE of the end-effector positions in metres (squared metres), over frames, arms and axes.
 - ``axis_error_m``: mean absolute end-effector distance along x, y and z in metres (the paper's axis columns),
-  averaged over arms; ``per_arm`` gives each arm alone and ``per_participant`` the same numbers per demonstrator.
+  averaged over arms; ``per_arm`` gives each arm alone, ``per_participant`` the same numbers per demonstrator.
 
 `compute_metrics` works on whole arrays; `EvalCollector` gathers them batch by batch during evaluation.
 """
@@ -70,7 +70,11 @@ def compute_metrics(
     n = pn.shape[0]
     if n == 0:
         raise ValueError("no frames to evaluate")
-    out: dict[str, Any] = {"n_frames": n, "joint_mse": float(np.mean((pn - tn) ** 2))}
+    out: dict[str, Any] = {
+        "n_frames": n,
+        "arms": list(arm_names),
+        "joint_mse": float(np.mean((pn - tn) ** 2)),
+    }
     out.update(_position_metrics(pp, tp))
     out["per_arm"] = {arm: _position_metrics(pp[:, i], tp[:, i]) for i, arm in enumerate(arm_names)}
     if participants is not None:
@@ -78,16 +82,20 @@ def compute_metrics(
         if len(parts) != n:
             raise ValueError(f"{len(parts)} participant ids for {n} frames")
         per: dict[str, Any] = {}
-        for pid in sorted(set(parts.tolist()), key=_natural):
+        for pid in sorted(set(parts.tolist()), key=natural_key):
             m = parts == pid
-            entry: dict[str, Any] = {"n_frames": int(m.sum()), "joint_mse": float(np.mean((pn[m] - tn[m]) ** 2))}
+            entry: dict[str, Any] = {
+                "n_frames": int(m.sum()),
+                "joint_mse": float(np.mean((pn[m] - tn[m]) ** 2)),
+            }
             entry.update(_position_metrics(pp[m], tp[m]))
             per[pid] = entry
         out["per_participant"] = per
     return out
 
 
-def _natural(text: str) -> list[Any]:
+def natural_key(text: str) -> list[Any]:
+    """Sort key putting "p2" before "p10"."""
     return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", text)]
 
 
@@ -147,5 +155,10 @@ class EvalCollector:
     def metrics(self) -> dict[str, Any]:
         a = self.arrays()
         return compute_metrics(
-            a["pred_norm"], a["true_norm"], a["pred_pos"], a["true_pos"], self.arm_names, a["participants"].tolist()
+            a["pred_norm"],
+            a["true_norm"],
+            a["pred_pos"],
+            a["true_pos"],
+            self.arm_names,
+            a["participants"].tolist(),
         )

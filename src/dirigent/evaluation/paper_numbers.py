@@ -24,8 +24,10 @@ class PaperRow:
     @property
     def name(self) -> str:
         """Row name as used for look-ups: the configuration, prefixed for rows outside DIRIGENt proper."""
-        return self.configuration if self.experiment.startswith(("DIRIGENt", "Ablation")) else (
-            f"{self.experiment} {self.configuration}"
+        return (
+            self.configuration
+            if self.experiment.startswith(("DIRIGENt", "Ablation"))
+            else (f"{self.experiment} {self.configuration}")
         )
 
 
@@ -35,15 +37,40 @@ TABLE1: tuple[PaperRow, ...] = (
     PaperRow("DIRIGENt for EMIL", "EMIL Average from all tasks", 0.047, 0.149, 0.024, 0.046, 0.028),
     PaperRow("Ablation: Pose Estimation", "DIRI fold 10 Pose 2D", 0.014, 0.113, 0.068, 0.064, 0.057),
     PaperRow("Ablation: Pose Estimation", "DIRI fold 10 Pose 3D", 0.021, 0.091, 0.088, 0.075, 0.068),
-    PaperRow("Ablation: Cartesian vs Joint", "DIRI fold 10 - Cartesian loss", 0.010, 0.160, 0.048, 0.071, 0.043),
+    PaperRow(
+        "Ablation: Cartesian vs Joint", "DIRI fold 10 - Cartesian loss", 0.010, 0.160, 0.048, 0.071, 0.043
+    ),
     PaperRow("Ablation: Cartesian vs Joint", "DIRI fold 10 - Joint loss", 0.134, 0.130, 0.052, 0.053, 0.038),
-    PaperRow("Ablation: Cartesian vs Joint", "DIRI fold 10 + Cartesian consistency",
-             0.022, 0.255, 0.120, 0.220, 0.066),
-    PaperRow("Ablation: Cartesian vs Joint", "DIRI fold 10 + Direct Cartesian generation",
-             0.017, 0.146, 0.064, 0.078, 0.047),
-    PaperRow("Ablation: Diffusion", "DIRI fold 10 - noisy input for training", 0.033, 0.250, 0.079, 0.137, 0.089),
-    PaperRow("Ablation: Diffusion", "DIRI fold 10 + 50 iterative denoising steps",
-             0.009, 0.103, 0.040, 0.056, 0.039),
+    PaperRow(
+        "Ablation: Cartesian vs Joint",
+        "DIRI fold 10 + Cartesian consistency",
+        0.022,
+        0.255,
+        0.120,
+        0.220,
+        0.066,
+    ),
+    PaperRow(
+        "Ablation: Cartesian vs Joint",
+        "DIRI fold 10 + Direct Cartesian generation",
+        0.017,
+        0.146,
+        0.064,
+        0.078,
+        0.047,
+    ),
+    PaperRow(
+        "Ablation: Diffusion", "DIRI fold 10 - noisy input for training", 0.033, 0.250, 0.079, 0.137, 0.089
+    ),
+    PaperRow(
+        "Ablation: Diffusion",
+        "DIRI fold 10 + 50 iterative denoising steps",
+        0.009,
+        0.103,
+        0.040,
+        0.056,
+        0.039,
+    ),
     PaperRow("Ablation: Time", "DIRI fold 10 + overlayed past frame", 0.009, 0.100, 0.041, 0.052, 0.044),
     PaperRow("DIRIGENt (ours)", "DIRI fold 10 + 80 epochs", 0.009, 0.104, 0.039, 0.054, 0.038),
     PaperRow("DIRIGENt (ours)", "DIRI random 90:10", 0.0001, 0.0232, 0.002, 0.003, 0.002),

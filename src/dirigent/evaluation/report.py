@@ -7,16 +7,17 @@ import html
 from pathlib import Path
 from typing import Any
 
+from dirigent.evaluation.metrics import natural_key
 from dirigent.evaluation.paper_numbers import PaperRow, rows_for
 from dirigent.utils.io import read_json, write_text_atomic
 
 COLUMNS = ("Joint loss", "Cartesian loss", "X (m)", "Y (m)", "Z (m)")
 
 NOTE = (
-    "Joint loss: MSE of normalised actions (ours: min-max to [-1, 1] per joint; the paper does not state its "
-    "normalisation). Cartesian loss: MSE of end-effector positions (ours in m^2; the paper's unit is not stated, "
-    "so compare that column with care). X/Y/Z: mean absolute end-effector distance along each axis in metres, "
-    "averaged over both arms."
+    "Joint loss: MSE of normalised actions (ours: min-max to [-1, 1] per joint; the paper does not state "
+    "its normalisation). Cartesian loss: MSE of end-effector positions (ours in m^2; the paper's unit is not "
+    "stated, so compare that column with care). X/Y/Z: mean absolute end-effector distance along each axis "
+    "in metres, averaged over both arms."
 )
 
 
@@ -45,7 +46,9 @@ def _paper_values(row: PaperRow) -> list[float]:
 def comparison_rows(metrics: dict[str, Any]) -> list[tuple[str, list[float]]]:
     """(name, values) for our evaluation followed by the comparable rows of the paper's Table 1."""
     paper = rows_for(metrics["split"], int(metrics["steps"]), metrics.get("model"))
-    return [(label_of(metrics), _our_values(metrics))] + [(f"paper: {r.name}", _paper_values(r)) for r in paper]
+    return [(label_of(metrics), _our_values(metrics))] + [
+        (f"paper: {r.name}", _paper_values(r)) for r in paper
+    ]
 
 
 def _md_table(header: list[str], rows: list[list[str]]) -> str:
@@ -54,12 +57,21 @@ def _md_table(header: list[str], rows: list[list[str]]) -> str:
     return "\n".join(lines)
 
 
-def _breakdown_rows(groups: dict[str, dict[str, Any]], with_joint: bool) -> list[list[str]]:
+def _breakdown_rows(
+    groups: dict[str, dict[str, Any]], with_joint: bool, order: list[str] | None = None
+) -> list[list[str]]:
     rows = []
-    for name, m in groups.items():
+    names = [n for n in order if n in groups] if order else sorted(groups, key=natural_key)
+    for name in names:
+        m = groups[name]
         ax = m["axis_error_m"]
-        vals = ([m["joint_mse"]] if with_joint else []) + [m["cartesian_mse"], ax["x"], ax["y"], ax["z"],
-                                                           m["ee_distance_m"]]
+        vals = ([m["joint_mse"]] if with_joint else []) + [
+            m["cartesian_mse"],
+            ax["x"],
+            ax["y"],
+            ax["z"],
+            m["ee_distance_m"],
+        ]
         n = [str(m["n_frames"])] if "n_frames" in m else []
         rows.append([name] + n + [_fmt(v) for v in vals])
     return rows
@@ -72,7 +84,8 @@ def metrics_markdown(metrics: dict[str, Any]) -> str:
         f"# Evaluation of `{metrics.get('run', '')}`",
         "",
         f"Split `{metrics['split']}`, {metrics['n_frames']} held-out frames, {metrics['steps']} denoising "
-        f"step(s), checkpoint `{ck.get('name', '')}` (epoch {ck.get('epoch', '?')}, step {ck.get('step', '?')}).",
+        f"step(s), checkpoint `{ck.get('name', '')}` "
+        f"(epoch {ck.get('epoch', '?')}, step {ck.get('step', '?')}).",
         "",
         _md_table(["", *COLUMNS], [[n] + [_fmt(v) for v in vals] for n, vals in comparison_rows(metrics)]),
         "",
@@ -80,16 +93,29 @@ def metrics_markdown(metrics: dict[str, Any]) -> str:
         "",
         "## Per arm",
         "",
-        _md_table(["arm", "Cartesian MSE", "X (m)", "Y (m)", "Z (m)", "distance (m)"],
-                  _breakdown_rows(metrics["per_arm"], with_joint=False)),
+        _md_table(
+            ["arm", "Cartesian MSE", "X (m)", "Y (m)", "Z (m)", "distance (m)"],
+            _breakdown_rows(metrics["per_arm"], with_joint=False, order=metrics.get("arms")),
+        ),
     ]
     if metrics.get("per_participant"):
         parts += [
             "",
             "## Per participant",
             "",
-            _md_table(["participant", "frames", "Joint MSE", "Cartesian MSE", "X (m)", "Y (m)", "Z (m)",
-                       "distance (m)"], _breakdown_rows(metrics["per_participant"], with_joint=True)),
+            _md_table(
+                [
+                    "participant",
+                    "frames",
+                    "Joint MSE",
+                    "Cartesian MSE",
+                    "X (m)",
+                    "Y (m)",
+                    "Z (m)",
+                    "distance (m)",
+                ],
+                _breakdown_rows(metrics["per_participant"], with_joint=True),
+            ),
         ]
     return "\n".join(parts) + "\n"
 
@@ -116,8 +142,10 @@ img { max-width: 100%; border: 1px solid #ddd; }
 
 def _img_tag(path: Path) -> str:
     data = base64.b64encode(path.read_bytes()).decode("ascii")
-    return f'<figure><img alt="{html.escape(path.name)}" src="data:image/png;base64,{data}">' \
+    return (
+        f'<figure><img alt="{html.escape(path.name)}" src="data:image/png;base64,{data}">'
         f"<figcaption>{html.escape(path.name)}</figcaption></figure>"
+    )
 
 
 def metrics_files(run_dir: Path) -> list[Path]:
@@ -135,15 +163,36 @@ def write_report_html(run_dir: str | Path) -> Path:
         if "axis_error_m" not in m:
             continue
         rows = [[n] + [_fmt(v) for v in vals] for n, vals in comparison_rows(m)]
-        sec = [f"<h2>{html.escape(label_of(m))} <small>({html.escape(path.name)}, {m['n_frames']} frames)</small>"
-               "</h2>", _html_table(["", *COLUMNS], rows, first_bold=True)]
+        sec = [
+            f"<h2>{html.escape(label_of(m))} "
+            f"<small>({html.escape(path.name)}, {m['n_frames']} frames)</small>"
+            "</h2>",
+            _html_table(["", *COLUMNS], rows, first_bold=True),
+        ]
         sec.append("<h3>Per arm</h3>")
-        sec.append(_html_table(["arm", "Cartesian MSE", "X (m)", "Y (m)", "Z (m)", "distance (m)"],
-                               _breakdown_rows(m["per_arm"], with_joint=False)))
+        sec.append(
+            _html_table(
+                ["arm", "Cartesian MSE", "X (m)", "Y (m)", "Z (m)", "distance (m)"],
+                _breakdown_rows(m["per_arm"], with_joint=False, order=m.get("arms")),
+            )
+        )
         if m.get("per_participant"):
             sec.append("<h3>Per participant</h3>")
-            sec.append(_html_table(["participant", "frames", "Joint MSE", "Cartesian MSE", "X (m)", "Y (m)",
-                                    "Z (m)", "distance (m)"], _breakdown_rows(m["per_participant"], True)))
+            sec.append(
+                _html_table(
+                    [
+                        "participant",
+                        "frames",
+                        "Joint MSE",
+                        "Cartesian MSE",
+                        "X (m)",
+                        "Y (m)",
+                        "Z (m)",
+                        "distance (m)",
+                    ],
+                    _breakdown_rows(m["per_participant"], True),
+                )
+            )
         for fig in m.get("figures", []):
             fig_path = run_dir / fig
             if fig_path.exists():

@@ -1,9 +1,9 @@
 """`dirigent predict --run RUN IMAGE... [--steps 1|50] [--json OUT]`: joint values for images.
 
 Prints (or writes to OUT) a JSON list with one entry per image:
-``{"image": PATH, "actions": {action name: value}}``, values in radians (hand motors in motor units), inside the
-robot's limits. Errors (missing checkpoint, another robot, a corrupt checkpoint, a file that is not an image)
-are reported on stderr naming the file, with exit code 2.
+``{"image": PATH, "actions": {action name: value}}``, values in radians (hand motors in motor units), inside
+the robot's limits. Errors (missing checkpoint, another robot, a corrupt checkpoint, a file that is not an
+image) are reported on stderr naming the file, with exit code 2.
 """
 
 from __future__ import annotations
@@ -17,12 +17,27 @@ from dirigent.utils.io import write_json_atomic
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("images", nargs="+", metavar="IMAGE", help="image files (any size; resized to the model's)")
-    parser.add_argument("--run", required=True, type=Path,
-                        help="a run folder (uses checkpoints/last/pretrained_model) or a pretrained_model folder")
-    parser.add_argument("--steps", type=int, default=None,
-                        help="denoising steps: 1 (the paper's default) or e.g. 50 DDIM steps")
+    parser.add_argument(
+        "images", nargs="+", metavar="IMAGE", help="image files (any size; resized to the model's)"
+    )
+    parser.add_argument(
+        "--run",
+        required=True,
+        type=Path,
+        help="a run folder (uses checkpoints/last/pretrained_model) or a pretrained_model folder",
+    )
+    parser.add_argument(
+        "--steps",
+        type=int,
+        default=None,
+        help="denoising steps: 1 (the paper's default) or e.g. 50 DDIM steps",
+    )
     parser.add_argument("--json", type=Path, default=None, metavar="OUT", help="write the JSON here instead")
+    parser.add_argument(
+        "--robot",
+        default=None,
+        help="refuse the checkpoint unless it is for this robot (built-in name or spec file)",
+    )
     parser.add_argument("--device", default=None, help="cpu, cuda, ... (default: cuda if available)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the starting noise")
     parser.add_argument("--batch-size", type=int, default=16, help="images per forward pass")
@@ -34,7 +49,14 @@ def run(args: argparse.Namespace) -> int:
 
     device = args.device or str(default_device())
     try:
-        imitator = Imitator.from_pretrained(args.run, steps=args.steps, device=device, seed=args.seed)
+        robot = None
+        if args.robot is not None:
+            from dirigent.robots import load_robot
+
+            robot = load_robot(args.robot)
+        imitator = Imitator.from_pretrained(
+            args.run, steps=args.steps, device=device, seed=args.seed, robot=robot
+        )
     except (FileNotFoundError, ValueError, KeyError) as e:
         print(f"dirigent predict: error: {e}", file=sys.stderr)
         return 2
@@ -49,8 +71,12 @@ def run(args: argparse.Namespace) -> int:
     for i in range(0, len(frames), step):
         q = imitator.predict_batch(frames[i : i + step])
         for path, row in zip(args.images[i : i + step], q, strict=True):
-            results.append({"image": str(path),
-                            "actions": {n: float(v) for n, v in zip(imitator.action_names, row, strict=True)}})
+            results.append(
+                {
+                    "image": str(path),
+                    "actions": {n: float(v) for n, v in zip(imitator.action_names, row, strict=True)},
+                }
+            )
     if args.json is not None:
         write_json_atomic(args.json, results)
         print(f"wrote {len(results)} predictions to {args.json}", file=sys.stderr)

@@ -1,7 +1,7 @@
 """`Imitator`: one camera frame of a human -> the robot's joint command (radians, inside the limits).
 
-    imitator = Imitator.from_pretrained("runs/demo")          # a run folder or a pretrained_model folder
-    q = imitator("frame.jpg")                                  # np.float32 [n]; also HxWx3 uint8 arrays, PIL images
+    imitator = Imitator.from_pretrained("runs/demo")  # a run folder or a pretrained_model folder
+    q = imitator("frame.jpg")  # np.float32 [n]; also HxWx3 uint8 arrays and PIL images
     dict(zip(imitator.action_names, q))
 
 Images of any size are resized to the model's input size exactly like the training cache does (PIL bicubic,
@@ -21,7 +21,7 @@ import numpy as np
 import torch
 from PIL import Image, UnidentifiedImageError
 
-from dirigent.models.policy import CONFIG_NAME, DirigentPolicy
+from dirigent.models.checkpoint import CONFIG_NAME, load_pretrained
 
 ImageLike = str | os.PathLike | np.ndarray | Image.Image
 
@@ -38,8 +38,10 @@ def resolve_checkpoint(path: str | os.PathLike) -> Path:
             return candidate
     if not path.exists():
         raise FileNotFoundError(f"{path}: no such run or checkpoint folder")
-    raise FileNotFoundError(f"{path}: no checkpoint found (looked for {CONFIG_NAME} in it, in pretrained_model/ "
-                            "and in checkpoints/last/pretrained_model/)")
+    raise FileNotFoundError(
+        f"{path}: no checkpoint found (looked for {CONFIG_NAME} in it, in pretrained_model/ "
+        "and in checkpoints/last/pretrained_model/)"
+    )
 
 
 def load_rgb(image: ImageLike, size: int, name: str | None = None) -> np.ndarray:
@@ -64,8 +66,12 @@ def load_rgb(image: ImageLike, size: int, name: str | None = None) -> np.ndarray
         if arr.ndim != 3 or arr.shape[2] not in (3, 4):
             raise ImageError(f"{label}: expected an HxWx3 image array, got shape {arr.shape}")
         if arr.dtype != np.uint8:
-            if np.issubdtype(arr.dtype, np.floating) and np.isfinite(arr).all() and arr.min() >= 0 \
-                    and arr.max() <= 1:
+            if (
+                np.issubdtype(arr.dtype, np.floating)
+                and np.isfinite(arr).all()
+                and arr.min() >= 0
+                and arr.max() <= 1
+            ):
                 arr = np.round(arr * 255.0)
             elif not (np.issubdtype(arr.dtype, np.integer) and arr.min() >= 0 and arr.max() <= 255):
                 raise ImageError(f"{label}: expected uint8 values (or floats in [0, 1]), got {arr.dtype}")
@@ -81,18 +87,27 @@ def load_rgb(image: ImageLike, size: int, name: str | None = None) -> np.ndarray
 class Imitator:
     """A loaded policy that turns images into joint commands (see the module docstring)."""
 
-    def __init__(self, policy: DirigentPolicy, steps: int | None = None, seed: int | None = 0):
+    def __init__(self, policy: Any, steps: int | None = None, seed: int | None = 0):
+        """`policy`: a DirigentPolicy (or the baseline, which ignores `steps` and `seed`)."""
         self.policy = policy.eval()
-        self.steps = policy.cfg.inference_steps if steps is None else int(steps)
+        self.steps = getattr(policy.cfg, "inference_steps", 1) if steps is None else int(steps)
         self.seed = seed
-        self._history: collections.deque[torch.Tensor] = collections.deque(maxlen=max(policy.cfg.past_frames, 1))
+        self._history: collections.deque[torch.Tensor] = collections.deque(
+            maxlen=max(policy.cfg.past_frames, 1)
+        )
 
     @classmethod
-    def from_pretrained(cls, path: str | os.PathLike, steps: int | None = None, device: str | None = None,
-                        robot: Any = None, precision: str | None = None, seed: int | None = 0) -> Imitator:
+    def from_pretrained(
+        cls,
+        path: str | os.PathLike,
+        steps: int | None = None,
+        device: str | None = None,
+        robot: Any = None,
+        precision: str | None = None,
+        seed: int | None = 0,
+    ) -> Imitator:
         """Load from a run folder (RUN/checkpoints/last/pretrained_model) or a pretrained_model folder."""
-        policy = DirigentPolicy.from_pretrained(resolve_checkpoint(path), robot=robot, device=device,
-                                                precision=precision)
+        policy = load_pretrained(resolve_checkpoint(path), robot=robot, device=device, precision=precision)
         return cls(policy, steps=steps, seed=seed)
 
     @property
@@ -107,47 +122,55 @@ class Imitator:
         """Forget the past frames (start of a new demonstration)."""
         self._history.clear()
 
-    def _generator(self) -> torch.Generator | None:
-        if self.seed is None:
+    def _noise(self, batch: int) -> torch.Tensor | None:
+        """The same starting noise for every frame (seeded), so an answer does not depend on the batching."""
+        if self.seed is None or not hasattr(self.policy, "diffusion"):
             return None
-        return torch.Generator(device=self.policy.device).manual_seed(self.seed)
+        dim = self.policy.network.vector_dim
+        row = torch.randn(1, dim, generator=torch.Generator().manual_seed(self.seed))
+        return row.expand(batch, dim).contiguous()
 
     def _tensor(self, images: Sequence[ImageLike]) -> torch.Tensor:
         arrays = [load_rgb(img, self.image_size) for img in images]
         return torch.from_numpy(np.stack(arrays)).permute(0, 3, 1, 2).float().div_(255.0)
 
-    def _run(self, batch: dict[str, Any]) -> np.ndarray:
-        q = self.policy.predict(batch, steps=self.steps, generator=self._generator())
+    def _run(self, batch: dict[str, Any], size: int) -> np.ndarray:
+        gen = None if self.seed is None else torch.Generator().manual_seed(self.seed + 1)
+        q = self.policy.predict(batch, steps=self.steps, generator=gen, noise=self._noise(size))
         return q.float().cpu().numpy().astype(np.float32)
 
     def __call__(self, image: ImageLike) -> np.ndarray:
         """One frame -> np.float32 [n] (radians; hand motors in motor units), inside the robot's limits."""
         if self.policy.cfg.condition != "rgb":
-            raise ValueError(f"this model is conditioned on {self.policy.cfg.condition} keypoints, "
-                             "not on images: use Imitator.from_keypoints")
+            raise ValueError(
+                f"this model is conditioned on {self.policy.cfg.condition} keypoints, "
+                "not on images: use Imitator.from_keypoints"
+            )
         img = self._tensor([image])
         batch: dict[str, Any] = {"image": img}
         k = self.policy.cfg.past_frames
         if k > 0:
-            # The first frames of a demonstration use the current frame as their own past, as the dataset does.
+            # A demonstration's first frames use the current frame as their own past.
             past = list(self._history) or [img[0]]
             past = [past[0]] * (k - len(past)) + past
             batch["past_images"] = torch.stack(past).unsqueeze(0)
             self._history.append(img[0])
-        return self._run(batch)[0]
+        return self._run(batch, 1)[0]
 
     def predict_batch(self, images: Sequence[ImageLike]) -> np.ndarray:
         """Independent frames -> np.float32 [len(images), n] (no past-frame history)."""
         if self.policy.cfg.condition != "rgb":
-            raise ValueError(f"this model is conditioned on {self.policy.cfg.condition} keypoints: "
-                             "use Imitator.from_keypoints")
+            raise ValueError(
+                f"this model is conditioned on {self.policy.cfg.condition} keypoints: "
+                "use Imitator.from_keypoints"
+            )
         if len(images) == 0:
             return np.zeros((0, len(self.action_names)), dtype=np.float32)
         img = self._tensor(images)
         batch: dict[str, Any] = {"image": img}
         if self.policy.cfg.past_frames > 0:
             batch["past_images"] = img.unsqueeze(1).repeat(1, self.policy.cfg.past_frames, 1, 1, 1)
-        return self._run(batch)
+        return self._run(batch, len(images))
 
     def from_keypoints(self, keypoints: np.ndarray | torch.Tensor) -> np.ndarray:
         """COCO-17 keypoints [17, 3] or [B, 17, 3] (u, v in [0, 1], visibility or depth) -> actions."""
@@ -155,5 +178,6 @@ class Imitator:
             raise ValueError("this model is conditioned on RGB images: call the imitator with an image")
         kp = torch.as_tensor(np.asarray(keypoints, dtype=np.float32))
         single = kp.ndim == 2
-        out = self._run({"observation.human_keypoints": kp.reshape(1 if single else kp.shape[0], -1)})
+        kp = kp.reshape(1 if single else kp.shape[0], -1)
+        out = self._run({"observation.human_keypoints": kp}, kp.shape[0])
         return out[0] if single else out

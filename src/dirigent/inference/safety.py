@@ -8,8 +8,8 @@ Each call takes a raw command (e.g. an `Imitator` output) and returns one that i
 4. rate limited: no joint moves more than max_velocity * dt from the previous output;
 5. clamped into the limits again (so float rounding can never leave them).
 
-Pass `initial` = the robot's measured joint positions so that the very first step is rate limited too; without it
-the first valid command (clamped) becomes the start.
+Pass `initial` = the robot's measured joint positions so that the very first step is rate limited too;
+without it the first valid command (clamped) becomes the start.
 """
 
 from __future__ import annotations
@@ -89,8 +89,18 @@ class SafeCommand:
         return None if self._last is None else self._last.astype(np.float32)
 
     def reset(self, initial: np.ndarray | list[float] | None = None) -> None:
-        self.__init__(self.low, self.high, self.max_step / self.dt, self.dt, self.smoothing,  # type: ignore[misc]
-                      self.ema_alpha, self.min_cutoff, self.beta, self.d_cutoff, initial)
+        self.__init__(
+            self.low,
+            self.high,
+            self.max_step / self.dt,
+            self.dt,
+            self.smoothing,  # type: ignore[misc]
+            self.ema_alpha,
+            self.min_cutoff,
+            self.beta,
+            self.d_cutoff,
+            initial,
+        )
 
     def _alpha(self, cutoff: np.ndarray | float) -> np.ndarray | float:
         tau = 1.0 / (2.0 * math.pi * np.asarray(cutoff))
@@ -134,4 +144,6 @@ class SafeCommand:
     def for_robot(cls, robot, max_velocity: float | np.ndarray, dt: float, **kw) -> SafeCommand:
         """A filter with the robot's limits (`robot.limits`, float tensors)."""
         low, high = robot.limits
-        return cls(np.asarray(low, dtype=np.float64), np.asarray(high, dtype=np.float64), max_velocity, dt, **kw)
+        return cls(
+            np.asarray(low, dtype=np.float64), np.asarray(high, dtype=np.float64), max_velocity, dt, **kw
+        )

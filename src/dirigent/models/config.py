@@ -2,12 +2,12 @@
 
 Presets (`DirigentConfig.preset(name)`):
 
-- ``paper``: the paper's configuration (widths 64/128/128, self-attention at 32x32 and 16x16, 1-step inference).
+- ``paper``: the paper's configuration (widths 64/128/128, attention at 32x32 and 16x16, 1-step inference).
 - ``fast``: the same network without the 32x32 self-attention (about 2x faster on CPU, see the benchmark).
 - ``tiny``: widths 8/16/16 on 32x32 images, for tests and smoke runs.
 
-The ablations of the paper map to fields: ``condition`` (pose 2D / 3D), ``past_frames`` (overlaid past frames),
-``noisy_input=False`` (no noisy input in training), ``w_joint`` / ``w_cartesian`` (loss ablations),
+The ablations of the paper map to fields: ``condition`` (pose 2D / 3D), ``past_frames`` (overlaid past
+frames), ``noisy_input=False`` (no noisy input in training), ``w_joint`` / ``w_cartesian`` (loss ablations),
 ``cartesian_in_diffusion`` (direct Cartesian generation), ``cartesian_consistency``, ``inference_steps=50``
 (iterative denoising).
 """
@@ -55,7 +55,8 @@ class DirigentConfig:
     noisy_input: bool = True
     """Train on noisy copies of the target (diffusion); False always trains at the highest noise level."""
     cartesian_in_diffusion: bool = False
-    """Add each arm's end-effector position + quaternion (7 values) to the diffused vector (direct Cartesian)."""
+    """Add each arm's end-effector position + quaternion (7 values) to the diffused vector (direct
+    Cartesian generation)."""
     cartesian_consistency: bool = False
     """Add a loss between the directly generated end-effector positions and FK of the predicted joints."""
     w_joint: float = 1.0
@@ -63,7 +64,8 @@ class DirigentConfig:
     w_cartesian: float = 1.0
     """Weight of the end-effector position MSE from forward kinematics (metres squared)."""
     w_direct_cartesian: float = 1.0
-    """Weight of the MSE of the directly generated Cartesian values (normalised units; direct Cartesian only)."""
+    """Weight of the MSE of the directly generated Cartesian values (normalised units; direct Cartesian
+    generation only)."""
     w_consistency: float = 1.0
     """Weight of the consistency MSE (metres squared; needs cartesian_consistency)."""
     num_train_timesteps: int = 1000
@@ -120,6 +122,11 @@ class DirigentConfig:
 PRESETS: dict[str, dict[str, Any]] = {
     "paper": {},
     "fast": {"attention_32": False},
-    "tiny": {"image_size": 32, "widths": (8, 16, 16), "bottleneck_width": 16, "head_channels": 2,
-             "time_embedding_dim": 32},
+    "tiny": {
+        "image_size": 32,
+        "widths": (8, 16, 16),
+        "bottleneck_width": 16,
+        "head_channels": 2,
+        "time_embedding_dim": 32,
+    },
 }

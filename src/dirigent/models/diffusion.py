@@ -1,11 +1,12 @@
 """Diffusion over the normalised action vector with diffusers' schedulers (x0 prediction).
 
 - Schedule: cosine ("squaredcos_cap_v2", Nichol and Dhariwal), 1000 noise levels, betas capped at 0.999.
-- Training: x_t = sqrt(abar_t) x0 + sqrt(1 - abar_t) eps with t uniform in 0..999 (always 999 without noisy input);
-  the network predicts x0 (``prediction_type="sample"``).
-- Sampling: from pure noise, DDIM with "trailing" timesteps (999, 979, .., 19 for 50 steps; 999 for one step, so one
-  step is exactly x0 = network(noise, 999)). x0 is clipped to [-1, 1] (actions are normalised to [-1, 1] by the
-  robot's limits) and eps is re-derived from the clipped x0. The condition features are computed once per frame.
+- Training: x_t = sqrt(abar_t) x0 + sqrt(1 - abar_t) eps with t uniform in 0..999 (always 999 without noisy
+  input); the network predicts x0 (``prediction_type="sample"``).
+- Sampling: from pure noise, DDIM with "trailing" timesteps (999, 979, .., 19 for 50 steps; 999 for one step,
+  so one step is exactly x0 = network(noise, 999)). x0 is clipped to [-1, 1] (actions are normalised to
+  [-1, 1] by the robot's limits) and eps is re-derived from the clipped x0. The condition features are
+  computed once per frame.
 """
 
 from __future__ import annotations
@@ -41,8 +42,15 @@ class ActionDiffusion:
     def __init__(self, cfg: DirigentConfig, config: dict[str, Any] | None = None):
         self.cfg = cfg
         self.config = dict(config or scheduler_config(cfg))
-        ddpm_keys = {"num_train_timesteps", "beta_schedule", "prediction_type", "clip_sample",
-                     "clip_sample_range", "timestep_spacing", "steps_offset"}
+        ddpm_keys = {
+            "num_train_timesteps",
+            "beta_schedule",
+            "prediction_type",
+            "clip_sample",
+            "clip_sample_range",
+            "timestep_spacing",
+            "steps_offset",
+        }
         self.train_scheduler = DDPMScheduler(**{k: v for k, v in self.config.items() if k in ddpm_keys})
         self.sample_scheduler = DDIMScheduler(**self.config)
         self.num_train_timesteps = int(self.config["num_train_timesteps"])
@@ -51,9 +59,10 @@ class ActionDiffusion:
     def alphas_cumprod(self) -> torch.Tensor:
         return self.train_scheduler.alphas_cumprod
 
-    def sample_timesteps(self, batch: int, device: torch.device, generator: torch.Generator | None = None
-                         ) -> torch.Tensor:
-        """Training noise levels: uniform in 0..T-1, or always T-1 when the config disables the noisy input."""
+    def sample_timesteps(
+        self, batch: int, device: torch.device, generator: torch.Generator | None = None
+    ) -> torch.Tensor:
+        """Training noise levels: uniform in 0..T-1, or always T-1 without the noisy input."""
         if not self.cfg.noisy_input:
             return torch.full((batch,), self.num_train_timesteps - 1, dtype=torch.long, device=device)
         gen_device = generator.device if generator is not None else device
@@ -79,6 +88,8 @@ class ActionDiffusion:
             raise ValueError(f"steps must be in 1..{self.num_train_timesteps}, got {steps}")
         eta = self.cfg.ddim_eta if eta is None else eta
         device = torch.device(device)
+        if noise is not None and tuple(noise.shape) != tuple(shape):
+            raise ValueError(f"starting noise must be {list(shape)}, got {list(noise.shape)}")
         if noise is None:
             gen_device = generator.device if generator is not None else torch.device("cpu")
             noise = torch.randn(shape, generator=generator, device=gen_device)
@@ -89,7 +100,13 @@ class ActionDiffusion:
         for t in sched.timesteps:
             t_batch = torch.full((shape[0],), int(t), dtype=torch.long, device=device)
             x0 = denoise(x, t_batch).float()
-            step = sched.step(x0, int(t), x, eta=eta, use_clipped_model_output=True,
-                              generator=generator if eta > 0 else None)
+            step = sched.step(
+                x0,
+                int(t),
+                x,
+                eta=eta,
+                use_clipped_model_output=True,
+                generator=generator if eta > 0 else None,
+            )
             x, out = step.prev_sample, step.pred_original_sample
         return out.clamp(-1.0, 1.0)

@@ -1,34 +1,35 @@
-"""The DIRIGENt network: a conditional U-Net that maps (noisy action vector, noise level, condition image) to x0.
+"""The DIRIGENt network: a conditional U-Net mapping (noisy action vector, noise level, condition) to x0.
 
 Wiring (paper section 3.2, the perspective-taking predecessor, and the 8.17M benchmark model of
 research/cpu-envelope.md), for image size S = 64 and widths (64, 128, 128):
 
 - Path A (noisy input): the diffused vector (normalised actions, optionally + Cartesian values) is lifted to
   3xSxS by ``Linear(D -> 3*S*S)`` (or a parameter-free repeat-and-zero-pad, ``lift="repeat"``) and encoded:
-  DoubleConv(3->64) at 64x64, Down(64->128) + self-attention at 32x32, Down(128->128) + self-attention at 16x16.
-  Its Down blocks receive the noise-level embedding.
-- Path B (condition): the same encoder layout on the RGB (or pose) image. It does NOT see the noise level, so
-  its features are computed once per frame and reused by every denoising step (`encode_condition`).
-- Bottleneck: concat(A 16x16, B 16x16) = 256 ch -> DoubleConv(256->384) -> DoubleConv(384->128): path A leads
-  through two double-conv blocks into the first up block.
-- Expanding path: Up(128+128 -> 64) with B's 32x32 skip, then self-attention(64) at 32x32; Up(64+64 -> 64) with
-  B's 64x64 skip. Both Up blocks receive the noise-level embedding.
-- Head: Conv1x1(64 -> 6), flatten, Linear(6*64*64 -> D).
+  DoubleConv(3->64) at 64x64, Down(64->128) + self-attention at 32x32, Down(128->128) + self-attention at
+  16x16. Its Down blocks receive the noise-level embedding.
+- Path B (condition): the same encoder layout on the RGB (or pose) image. It does NOT see the noise level,
+  so its features are computed once per frame and reused by every denoising step (`encode_condition`).
+- Bottleneck: concat(A 16x16, B 16x16) = 256 ch -> DoubleConv(256->384) -> DoubleConv(384->128): path A
+  leads through two double-conv blocks into the first up block.
+- Expanding path: Up(128+128 -> 64) with B's 32x32 skip, then self-attention(64) at 32x32; Up(64+64 -> 64)
+  with B's 64x64 skip. Both Up blocks receive the noise-level embedding.
+- Head: Conv1x1(64 -> 6), flatten, Linear(6*64*64 -> D) (the linear layer runs in float32).
 
-Blocks: DoubleConv = Conv3x3 (no bias), GroupNorm(1), GELU, Conv3x3, GroupNorm(1), and GELU(x + block(x)) when
-residual; Down = MaxPool2 + DoubleConv(residual) + DoubleConv, plus SiLU -> Linear(256 -> C) of the embedding added
-over H, W; Up = bilinear x2 (align_corners) + concat [skip, x] + DoubleConv(residual) + DoubleConv(mid = in/2) +
-embedding. Self-attention = LayerNorm + nn.MultiheadAttention(4 heads, need_weights=False) + residual, then
-LayerNorm, Linear, GELU, Linear + residual.
+Blocks: DoubleConv = Conv3x3 (no bias), GroupNorm(1), GELU, Conv3x3, GroupNorm(1), and GELU(x + block(x))
+when residual. Down = MaxPool2 + DoubleConv(residual) + DoubleConv, plus SiLU -> Linear(256 -> C) of the
+embedding added over H, W. Up = bilinear x2 (align_corners) + concat [skip, x] + DoubleConv(residual) +
+DoubleConv(mid = in/2) + embedding. Self-attention = LayerNorm + nn.MultiheadAttention(4 heads,
+need_weights=False) + residual, then LayerNorm, Linear, GELU, Linear + residual.
 
-Parameter count of the paper configuration with NICOL's 26 actions: **8,103,840**. This is the 8,169,632 wiring of
-cpu-envelope.md less the two time-embedding projections of path B (2 x 32,896), which path B must not have so that
-it can run once per frame. (The alternative 8.02M wiring, with path A skips in the Up blocks, is not used: the paper
-connects only the condition path to the expanding path at several resolutions.)
+Parameter count of the paper configuration with NICOL's 26 actions: **8,103,840** (``fast``, without the
+32x32 attention: 7,879,456). This is the 8,169,632 wiring of cpu-envelope.md less the two time-embedding
+projections of path B (2 x 32,896), which path B must not have so that it can run once per frame. The
+alternative 8.02M wiring (path A skips into the Up blocks) is not used: the paper connects only the
+condition path to the expanding path at several resolutions.
 
-Noise-level embedding: 256-d sinusoidal [sin(t f_i), cos(t f_i)], f_i = 10000^(-i/128), i = 0..127 (for the tiny
-preset 10000^(-i/(d/2))). ``legacy_time_embedding=True`` reproduces the predecessor's bug, f_k = 10000^(-k) for
-k = 0, 2, .., 254, which leaves the noise level almost invisible.
+Noise-level embedding: 256-d sinusoidal [sin(t f_i), cos(t f_i)], f_i = 10000^(-i/128), i = 0..127 (for
+other sizes d: 10000^(-i/(d/2))). ``legacy_time_embedding=True`` reproduces the predecessor's bug,
+f_k = 10000^(-k) for k = 0, 2, .., 254, which leaves the noise level almost invisible.
 """
 
 from __future__ import annotations
@@ -50,7 +51,9 @@ def timestep_embedding(t: torch.Tensor, dim: int, legacy: bool = False) -> torch
         exponent = torch.arange(0, dim, 2, device=t.device, dtype=torch.float32)
         freqs = 1.0 / (10000.0**exponent)
     else:
-        freqs = torch.exp(-math.log(10000.0) * torch.arange(half, device=t.device, dtype=torch.float32) / half)
+        freqs = torch.exp(
+            -math.log(10000.0) * torch.arange(half, device=t.device, dtype=torch.float32) / half
+        )
     args = t * freqs.unsqueeze(0)
     return torch.cat([torch.sin(args), torch.cos(args)], dim=1)
 
@@ -141,7 +144,7 @@ class Encoder(nn.Module):
 
 
 class DirigentNetwork(nn.Module):
-    """x0-predicting conditional U-Net. `forward(x_t, t, cond)` = `denoise(x_t, t, encode_condition(cond))`."""
+    """x0-predicting conditional U-Net; `forward(x_t, t, c)` = `denoise(x_t, t, encode_condition(c))`."""
 
     def __init__(self, cfg: DirigentConfig, vector_dim: int):
         super().__init__()

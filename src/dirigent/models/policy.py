@@ -5,12 +5,12 @@ Loss and units (what `compute_loss` returns in `info`):
 - ``joint_mse``: MSE between predicted and target actions, **normalised units**: every action is mapped from
   its limits [low, high] to [-1, 1] (so 1 unit = half the joint's range).
 - ``cartesian_mse``: MSE between the end-effector positions (metres, robot base frame) from the robot's
-  differentiable forward kinematics of the denormalised predicted actions and of the target actions, in **m^2**
-  (averaged over arms and x, y, z).
-- ``loss`` = w_joint * joint_mse + w_cartesian * cartesian_mse (defaults 1 and 1), plus, with direct Cartesian
-  generation, w_direct_cartesian * ``direct_cartesian_mse`` (normalised units: positions mapped to [-1, 1] over
-  the workspace box stored in the checkpoint, quaternions as is) and, with the consistency ablation,
-  w_consistency * ``consistency_mse`` (m^2, direct positions vs FK of the predicted joints).
+  differentiable forward kinematics of the denormalised predicted actions and of the target actions, in
+  **m^2** (averaged over arms and x, y, z).
+- ``loss`` = w_joint * joint_mse + w_cartesian * cartesian_mse (defaults 1 and 1), plus, with direct
+  Cartesian generation, w_direct_cartesian * ``direct_cartesian_mse`` (normalised units: positions mapped to
+  [-1, 1] over the workspace box stored in the checkpoint, quaternions as is) and, with the consistency
+  ablation, w_consistency * ``consistency_mse`` (m^2, direct positions vs FK of the predicted joints).
 
 FK runs in float32 outside autocast; the network runs under bf16 autocast where `precision` allows.
 
@@ -22,46 +22,46 @@ sha256 of the weights). `from_pretrained` reads only these (no pickles, no code)
 from __future__ import annotations
 
 import contextlib
+import copy
 import dataclasses
-import hashlib
 from pathlib import Path
 from typing import Any
 
 import torch
 import torch.nn.functional as F
-from safetensors import SafetensorError
-from safetensors.torch import load_file, save_file
 from torch import nn
 
-from dirigent import __version__
+from dirigent.models.checkpoint import (
+    CONFIG_NAME,
+    FORMAT_VERSION,
+    WEIGHTS_NAME,
+    check_robot,
+    load_weights,
+    read_meta,
+    save_checkpoint,
+)
 from dirigent.models.conditions import draw_keypoint_batch, overlay_past_frames
 from dirigent.models.config import DirigentConfig
 from dirigent.models.diffusion import ActionDiffusion
 from dirigent.models.network import DirigentNetwork
 from dirigent.utils.config import from_dict, to_dict
 from dirigent.utils.device import use_bf16
-from dirigent.utils.io import atomic_path, read_json, write_json_atomic
 
 FORMAT = "dirigent-policy"
-FORMAT_VERSION = 1
-WEIGHTS_NAME = "model.safetensors"
-CONFIG_NAME = "config.json"
 KEYPOINT_KEYS = ("observation.human_keypoints", "keypoints")
-
-
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
+__all__ = ["CONFIG_NAME", "FORMAT", "FORMAT_VERSION", "WEIGHTS_NAME", "DirigentPolicy"]
 
 
 class DirigentPolicy(nn.Module):
     """Image (+ optional past frames / keypoints) -> robot actions, by x0-predicting diffusion."""
 
-    def __init__(self, cfg: DirigentConfig, robot: Any, normalization: dict[str, Any] | None = None,
-                 scheduler: dict[str, Any] | None = None):
+    def __init__(
+        self,
+        cfg: DirigentConfig,
+        robot: Any,
+        normalization: dict[str, Any] | None = None,
+        scheduler: dict[str, Any] | None = None,
+    ):
         super().__init__()
         self.cfg = cfg
         self.robot = robot
@@ -75,25 +75,34 @@ class DirigentPolicy(nn.Module):
         self.diffusion = ActionDiffusion(cfg, scheduler)
         self.normalization = normalization or self.default_normalization(robot, cfg)
         norm = self.normalization
-        self.register_buffer("action_low", torch.tensor(norm["action_low"], dtype=torch.float32), persistent=False)
-        self.register_buffer("action_high", torch.tensor(norm["action_high"], dtype=torch.float32),
-                             persistent=False)
+        self.register_buffer(
+            "action_low", torch.tensor(norm["action_low"], dtype=torch.float32), persistent=False
+        )
+        self.register_buffer(
+            "action_high", torch.tensor(norm["action_high"], dtype=torch.float32), persistent=False
+        )
         if self.action_low.shape != (self.n_actions,) or self.action_high.shape != (self.n_actions,):
             raise ValueError(f"normalization limits must have {self.n_actions} values")
         if cfg.cartesian_in_diffusion:
-            self.register_buffer("position_low", torch.tensor(norm["position_low"], dtype=torch.float32),
-                                 persistent=False)
-            self.register_buffer("position_high", torch.tensor(norm["position_high"], dtype=torch.float32),
-                                 persistent=False)
+            self.register_buffer(
+                "position_low", torch.tensor(norm["position_low"], dtype=torch.float32), persistent=False
+            )
+            self.register_buffer(
+                "position_high", torch.tensor(norm["position_high"], dtype=torch.float32), persistent=False
+            )
         self.precision: str = cfg.precision
+        self._bf16_cache: tuple[Any, DirigentNetwork] | None = None
 
     # ------------------------------------------------------------------ normalisation
     @staticmethod
     def default_normalization(robot: Any, cfg: DirigentConfig) -> dict[str, Any]:
-        """Action limits from the robot; with direct Cartesian generation also a workspace box per arm and axis
-        (min/max of FK over 512 seeded uniform configurations, widened by 10%)."""
+        """Action limits from the robot; with direct Cartesian generation also a workspace box per arm and
+        axis (min/max of FK over 512 seeded uniform configurations, widened by 10%)."""
         low, high = robot.limits
-        norm: dict[str, Any] = {"action_low": [float(v) for v in low], "action_high": [float(v) for v in high]}
+        norm: dict[str, Any] = {
+            "action_low": [float(v) for v in low],
+            "action_high": [float(v) for v in high],
+        }
         if cfg.cartesian_in_diffusion:
             gen = torch.Generator().manual_seed(0)
             q = robot.sample(512, generator=gen)
@@ -140,6 +149,21 @@ class DirigentPolicy(nn.Module):
             return torch.autocast(device_type=self.device.type, dtype=torch.bfloat16)
         return contextlib.nullcontext()
 
+    def inference_network(self) -> DirigentNetwork:
+        """The network for sampling: with bf16, a cached copy whose weights are already bf16 (autocast
+        would re-cast every weight on every call, ~7 ms of a 23 ms CPU forward); rebuilt when any
+        parameter changes (optimizer steps and load_state_dict bump the tensors' versions)."""
+        if not self.bf16_enabled():
+            return self.network
+        params = list(self.network.parameters())
+        key = (self.device, tuple(p._version for p in params), tuple(p.data_ptr() for p in params))
+        if self._bf16_cache is None or self._bf16_cache[0] != key:
+            net = copy.deepcopy(self.network).requires_grad_(False).eval()
+            net.to(torch.bfloat16)
+            net.head.float()  # the output layer stays float32 (see DirigentNetwork.denoise)
+            self._bf16_cache = (key, net)
+        return self._bf16_cache[1]
+
     def condition_image(self, batch: dict[str, Any]) -> torch.Tensor:
         """The model's condition [B, 3, S, S] float32 on the policy's device, from a batch dict."""
         s, device = self.cfg.image_size, self.device
@@ -157,9 +181,13 @@ class DirigentPolicy(nn.Module):
             return self._image(batch, "keypoint_image")
         for key in KEYPOINT_KEYS:
             if key in batch:
-                return draw_keypoint_batch(batch[key], s, self.cfg.condition, self.cfg.keypoint_radius).to(device)
-        raise KeyError(f"condition {self.cfg.condition!r} needs 'keypoint_image' or "
-                       f"'observation.human_keypoints' in the batch; it has {sorted(batch)}")
+                return draw_keypoint_batch(batch[key], s, self.cfg.condition, self.cfg.keypoint_radius).to(
+                    device
+                )
+        raise KeyError(
+            f"condition {self.cfg.condition!r} needs 'keypoint_image' or "
+            f"'observation.human_keypoints' in the batch; it has {sorted(batch)}"
+        )
 
     def _resize(self, img: torch.Tensor) -> torch.Tensor:
         s = self.cfg.image_size
@@ -191,9 +219,10 @@ class DirigentPolicy(nn.Module):
         return x0, fk
 
     # ------------------------------------------------------------------ training
-    def compute_loss(self, batch: dict[str, Any], generator: torch.Generator | None = None
-                     ) -> tuple[torch.Tensor, dict[str, float]]:
-        """Loss of one batch ("image" [B,3,S,S] in [0,1], "action" [B,n] radians); see the module docstring."""
+    def compute_loss(
+        self, batch: dict[str, Any], generator: torch.Generator | None = None
+    ) -> tuple[torch.Tensor, dict[str, float]]:
+        """Loss of a batch ("image" [B,3,S,S] in [0,1], "action" [B,n] radians); see the module docstring."""
         device, n, cfg = self.device, self.n_actions, self.cfg
         q = torch.as_tensor(batch["action"]).to(device=device, dtype=torch.float32)
         if q.ndim != 2 or q.shape[1] != n:
@@ -219,36 +248,57 @@ class DirigentPolicy(nn.Module):
             loss = loss + cfg.w_direct_cartesian * direct_mse
             info["direct_cartesian_mse"] = float(direct_mse.detach())
             if cfg.cartesian_consistency:
-                direct_pos = self._denormalize_positions(direct[:, : 3 * self.n_arms].reshape(b, self.n_arms, 3))
+                direct_pos = self._denormalize_positions(
+                    direct[:, : 3 * self.n_arms].reshape(b, self.n_arms, 3)
+                )
                 consistency = F.mse_loss(direct_pos, fk_pred.position)
                 loss = loss + cfg.w_consistency * consistency
                 info["consistency_mse"] = float(consistency.detach())
         info["loss"] = float(loss.detach())
         return loss, info
 
+    def forward(self, batch: dict[str, Any]) -> tuple[torch.Tensor, dict[str, float]]:
+        """Same as `compute_loss` (so wrappers such as DDP / accelerate can call the module)."""
+        return self.compute_loss(batch)
+
     # ------------------------------------------------------------------ inference
     @torch.no_grad()
-    def predict_vector(self, batch: dict[str, Any], steps: int | None = None,
-                       generator: torch.Generator | None = None, eta: float | None = None) -> torch.Tensor:
-        """The sampled diffusion vector x0 [B, D] in [-1, 1] (normalised actions [+ Cartesian])."""
+    def predict_vector(
+        self,
+        batch: dict[str, Any],
+        steps: int | None = None,
+        generator: torch.Generator | None = None,
+        eta: float | None = None,
+        noise: torch.Tensor | None = None,
+    ) -> torch.Tensor:
+        """The sampled diffusion vector x0 [B, D] in [-1, 1] (normalised actions [+ Cartesian]); `noise`
+        [B, D] replaces the starting noise drawn from `generator`."""
         cond = self.condition_image(batch)
+        net = self.inference_network()
         with self.autocast():
-            feats = self.network.encode_condition(cond)
+            feats = net.encode_condition(cond)
 
         def denoise(x: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
             with self.autocast():
-                return self.network.denoise(x, t, feats).float()
+                return net.denoise(x, t, feats).float()
 
         steps = self.cfg.inference_steps if steps is None else int(steps)
         shape = (cond.shape[0], self.n_actions + self.cartesian_dim)
-        return self.diffusion.sample(denoise, shape, steps=steps, eta=eta, generator=generator,
-                                     device=self.device)
+        return self.diffusion.sample(
+            denoise, shape, steps=steps, eta=eta, generator=generator, device=self.device, noise=noise
+        )
 
     @torch.no_grad()
-    def predict(self, batch: dict[str, Any], steps: int | None = None, generator: torch.Generator | None = None,
-                eta: float | None = None) -> torch.Tensor:
+    def predict(
+        self,
+        batch: dict[str, Any],
+        steps: int | None = None,
+        generator: torch.Generator | None = None,
+        eta: float | None = None,
+        noise: torch.Tensor | None = None,
+    ) -> torch.Tensor:
         """Actions [B, n] in radians (hand motors in motor units), always inside the robot's limits."""
-        x0 = self.predict_vector(batch, steps=steps, generator=generator, eta=eta)
+        x0 = self.predict_vector(batch, steps=steps, generator=generator, eta=eta, noise=noise)
         q = self.denormalize_actions(x0[:, : self.n_actions].clamp(-1.0, 1.0))
         return self.clamp_actions(q)
 
@@ -256,8 +306,6 @@ class DirigentPolicy(nn.Module):
     def checkpoint_config(self) -> dict[str, Any]:
         return {
             "format": FORMAT,
-            "format_version": FORMAT_VERSION,
-            "dirigent_version": __version__,
             "model": to_dict(self.cfg),
             "robot": {"name": self.robot.name, "action_names": self.action_names},
             "normalization": self.normalization,
@@ -266,85 +314,25 @@ class DirigentPolicy(nn.Module):
 
     def save_pretrained(self, directory: str | Path) -> Path:
         """Write model.safetensors then config.json (each atomically) into `directory`; returns it."""
-        directory = Path(directory)
-        directory.mkdir(parents=True, exist_ok=True)
-        state = {k: v.detach().to("cpu").contiguous() for k, v in self.network.state_dict().items()}
-        weights = directory / WEIGHTS_NAME
-        with atomic_path(weights) as tmp:
-            save_file(state, str(tmp), metadata={"format": "pt", "dirigent": FORMAT})
-            digest, size = _sha256(tmp), tmp.stat().st_size
-        config = self.checkpoint_config()
-        config["weights"] = {"file": WEIGHTS_NAME, "bytes": size, "sha256": digest}
-        write_json_atomic(directory / CONFIG_NAME, config)
-        return directory
+        return save_checkpoint(directory, self.network, self.checkpoint_config())
 
     @classmethod
-    def from_pretrained(cls, directory: str | Path, robot: Any = None, device: torch.device | str | None = None,
-                        precision: str | None = None) -> DirigentPolicy:
+    def from_pretrained(
+        cls,
+        directory: str | Path,
+        robot: Any = None,
+        device: torch.device | str | None = None,
+        precision: str | None = None,
+    ) -> DirigentPolicy:
         """Load a `save_pretrained` folder. `robot` defaults to the checkpoint's built-in robot; a robot whose
         name or action names differ is refused, as are unknown config fields and truncated/corrupt weights."""
-        directory = Path(directory)
-        config_path = directory / CONFIG_NAME
-        if not config_path.is_file():
-            raise FileNotFoundError(f"{config_path}: not found (expected a save_pretrained folder)")
-        meta = read_json(config_path)
-        if not isinstance(meta, dict) or meta.get("format") != FORMAT:
-            raise ValueError(f"{config_path}: not a DIRIGENt policy config (format {meta.get('format')!r})"
-                             if isinstance(meta, dict) else f"{config_path}: not a JSON object")
-        if int(meta.get("format_version", 0)) > FORMAT_VERSION:
-            raise ValueError(f"{config_path}: format_version {meta['format_version']} is newer than this "
-                             f"dirigent supports ({FORMAT_VERSION})")
-        known = {"format", "format_version", "dirigent_version", "model", "robot", "normalization", "scheduler",
-                 "weights"}
-        unknown = sorted(set(meta) - known)
-        if unknown:
-            raise ValueError(f"{config_path}: unknown top-level field(s) {unknown}")
+        config_path, meta = read_meta(directory, (FORMAT,))
         cfg = from_dict(DirigentConfig, meta["model"], source=f"{config_path} model")
         if precision is not None:
             cfg = dataclasses.replace(cfg, precision=precision)
-        saved_robot = meta["robot"]
-        if robot is None:
-            from dirigent.robots import load_robot
-
-            robot = load_robot(saved_robot["name"])
-        if robot.name != saved_robot["name"] or list(robot.action_names) != list(saved_robot["action_names"]):
-            raise ValueError(
-                f"{config_path}: checkpoint is for robot {saved_robot['name']!r} "
-                f"({len(saved_robot['action_names'])} actions), not for robot {robot.name!r} "
-                f"({len(robot.action_names)} actions{_first_difference(saved_robot['action_names'], robot)})")
-        state = _load_weights(directory, meta.get("weights"))
-        policy = cls(cfg, robot, normalization=meta["normalization"], scheduler=meta["scheduler"])
-        expected = policy.network.state_dict()
-        missing, extra = sorted(set(expected) - set(state)), sorted(set(state) - set(expected))
-        bad = [k for k in expected if k in state and state[k].shape != expected[k].shape]
-        if missing or extra or bad:
-            raise ValueError(f"{directory / WEIGHTS_NAME}: weights do not match the config "
-                             f"(missing {missing[:5]}, unexpected {extra[:5]}, wrong shape {bad[:5]})")
-        policy.network.load_state_dict(state)
+        robot = check_robot(config_path, meta["robot"], robot)
+        policy = cls(cfg, robot, normalization=meta["normalization"], scheduler=meta.get("scheduler"))
+        load_weights(directory, meta, policy.network)
         if device is not None:
             policy.to(device)
         return policy.eval()
-
-
-def _first_difference(saved: list[str], robot: Any) -> str:
-    for i, (a, b) in enumerate(zip(saved, robot.action_names, strict=False)):
-        if a != b:
-            return f"; action {i} is {a!r} in the checkpoint, {b!r} in the robot"
-    return ""
-
-
-def _load_weights(directory: Path, info: dict[str, Any] | None) -> dict[str, torch.Tensor]:
-    path = directory / WEIGHTS_NAME
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: not found")
-    if info:
-        size = path.stat().st_size
-        if size != info.get("bytes", size):
-            raise ValueError(f"{path}: truncated or corrupt weights file ({size} bytes, config.json says "
-                             f"{info['bytes']})")
-        if "sha256" in info and _sha256(path) != info["sha256"]:
-            raise ValueError(f"{path}: corrupt weights file (sha256 differs from config.json)")
-    try:
-        return load_file(str(path), device="cpu")
-    except (SafetensorError, OSError, ValueError) as e:
-        raise ValueError(f"{path}: cannot read safetensors file (truncated or corrupt?): {e}") from None

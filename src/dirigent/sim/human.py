@@ -49,7 +49,7 @@ class ArmModel:
         return self.person.reach(side)
 
     def fk(self, q: np.ndarray, side: str) -> tuple[np.ndarray, list[np.ndarray]]:
-        """Joint positions [N, 4, 3] (shoulder, elbow, wrist, palm) for q [N, 6]; also the world hinge axes."""
+        """Joint positions [N, 4, 3] (shoulder, elbow, wrist, palm) for q [N, 6]; also the hinge axes."""
         q = np.asarray(q, dtype=np.float64).reshape(-1, N_ARM)
         S, E0, W0, P0 = self.rest[side]
         ax = self.axes[side]
@@ -67,8 +67,15 @@ class ArmModel:
         world_axes = [np.broadcast_to(ax[0], (n, 3)), Ra @ ax[1], Rb @ ax[2], Ru @ ax[3]]
         return pts, world_axes
 
-    def ik(self, targets: np.ndarray, side: str, q_pref: np.ndarray, iterations: int = 20,
-           reg: float = 3e-4, damping: float = 1e-4) -> np.ndarray:
+    def ik(
+        self,
+        targets: np.ndarray,
+        side: str,
+        q_pref: np.ndarray,
+        iterations: int = 20,
+        reg: float = 3e-4,
+        damping: float = 1e-4,
+    ) -> np.ndarray:
         """Joint values [N, 6] putting the palm centre at targets [N, 3].
 
         The four proximal joints are solved by damped Gauss-Newton with a pull towards the personal
@@ -91,8 +98,9 @@ class ArmModel:
         return q
 
 
-def reachable(targets: np.ndarray, shoulder: np.ndarray, reach: float, forward_min: float = 0.12,
-              fraction: float = 0.96) -> np.ndarray:
+def reachable(
+    targets: np.ndarray, shoulder: np.ndarray, reach: float, forward_min: float = 0.12, fraction: float = 0.96
+) -> np.ndarray:
     """Targets pulled inside the arm's reach sphere and in front of the body (-y is forward)."""
     d = targets - shoulder
     d[:, 1] = np.minimum(d[:, 1], -forward_min)

@@ -21,11 +21,38 @@ MATERIALS = ("skin", "shirt", "trousers", "hair", "shoes", "eyes")
 GROUPS = ("torso", "upper_l", "fore_l", "hand_l", "upper_r", "fore_r", "hand_r")
 SIDES = ("l", "r")
 # COCO-17 keypoints fixed to the torso body; the arm ones come from the arm model.
-TORSO_KEYPOINTS = ("nose", "left_eye", "right_eye", "left_ear", "right_ear", "left_hip", "right_hip",
-                   "left_knee", "right_knee", "left_ankle", "right_ankle")
-COCO17 = ("nose", "left_eye", "right_eye", "left_ear", "right_ear", "left_shoulder", "right_shoulder",
-          "left_elbow", "right_elbow", "left_wrist", "right_wrist", "left_hip", "right_hip", "left_knee",
-          "right_knee", "left_ankle", "right_ankle")
+TORSO_KEYPOINTS = (
+    "nose",
+    "left_eye",
+    "right_eye",
+    "left_ear",
+    "right_ear",
+    "left_hip",
+    "right_hip",
+    "left_knee",
+    "right_knee",
+    "left_ankle",
+    "right_ankle",
+)
+COCO17 = (
+    "nose",
+    "left_eye",
+    "right_eye",
+    "left_ear",
+    "right_ear",
+    "left_shoulder",
+    "right_shoulder",
+    "left_elbow",
+    "right_elbow",
+    "left_wrist",
+    "right_wrist",
+    "left_hip",
+    "right_hip",
+    "left_knee",
+    "right_knee",
+    "left_ankle",
+    "right_ankle",
+)
 
 
 @dataclasses.dataclass
@@ -107,8 +134,13 @@ def save_participant(p: Participant, path: str | Path) -> Path:
     from dirigent.utils.io import atomic_path
 
     path = Path(path)
-    meta = {"format": FORMAT_VERSION, "name": p.name, "stance": p.stance, "traits": dataclasses.asdict(p.traits),
-            "body": p.body}
+    meta = {
+        "format": FORMAT_VERSION,
+        "name": p.name,
+        "stance": p.stance,
+        "traits": dataclasses.asdict(p.traits),
+        "body": p.body,
+    }
     if len(p.vertices) >= 65536:
         raise ValueError(f"{path}: {len(p.vertices)} vertices do not fit the uint16 face format")
     with atomic_path(path) as tmp, open(tmp, "wb") as fh:
@@ -126,6 +158,7 @@ def save_participant(p: Participant, path: str | Path) -> Path:
             torso_keypoints=p.torso_keypoints.astype(np.float32),
             colors=p.colors.astype(np.float32),
         )
+    path.chmod(0o644)  # mkstemp creates 0600; asset files are meant to be shared
     return path
 
 
@@ -139,8 +172,19 @@ def load_participant(path: str | Path) -> Participant:
     except (OSError, ValueError) as e:
         raise ValueError(f"{path}: not a participant .npz: {e}") from None
     with z:
-        need = ("meta", "vertices", "faces", "face_material", "bone_ids", "bone_weights", "bind_pos", "bind_rot",
-                "joints", "torso_keypoints", "colors")
+        need = (
+            "meta",
+            "vertices",
+            "faces",
+            "face_material",
+            "bone_ids",
+            "bone_weights",
+            "bind_pos",
+            "bind_rot",
+            "joints",
+            "torso_keypoints",
+            "colors",
+        )
         missing = [k for k in need if k not in z.files]
         if missing:
             raise ValueError(f"{path}: participant file lacks field(s) {missing}")
@@ -167,14 +211,18 @@ def load_participant(path: str | Path) -> Participant:
             traits=ImitationTraits(**traits),
             body=meta["body"],
         )
-    checks = [("vertices", p.vertices.shape[1:] == (3,)), ("faces", p.faces.shape[1:] == (3,)),
-              ("faces", len(p.faces) == 0 or int(p.faces.max()) < len(p.vertices)),
-              ("face_material", len(p.face_material) == len(p.faces)),
-              ("bone_ids", p.bone_ids.shape == (len(p.vertices), 2)),
-              ("bone_ids", int(p.bone_ids.max()) < len(GROUPS)),
-              ("bind_rot", p.bind_rot.shape == (len(GROUPS), 3, 3)), ("joints", p.joints.shape == (2, 4, 3)),
-              ("torso_keypoints", p.torso_keypoints.shape == (len(TORSO_KEYPOINTS), 3)),
-              ("colors", p.colors.shape == (len(MATERIALS), 3))]
+    checks = [
+        ("vertices", p.vertices.shape[1:] == (3,)),
+        ("faces", p.faces.shape[1:] == (3,)),
+        ("faces", len(p.faces) == 0 or int(p.faces.max()) < len(p.vertices)),
+        ("face_material", len(p.face_material) == len(p.faces)),
+        ("bone_ids", p.bone_ids.shape == (len(p.vertices), 2)),
+        ("bone_ids", int(p.bone_ids.max()) < len(GROUPS)),
+        ("bind_rot", p.bind_rot.shape == (len(GROUPS), 3, 3)),
+        ("joints", p.joints.shape == (2, 4, 3)),
+        ("torso_keypoints", p.torso_keypoints.shape == (len(TORSO_KEYPOINTS), 3)),
+        ("colors", p.colors.shape == (len(MATERIALS), 3)),
+    ]
     for field, ok in checks:
         if not ok:
             raise ValueError(f"{path}: field {field!r} has an unexpected shape or value range")
@@ -185,7 +233,9 @@ def default_participant_paths() -> list[Path]:
     """The participant files shipped with the package, in order."""
     paths = sorted(ASSETS.glob("participant-*.npz"))
     if not paths:
-        raise FileNotFoundError(f"{ASSETS}: no participant-*.npz files; run `dirigent sim build-participants`")
+        raise FileNotFoundError(
+            f"{ASSETS}: no participant-*.npz files; run `dirigent sim build-participants`"
+        )
     return paths
 
 
@@ -207,6 +257,8 @@ def load_participants(source: str | Path | None = None, count: int | None = None
     for i in range(len(loaded), count):
         base = loaded[i % len(loaded)]
         rng = np.random.default_rng(1000 + i)
-        stance = dict(base.stance, lateral=float(rng.uniform(-0.12, 0.12)), distance=float(rng.uniform(1.9, 2.2)))
+        stance = dict(
+            base.stance, lateral=float(rng.uniform(-0.12, 0.12)), distance=float(rng.uniform(1.9, 2.2))
+        )
         out.append(dataclasses.replace(base, name=f"{base.name}-copy{i}", stance=stance))
     return out

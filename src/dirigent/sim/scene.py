@@ -17,6 +17,27 @@ from .participants import COCO17, GROUPS, MATERIALS, SIDES, TORSO_KEYPOINTS, Par
 choose_gl_backend()
 import mujoco  # noqa: E402  (the GL backend must be chosen first)
 
+
+def _fix_gl_context() -> None:
+    """If mujoco was imported before MUJOCO_GL was set (pytorch-kinematics imports it), it picked GLFW,
+    which needs a display; switch its offscreen context class to the chosen headless backend."""
+    from mujoco.rendering.classic import gl_context
+
+    want = choose_gl_backend()
+    if getattr(gl_context, "_MUJOCO_GL", want) == want:
+        return
+    if want == "egl":
+        from mujoco.egl import GLContext
+    elif want == "osmesa":
+        from mujoco.osmesa import GLContext
+    else:
+        return
+    gl_context.GLContext = GLContext
+    gl_context._MUJOCO_GL = want
+
+
+_fix_gl_context()
+
 SKIN_GROUP = 1
 
 
@@ -36,12 +57,12 @@ class SceneStyle:
     light_diffuse: float = 0.6
     ambient: float = 0.35
     headlight: float = 0.25
-    look_height: float = 1.25
-    """Height (m) of the point on the person the camera aims at."""
+    look_height: float = 0.74
+    """Height of the point on the person the camera aims at, as a fraction of the body height."""
     cam_jitter_pos: tuple[float, float, float] = (0.0, 0.0, 0.0)
     cam_jitter_rot: tuple[float, float, float] = (0.0, 0.0, 0.0)
     """Small extra rotation (rad) of the camera about its x, y, z axes."""
-    fovy: float = 48.0
+    fovy: float = 54.0
     """Vertical field of view in degrees."""
 
 
@@ -53,15 +74,20 @@ def random_style(rng: np.random.Generator) -> SceneStyle:
     tex = str(rng.choice(["flat", "flat", "checker", "gradient"]))
     floor = np.full(3, u(0.25, 0.6)) * np.array([u(0.9, 1.1), u(0.85, 1.0), u(0.75, 0.95)])
     return SceneStyle(
-        wall_rgb=tuple(float(x) for x in base), wall_rgb2=tuple(float(x) for x in base * u(0.8, 0.95)),
-        wall_texture=tex, wall_distance=float(u(0.8, 1.8)),
-        floor_rgb=tuple(float(x) for x in floor), floor_rgb2=tuple(float(x) for x in floor * 0.85),
+        wall_rgb=tuple(float(x) for x in base),
+        wall_rgb2=tuple(float(x) for x in base * u(0.8, 0.95)),
+        wall_texture=tex,
+        wall_distance=float(u(0.8, 1.8)),
+        floor_rgb=tuple(float(x) for x in floor),
+        floor_rgb2=tuple(float(x) for x in floor * 0.85),
         light_dir=(float(u(-0.8, 0.3)), float(u(-0.7, 0.7)), -1.0),
-        light_diffuse=float(u(0.4, 0.75)), ambient=float(u(0.25, 0.45)), headlight=float(u(0.1, 0.35)),
-        look_height=float(u(1.18, 1.32)),
+        light_diffuse=float(u(0.4, 0.75)),
+        ambient=float(u(0.25, 0.45)),
+        headlight=float(u(0.1, 0.35)),
+        look_height=float(u(0.71, 0.77)),
         cam_jitter_pos=tuple(float(x) for x in rng.normal(0, 0.01, 3)),
         cam_jitter_rot=tuple(float(x) for x in rng.normal(0, 0.015, 3)),
-        fovy=float(u(46.0, 50.0)),
+        fovy=float(u(52.0, 56.0)),
     )
 
 
@@ -89,13 +115,15 @@ def person_transform(person: Participant) -> tuple[np.ndarray, np.ndarray]:
 
 
 def look_at_camera(camera_pose: np.ndarray, target: np.ndarray, style: SceneStyle) -> np.ndarray:
-    """Optical camera frame [4,4] (x right, y down, z forward) at the eye-camera position aimed at `target`."""
+    """Optical frame [4,4] (x right, y down, z forward) at the eye-camera position, aimed at `target`."""
     pose = np.asarray(camera_pose, dtype=np.float64)
     pos = pose[:3, 3] + np.asarray(style.cam_jitter_pos)
     forward = pose[:3, 2]
     if forward[0] < 0.5:
-        raise ValueError(f"camera pose looks along {forward.round(3).tolist()}: expected the optical z axis "
-                         "(forward) to point to +x, where the participant stands")
+        raise ValueError(
+            f"camera pose looks along {forward.round(3).tolist()}: expected the optical z axis "
+            "(forward) to point to +x, where the participant stands"
+        )
     z = target - pos
     z = z / np.linalg.norm(z)
     x = np.cross(z, [0.0, 0.0, 1.0])
@@ -117,37 +145,50 @@ def _quat(R: np.ndarray) -> np.ndarray:
     return q
 
 
-def scene_xml(person: Participant, style: SceneStyle, cam: np.ndarray, shadow_size: int = 1024) -> str:
+def scene_xml(person: Participant, style: SceneStyle, cam: np.ndarray, shadow_size: int = 512) -> str:
     """The MJCF of the room, the skinned person and the camera `cam` (optical frame [4,4])."""
     R, t = person_transform(person)
     root_quat = _quat(R)
     st = person.stance
     wall_x = st["distance"] + style.wall_distance
+    repeat = 6 if style.wall_texture == "checker" else 1
+    shadows = "true" if shadow_size > 0 else "false"
+    diffuse = _fmt([style.light_diffuse] * 3)
     # MuJoCo cameras look along -z with y up: flip the optical y and z axes.
     cx, cy = cam[:3, 0], -cam[:3, 1]
     j = {side: person.joints[i] for i, side in enumerate(SIDES)}
-    parts = [f"""<mujoco model="diri-{person.name}">
+    parts = [
+        f"""<mujoco model="diri-{person.name}">
 <compiler angle="radian"/>
-<visual><quality shadowsize="{shadow_size}" offsamples="0"/>
+<visual><quality shadowsize="{max(shadow_size, 64)}" offsamples="0"/>
 <headlight ambient="{style.ambient:.3f} {style.ambient:.3f} {style.ambient:.3f}"
  diffuse="{style.headlight:.3f} {style.headlight:.3f} {style.headlight:.3f}" specular="0.05 0.05 0.05"/>
 <map znear="0.05" zfar="20"/><global offwidth="1024" offheight="1024"/></visual>
 <asset>
-<texture name="wall" type="2d" builtin="{style.wall_texture if style.wall_texture != 'flat' else 'flat'}"
+<texture name="wall" type="2d" builtin="{style.wall_texture}"
  rgb1="{_fmt(style.wall_rgb)}" rgb2="{_fmt(style.wall_rgb2)}" width="256" height="256"/>
-<material name="wall" texture="wall" texrepeat="{6 if style.wall_texture == 'checker' else 1} 3" specular="0.05"/>
-<texture name="floor" type="2d" builtin="checker" rgb1="{_fmt(style.floor_rgb)}" rgb2="{_fmt(style.floor_rgb2)}"
- width="256" height="256"/>
-<material name="floor" texture="floor" texrepeat="8 8" specular="0.1"/>"""]
-    spec = {"skin": (0.25, 0.4), "shirt": (0.05, 0.1), "trousers": (0.05, 0.1), "hair": (0.15, 0.3),
-            "shoes": (0.2, 0.4), "eyes": (0.5, 0.8)}
+<material name="wall" texture="wall" texrepeat="{repeat} 3" specular="0.05"/>
+<texture name="floor" type="2d" builtin="checker" rgb1="{_fmt(style.floor_rgb)}"
+ rgb2="{_fmt(style.floor_rgb2)}" width="256" height="256"/>
+<material name="floor" texture="floor" texrepeat="8 8" specular="0.1"/>"""
+    ]
+    spec = {
+        "skin": (0.25, 0.4),
+        "shirt": (0.05, 0.1),
+        "trousers": (0.05, 0.1),
+        "hair": (0.15, 0.3),
+        "shoes": (0.2, 0.4),
+        "eyes": (0.5, 0.8),
+    }
     for i, m in enumerate(MATERIALS):
         sp, sh = spec[m]
-        parts.append(f'<material name="p_{m}" rgba="{_fmt(person.colors[i])} 1" specular="{sp}" shininess="{sh}"/>')
+        parts.append(
+            f'<material name="p_{m}" rgba="{_fmt(person.colors[i])} 1" specular="{sp}" shininess="{sh}"/>'
+        )
     parts.append("</asset>")
     parts.append(f"""<worldbody>
-<light name="key" directional="true" castshadow="true" dir="{_fmt(style.light_dir)}" pos="0 0 4"
- diffuse="{style.light_diffuse:.3f} {style.light_diffuse:.3f} {style.light_diffuse:.3f}" specular="0.1 0.1 0.1"/>
+<light name="key" directional="true" castshadow="{shadows}" dir="{_fmt(style.light_dir)}" pos="0 0 4"
+ diffuse="{diffuse}" specular="0.1 0.1 0.1"/>
 <geom name="floor" type="plane" size="8 8 0.1" material="floor"/>
 <geom name="wall" type="plane" size="4 3 0.1" pos="{wall_x:.4f} 0 3" zaxis="-1 0 0" material="wall"/>
 <camera name="eye" pos="{_fmt(cam[:3, 3])}" xyaxes="{_fmt(cx)} {_fmt(cy)}" fovy="{style.fovy:.3f}"/>
@@ -156,13 +197,17 @@ def scene_xml(person: Participant, style: SceneStyle, cam: np.ndarray, shadow_si
         ax = joint_axes(side)
         S, E0, W0, _ = j[side]
         names = ["flex", "abd", "rot", "elbow", "wflex", "wdev"]
-        hinge = [f'<joint name="{side}_{names[k]}" type="hinge" axis="{_fmt(ax[k])}" limited="false"/>'
-                 for k in range(N_ARM)]
+        hinge = [
+            f'<joint name="{side}_{names[k]}" type="hinge" axis="{_fmt(ax[k])}" limited="false"/>'
+            for k in range(N_ARM)
+        ]
         inertial = '<inertial pos="0 0 0" mass="1" diaginertia="0.01 0.01 0.01"/>'
-        parts.append(f'<body name="upper_{side}" pos="{_fmt(S)}">{inertial}{"".join(hinge[0:3])}'
-                     f'<body name="fore_{side}" pos="{_fmt(E0 - S)}">{inertial}{hinge[3]}'
-                     f'<body name="hand_{side}" pos="{_fmt(W0 - E0)}">{inertial}{"".join(hinge[4:6])}'
-                     f"</body></body></body>")
+        parts.append(
+            f'<body name="upper_{side}" pos="{_fmt(S)}">{inertial}{"".join(hinge[0:3])}'
+            f'<body name="fore_{side}" pos="{_fmt(E0 - S)}">{inertial}{hinge[3]}'
+            f'<body name="hand_{side}" pos="{_fmt(W0 - E0)}">{inertial}{"".join(hinge[4:6])}'
+            f"</body></body></body>"
+        )
     parts.append("</body></worldbody><deformable>")
     parts.extend(_skins(person))
     parts.append("</deformable></mujoco>")
@@ -187,33 +232,50 @@ def _skins(person: Participant) -> list[str]:
             vids, ws = np.concatenate(vid), np.concatenate(w)
             if len(vids) == 0:
                 continue
-            bones.append(f'<bone body="{g}" bindpos="{_fmt(person.bind_pos[gi])}" '
-                         f'bindquat="{_fmt(_quat(person.bind_rot[gi]))}" vertid="{" ".join(map(str, vids))}" '
-                         f'vertweight="{_fmt(ws)}"/>')
-        out.append(f'<skin name="skin_{m}" material="p_{m}" group="{SKIN_GROUP}" '
-                   f'vertex="{_fmt(person.vertices[used])}" face="{" ".join(map(str, local_faces.reshape(-1)))}">'
-                   + "".join(bones) + "</skin>")
+            bones.append(
+                f'<bone body="{g}" bindpos="{_fmt(person.bind_pos[gi])}" '
+                f'bindquat="{_fmt(_quat(person.bind_rot[gi]))}" vertid="{" ".join(map(str, vids))}" '
+                f'vertweight="{_fmt(ws)}"/>'
+            )
+        out.append(
+            f'<skin name="skin_{m}" material="p_{m}" group="{SKIN_GROUP}" '
+            f'vertex="{_fmt(person.vertices[used])}" face="{" ".join(map(str, local_faces.reshape(-1)))}">'
+            + "".join(bones)
+            + "</skin>"
+        )
     return out
 
 
 class SceneRenderer:
     """Renders one participant for one recording's style; `render(q)` takes both arms' joint values."""
 
-    def __init__(self, person: Participant, style: SceneStyle, camera_pose: np.ndarray, resolution: int = 256,
-                 shadow_size: int = 1024):
+    def __init__(
+        self,
+        person: Participant,
+        style: SceneStyle,
+        camera_pose: np.ndarray,
+        resolution: int = 256,
+        shadow_size: int = 0,
+    ):
+        """shadow_size: shadow map size in pixels, 0 for no shadows (the default: 3x faster on a CPU)."""
         self.person = person
         self.style = style
         self.resolution = resolution
         R, t = person_transform(person)
         self.R, self.t = R, t
-        target = R @ np.array([0.0, 0.0, style.look_height]) + t
+        target = R @ np.array([0.0, 0.0, style.look_height * person.height]) + t
         self.cam = look_at_camera(camera_pose, target, style)
         self.model = mujoco.MjModel.from_xml_string(scene_xml(person, style, self.cam, shadow_size))
         self.data = mujoco.MjData(self.model)
         self.renderer = mujoco.Renderer(self.model, resolution, resolution)
         self.arms = ArmModel(person)
-        self._qadr = {side: [self.model.joint(f"{side}_{n}").qposadr[0]
-                             for n in ("flex", "abd", "rot", "elbow", "wflex", "wdev")] for side in SIDES}
+        self._qadr = {
+            side: [
+                self.model.joint(f"{side}_{n}").qposadr[0]
+                for n in ("flex", "abd", "rot", "elbow", "wflex", "wdev")
+            ]
+            for side in SIDES
+        }
         self._hidden = mujoco.MjvOption()
         self._hidden.skingroup[SKIN_GROUP] = 0
 

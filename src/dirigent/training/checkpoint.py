@@ -1,4 +1,4 @@
-"""Checkpoints without pickles: the policy through `save_pretrained`, the training state as safetensors + JSON.
+"""Checkpoints without pickles: the policy via `save_pretrained`, the training state as safetensors + JSON.
 
 Layout (docs/architecture.md, "Runs")::
 
@@ -105,8 +105,12 @@ def capture_rng() -> dict[str, Any]:
     out: dict[str, Any] = {
         "torch_cpu": torch.get_rng_state(),
         "numpy_keys": torch.from_numpy(np.asarray(np_state[1], dtype=np.uint32).astype(np.int64)),
-        "numpy": {"kind": np_state[0], "pos": int(np_state[2]), "has_gauss": int(np_state[3]),
-                  "cached_gaussian": float(np_state[4])},
+        "numpy": {
+            "kind": np_state[0],
+            "pos": int(np_state[2]),
+            "has_gauss": int(np_state[3]),
+            "cached_gaussian": float(np_state[4]),
+        },
         "python": {"version": py_version, "state": list(py_state), "gauss_next": py_gauss},
     }
     if torch.cuda.is_available():
@@ -125,7 +129,9 @@ def restore_rng(state: dict[str, Any]) -> None:
             torch.cuda.set_rng_state(cuda[0])
     np_meta = state["numpy"]
     keys = state["numpy_keys"].numpy().astype(np.uint32)
-    np.random.set_state((np_meta["kind"], keys, np_meta["pos"], np_meta["has_gauss"], np_meta["cached_gaussian"]))
+    np.random.set_state(
+        (np_meta["kind"], keys, np_meta["pos"], np_meta["has_gauss"], np_meta["cached_gaussian"])
+    )
     py = state["python"]
     random.setstate((py["version"], tuple(py["state"]), py["gauss_next"]))
 
@@ -151,7 +157,9 @@ def load_rng_file(path: Path, rank: int = 0) -> dict[str, Any]:
         world = int(meta.get("world_size", "1"))
         r = rank if rank < world else 0
         keys = set(f.keys())
-        cuda = sorted((k for k in keys if k.startswith(f"rank{r}.torch_cuda.")), key=lambda k: int(k.rsplit(".", 1)[1]))
+        cuda = sorted(
+            (k for k in keys if k.startswith(f"rank{r}.torch_cuda.")), key=lambda k: int(k.rsplit(".", 1)[1])
+        )
         out: dict[str, Any] = {
             "torch_cpu": f.get_tensor(f"rank{r}.torch_cpu"),
             "numpy_keys": f.get_tensor(f"rank{r}.numpy_keys"),
@@ -173,7 +181,7 @@ def _read_safetensors(path: Path) -> tuple[dict[str, torch.Tensor], dict[str, st
         raise ValueError(f"{path}: not a readable safetensors file: {e}") from None
 
 
-# ---------------------------------------------------------------------------------------------- whole checkpoints
+# ------------------------------------------------------------------------------------------ whole checkpoints
 def save_checkpoint(
     ckpt_dir: str | Path,
     policy: Any,
@@ -231,8 +239,9 @@ def resolve_checkpoint(run_dir: str | Path, name: str = "last") -> Path:
     raise FileNotFoundError(f"{ckpt}: no such checkpoint (the run has: {have or 'none'})")
 
 
-def load_training_state(ckpt_dir: str | Path, rank: int = 0) -> tuple[TrainingState, dict[str, Any],
-                                                                      dict[str, Any], dict[str, Any]]:
+def load_training_state(
+    ckpt_dir: str | Path, rank: int = 0
+) -> tuple[TrainingState, dict[str, Any], dict[str, Any], dict[str, Any]]:
     """(training state, optimizer state dict, this rank's RNG state, the rest of training_state.json)."""
     sdir = Path(ckpt_dir) / STATE
     payload = read_json(sdir / STATE_FILE)

@@ -1,14 +1,15 @@
 """`dirigent train`: train a DIRIGENt model (also `python -m dirigent.training.cli`, e.g. under torchrun).
 
-    dirigent train --data DIR --out RUN [--split random|person=<id>|task=<name>|fold=<k>] [--epochs 20]
-                   [--batch-size 6] [--lr 1e-4] [--seed 0] [--resume] [--max-steps N] [--time-budget MIN]
-                   [--preset paper|fast|tiny] [--model.<field> VALUE ...]
-    torchrun --nproc-per-node=2 -m dirigent.training.cli --data DIR --out RUN ...
+dirigent train --data DIR --out RUN [--split random|person=<id>|task=<name>|fold=<k>] [--epochs 20]
+               [--batch-size 6] [--lr 1e-4] [--seed 0] [--resume] [--max-steps N] [--time-budget MIN]
+               [--preset paper|fast|tiny] [--model.<field> VALUE ...]
+torchrun --nproc-per-node=2 -m dirigent.training.cli --data DIR --out RUN ...
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -38,17 +39,24 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
     preset = getattr(args, "preset", None)
     if resume and out is not None and (Path(out) / CONFIG_FILE).exists():
         base = load_train_config(out)
-        changed = sorted(k[len("model__"):] for k in vars(args) if k.startswith("model__")
-                         and k[len("model__"):] not in RESUMABLE_MODEL_FIELDS)
+        changed = sorted(
+            k[len("model__") :]
+            for k in vars(args)
+            if k.startswith("model__") and k[len("model__") :] not in RESUMABLE_MODEL_FIELDS
+        )
         if changed or (preset is not None and preset != base.preset):
-            raise ValueError(f"{Path(out) / CONFIG_FILE}: the model of a run cannot change on --resume "
-                             f"(given: {changed or ['--preset ' + str(preset)]}); start a new --out instead")
+            raise ValueError(
+                f"{Path(out) / CONFIG_FILE}: the model of a run cannot change on --resume "
+                f"(given: {changed or ['--preset ' + str(preset)]}); start a new --out instead"
+            )
     else:
+        # DirigentConfig.preset names the presets when given an unknown one
         base = TrainConfig(model=DirigentConfig.preset(preset) if preset else DirigentConfig())
     return dataclass_from_args(TrainConfig, args, base=base)
 
 
 def run(args: argparse.Namespace) -> int:
+    from dirigent.data.errors import DatasetError
     from dirigent.training.loop import train
 
     try:
@@ -57,9 +65,16 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as e:
         print(f"dirigent train: {e}", file=sys.stderr)
         return 2
-    result = train(cfg)
-    print(f"{result.run_dir}: {result.stopped} at epoch {result.state.epoch}, step {result.state.step}",
-          file=sys.stderr)
+    try:
+        result = train(cfg)
+    except (FileExistsError, FileNotFoundError, DatasetError) as e:
+        print(f"dirigent train: {e}", file=sys.stderr)
+        return 2
+    if int(os.environ.get("RANK", "0")) == 0:
+        print(
+            f"{result.run_dir}: {result.stopped} at epoch {result.state.epoch}, step {result.state.step}",
+            file=sys.stderr,
+        )
     return 0
 
 

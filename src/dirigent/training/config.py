@@ -1,4 +1,4 @@
-"""`TrainConfig`: one training run (data, split, optimisation, limits, checkpoints) with the model config nested.
+"""`TrainConfig`: one training run (data, split, optimisation, limits, checkpoints), model config nested.
 
 Defaults follow the paper: Adam, batch 6, 20 epochs, lr 1e-4. The field docstrings are the `dirigent train`
 help text; `--model.<field>` sets a field of the nested `DirigentConfig`.
@@ -8,9 +8,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal
 
-from dirigent.models import DirigentConfig
+from dirigent.models import PRESETS, DirigentConfig
 from dirigent.utils.config import from_dict, to_dict
 from dirigent.utils.io import read_json, write_json_atomic
 
@@ -26,7 +25,7 @@ class TrainConfig:
     out: Path | None = None
     """Run folder: train_config.json, split.json, checkpoints/, tb/ and later the evaluation."""
     split: str = "random"
-    """Held-out split: random (seeded 90:10), random:<train fraction>, person=<id>, fold=<k> or task=<name>."""
+    """Held-out split: random (seeded 90:10), random:<train fraction>, person=<id>, fold=<k>, task=<name>."""
     epochs: int = 20
     """Passes over the training split (the paper: 20)."""
     batch_size: int = 6
@@ -42,11 +41,11 @@ class TrainConfig:
     seed: int = 0
     """Seed of the split, the weight init, the sampler and the diffusion noise."""
     resume: bool = False
-    """Continue the run in --out from checkpoints/last (its saved config is used; flags given now override)."""
+    """Continue the run in --out from checkpoints/last (with its saved config; flags given now override)."""
     max_steps: int | None = None
     """Stop once the run has made this many optimizer steps in total (this invocation only; not inherited)."""
     time_budget: float | None = None
-    """Stop after this many minutes of training in this invocation (a checkpoint is written; not inherited)."""
+    """Stop after this many minutes of training in this invocation (writes a checkpoint; not inherited)."""
     val_frames: int = 1000
     """Held-out frames used by the per-epoch validation (evenly spaced; 0 = all). `dirigent eval` uses all."""
     val_batch_size: int = 32
@@ -64,8 +63,8 @@ class TrainConfig:
     device: str = "auto"
     """auto (cuda if available), cpu or cuda; under torchrun every process takes its own GPU."""
     ddp_find_unused_parameters: bool = False
-    """Multi-process only: let DDP tolerate parameters without gradients (slower; needed by some ablations)."""
-    preset: Literal["paper", "fast", "tiny"] | None = None
+    """Multi-process only: let DDP tolerate parameters without gradients (slower; for some ablations)."""
+    preset: str | None = None
     """Model preset giving the --model.* defaults: paper, fast (no 32x32 attention) or tiny (tests)."""
     model: DirigentConfig = field(default_factory=DirigentConfig)
     """The DIRIGENt network, diffusion and loss."""
@@ -93,6 +92,8 @@ class TrainConfig:
             errors.append(f"time_budget must be > 0 minutes, got {self.time_budget}")
         if self.device not in ("auto", "cpu", "cuda") and not self.device.startswith("cuda:"):
             errors.append(f"device must be auto, cpu or cuda, got {self.device!r}")
+        if self.preset is not None and self.preset not in PRESETS:
+            errors.append(f"preset must be one of {sorted(PRESETS)}, got {self.preset!r}")
         if errors:
             raise ValueError("train config: " + "; ".join(errors))
 
@@ -104,7 +105,12 @@ class TrainConfig:
 def dataset_kwargs(model: DirigentConfig, cache: bool = True) -> dict:
     """DiriDataset arguments matching a model config."""
     extra = ("observation.human_keypoints",) if model.condition != "rgb" else ()
-    return {"image_size": model.image_size, "past_frames": model.past_frames, "extra_keys": extra, "cache": cache}
+    return {
+        "image_size": model.image_size,
+        "past_frames": model.past_frames,
+        "extra_keys": extra,
+        "cache": cache,
+    }
 
 
 def save_train_config(cfg: TrainConfig, run_dir: Path) -> None:

@@ -1,9 +1,9 @@
 """The training loop: accelerate (one process, or many under torchrun), exact resume, validation, TensorBoard.
 
-Exactness: the sampler's order is a pure function of (seed, epoch) and its position is saved, the DataLoader has
-its own generator (so iterating it never touches the global RNG), validation draws its noise from a private
-generator, and weights, Adam state and every rank's RNG states are checkpointed. A run stopped after K steps
-and resumed therefore ends with the same weights as an uninterrupted one (fp32, deterministic kernels).
+Exactness: the sampler's order is a pure function of (seed, epoch) and its position is saved, the DataLoader
+has its own generator (so iterating it never touches the global RNG), validation draws its noise from a
+private generator, and weights, Adam state and every rank's RNG states are checkpointed. A run stopped after
+K steps and resumed thus ends with the same weights as an uninterrupted one (fp32, deterministic kernels).
 """
 
 from __future__ import annotations
@@ -24,6 +24,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from dirigent.data.errors import DatasetError
 from dirigent.training.checkpoint import (
     PRETRAINED,
     TrainingState,
@@ -47,12 +48,18 @@ def index_hash(indices: np.ndarray) -> str:
     return hashlib.sha256(np.asarray(indices, dtype="<i8").tobytes()).hexdigest()
 
 
-def split_record(spec: str, seed: int, train_idx: np.ndarray, test_idx: np.ndarray, meta: Any) -> dict[str, Any]:
+def split_record(
+    spec: str, seed: int, train_idx: np.ndarray, test_idx: np.ndarray, meta: Any
+) -> dict[str, Any]:
     """What a run stores about its split: the held-out indices in full, the training side as count + hash."""
     return {
         "spec": spec,
         "seed": seed,
-        "dataset": {"root": str(meta.root), "n_frames": int(meta.n_frames), "n_episodes": int(meta.n_episodes)},
+        "dataset": {
+            "root": str(meta.root),
+            "n_frames": int(meta.n_frames),
+            "n_episodes": int(meta.n_episodes),
+        },
         "n_train": int(len(train_idx)),
         "n_test": int(len(test_idx)),
         "train_sha256": index_hash(train_idx),
@@ -63,9 +70,10 @@ def split_record(spec: str, seed: int, train_idx: np.ndarray, test_idx: np.ndarr
 
 def check_split(record: dict[str, Any], train_idx: np.ndarray, test_idx: np.ndarray, where: Path) -> None:
     if record["train_sha256"] != index_hash(train_idx) or record["test_sha256"] != index_hash(test_idx):
-        raise ValueError(
-            f"{where}: the split {record['spec']!r} (seed {record['seed']}) now gives other frames than when the run "
-            f"started ({record['n_train']}/{record['n_test']} then, {len(train_idx)}/{len(test_idx)} now): "
+        raise DatasetError(
+            f"{where}: the split {record['spec']!r} (seed {record['seed']}) now gives other frames than "
+            f"when the run started ({record['n_train']}/{record['n_test']} then, "
+            f"{len(train_idx)}/{len(test_idx)} now): "
             "has the dataset changed?"
         )
 
@@ -87,8 +95,9 @@ class EpochBatchSampler:
     `set_epoch(e, start_batch=b)` makes the next iteration start at batch b of epoch e (resume).
     """
 
-    def __init__(self, n: int, batch_size: int, seed: int, rank: int = 0, world_size: int = 1,
-                 shuffle: bool = True):
+    def __init__(
+        self, n: int, batch_size: int, seed: int, rank: int = 0, world_size: int = 1, shuffle: bool = True
+    ):
         if n < 1:
             raise ValueError("the training split is empty")
         self.n, self.batch_size, self.seed = n, batch_size, seed
@@ -141,8 +150,10 @@ def seed_everything(seed: int) -> None:
 
 def to_device(batch: dict[str, Any], device: torch.device) -> dict[str, Any]:
     non_blocking = device.type == "cuda"
-    return {k: v.to(device, non_blocking=non_blocking) if isinstance(v, torch.Tensor) else v
-            for k, v in batch.items()}
+    return {
+        k: v.to(device, non_blocking=non_blocking) if isinstance(v, torch.Tensor) else v
+        for k, v in batch.items()
+    }
 
 
 def make_accelerator(cfg: TrainConfig) -> Any:
@@ -191,8 +202,24 @@ class _Accum:
 
     def means(self) -> dict[str, float]:
         n = max(self.n, 1)
-        return {"train_loss": self.loss / n, "train_joint_mse": self.joint_mse / n,
-                "train_cartesian_mse": self.cartesian_mse / n}
+        return {
+            "train_loss": self.loss / n,
+            "train_joint_mse": self.joint_mse / n,
+            "train_cartesian_mse": self.cartesian_mse / n,
+        }
+
+
+def _reduced(accum: _Accum, accelerator: Any) -> _Accum:
+    """The epoch's training sums over all ranks (the local ones with one process)."""
+    if accelerator.num_processes == 1:
+        return accum
+    t = torch.tensor(
+        [accum.n, accum.loss, accum.joint_mse, accum.cartesian_mse],
+        dtype=torch.float64,
+        device=accelerator.device,
+    )
+    n, loss, joint, cart = accelerator.reduce(t, reduction="sum").tolist()
+    return _Accum(int(n), loss, joint, cart)
 
 
 # ---------------------------------------------------------------------------------------------- validation
@@ -203,7 +230,9 @@ def validate(policy: Any, loader: Any, accelerator: Any, seed: int) -> dict[str,
     gen = torch.Generator(device=device).manual_seed(seed)
     was_training = policy.training
     policy.eval()
-    sums = torch.zeros(7, dtype=torch.float64, device=device)  # n, loss, joint, cart, |dx|+|dy|+|dz|, dist, arms
+    sums = torch.zeros(
+        7, dtype=torch.float64, device=device
+    )  # n, loss, joint, cart, |dx|+|dy|+|dz|, dist, arms
     for batch in loader:
         batch = to_device(batch, device)
         b = batch["action"].shape[0]
@@ -213,18 +242,33 @@ def validate(policy: Any, loader: Any, accelerator: Any, seed: int) -> dict[str,
         pos_pred = policy.robot.forward_kinematics(pred.float()).position
         pos_true = policy.robot.forward_kinematics(target).position
         diff = (pos_pred - pos_true).double()
-        sums += torch.tensor([b, info["loss"] * b, info["joint_mse"] * b, info["cartesian_mse"] * b,
-                              diff.abs().sum().item(), diff.norm(dim=-1).sum().item(), diff.shape[1] * b],
-                             dtype=torch.float64, device=device)
+        sums += torch.tensor(
+            [
+                b,
+                info["loss"] * b,
+                info["joint_mse"] * b,
+                info["cartesian_mse"] * b,
+                diff.abs().sum().item(),
+                diff.norm(dim=-1).sum().item(),
+                diff.shape[1] * b,
+            ],
+            dtype=torch.float64,
+            device=device,
+        )
     policy.train(was_training)
     if accelerator.num_processes > 1:
         sums = accelerator.reduce(sums, reduction="sum")
     n, loss, joint, cart, abs_sum, dist, arm_frames = sums.tolist()
     if n == 0:
         return {}
-    return {"val_loss": loss / n, "val_joint_mse": joint / n, "val_cartesian_mse": cart / n,
-            "val_ee_error_m": abs_sum / (3 * arm_frames), "val_ee_distance_m": dist / arm_frames,
-            "val_frames": int(n)}
+    return {
+        "val_loss": loss / n,
+        "val_joint_mse": joint / n,
+        "val_cartesian_mse": cart / n,
+        "val_ee_error_m": abs_sum / (3 * arm_frames),
+        "val_ee_distance_m": dist / arm_frames,
+        "val_frames": int(n),
+    }
 
 
 # ---------------------------------------------------------------------------------------------- training
@@ -248,8 +292,10 @@ def train(cfg: TrainConfig) -> TrainResult:
     if cfg.resume and not has_ckpt:
         raise FileNotFoundError(f"{last}: nothing to resume (no checkpoint); drop --resume to start the run")
     if not cfg.resume and has_ckpt:
-        raise FileExistsError(f"{run_dir}: the run already has checkpoints; pass --resume to continue it "
-                              "or choose another --out")
+        raise FileExistsError(
+            f"{run_dir}: the run already has checkpoints; pass --resume to continue it "
+            "or choose another --out"
+        )
 
     meta = load_meta(cfg.data)
     robot = load_robot(meta.robot)
@@ -277,11 +323,16 @@ def train(cfg: TrainConfig) -> TrainResult:
     seed_everything(cfg.seed + rank)
     if cfg.resume:
         optimizer.load_state_dict(opt_state)
+        for g in optimizer.param_groups:  # --lr / --weight-decay given on resume take effect
+            g["lr"], g["weight_decay"] = cfg.lr, cfg.weight_decay
         restore_rng(rng)
         if state.world_size != world:
             done = state.batch_in_epoch * cfg.batch_size * state.world_size
-            say(f"resuming with {world} processes (the checkpoint had {state.world_size}): the sampler continues "
-                "at the same fraction of the epoch, but not bit-exactly", file=sys.stderr)
+            say(
+                f"resuming with {world} processes (the checkpoint had {state.world_size}): the sampler "
+                "continues at the same fraction of the epoch, but not bit-exactly",
+                file=sys.stderr,
+            )
             state.batch_in_epoch = done // (cfg.batch_size * world)
             state.world_size = world
     model = accelerator.prepare(LossModule(policy))
@@ -291,16 +342,24 @@ def train(cfg: TrainConfig) -> TrainResult:
         save_train_config(cfg, run_dir)
         write_json_atomic(run_dir / SPLIT_FILE, record)
     ds_kw = cfg.dataset_kwargs()
-    with accelerator.main_process_first():  # rank 0 builds the uint8 cache, the others reuse it
+    # The uint8 cache lives in the dataset folder: one process per node builds it, the others reuse it.
+    with accelerator.local_main_process_first():
         train_ds = DiriDataset(cfg.data, train_idx, meta=meta, **ds_kw)
         val_idx = evenly_spaced(test_idx, cfg.val_frames)
         val_ds = DiriDataset(cfg.data, val_idx[rank::world], meta=meta, **ds_kw)
     sampler = EpochBatchSampler(len(train_ds), cfg.batch_size, cfg.seed, rank, world)
     pin = device.type == "cuda"
-    loader = DataLoader(train_ds, batch_sampler=sampler, num_workers=cfg.num_workers, pin_memory=pin,
-                        generator=torch.Generator().manual_seed(cfg.seed), persistent_workers=False)
-    val_loader = DataLoader(val_ds, batch_size=cfg.val_batch_size, shuffle=False, num_workers=cfg.num_workers,
-                            pin_memory=pin)
+    loader = DataLoader(
+        train_ds,
+        batch_sampler=sampler,
+        num_workers=cfg.num_workers,
+        pin_memory=pin,
+        generator=torch.Generator().manual_seed(cfg.seed),
+        persistent_workers=False,
+    )
+    val_loader = DataLoader(
+        val_ds, batch_size=cfg.val_batch_size, shuffle=False, num_workers=cfg.num_workers, pin_memory=pin
+    )
 
     steps_per_epoch = sampler.batches_per_epoch
     total_steps = cfg.epochs * steps_per_epoch
@@ -308,12 +367,24 @@ def train(cfg: TrainConfig) -> TrainResult:
         total_steps = min(total_steps, cfg.max_steps)
     effective = cfg.batch_size * world
     n_params = sum(p.numel() for p in policy.parameters())
-    say(f"train: {len(train_idx)} frames, held out ({cfg.split}): {len(test_idx)} (validating on {len(val_idx)}); "
+    say(
+        f"train: {len(train_idx)} frames, held out ({cfg.split}): {len(test_idx)} "
+        f"(validating on {len(val_idx)}); "
         f"{n_params / 1e6:.2f} M parameters; device {device}, "
-        f"{'bf16 autocast' if policy.bf16_enabled() else 'fp32'}; effective batch {effective} = {cfg.batch_size} "
+        f"{'bf16 autocast' if policy.bf16_enabled() else 'fp32'}; "
+        f"effective batch {effective} = {cfg.batch_size} "
         f"x {world} process(es); {steps_per_epoch} steps/epoch x {cfg.epochs} epochs"
-        + (f"; resuming at epoch {state.epoch}, step {state.step}" if cfg.resume else ""), file=sys.stderr)
+        + (f"; resuming at epoch {state.epoch}, step {state.step}" if cfg.resume else ""),
+        file=sys.stderr,
+    )
 
+    if world > 1:  # one line per process, so a launch shows that every rank runs
+        print(
+            f"rank {rank}/{world}: {sampler.per_rank} of {len(train_ds)} training frames, "
+            f"{steps_per_epoch} batches of {cfg.batch_size} per epoch on {device}",
+            file=sys.stderr,
+            flush=True,
+        )
     writer = None
     if main:
         from torch.utils.tensorboard import SummaryWriter
@@ -328,8 +399,12 @@ def train(cfg: TrainConfig) -> TrainResult:
         nonlocal saved_step
         rngs = gather_rng(accelerator)
         if main:
-            payload = {"history": history, "epoch_accum": dataclasses.asdict(accum), "split_spec": cfg.split,
-                       "train_config": to_dict(cfg)}
+            payload = {
+                "history": history,
+                "epoch_accum": dataclasses.asdict(accum),
+                "split_spec": cfg.split,
+                "train_config": to_dict(cfg),
+            }
             for name in names:
                 save_checkpoint(run_dir / "checkpoints" / name, policy, optimizer, state, rngs, payload)
             write_json_atomic(run_dir / HISTORY_FILE, history)
@@ -339,8 +414,14 @@ def train(cfg: TrainConfig) -> TrainResult:
     session_start = time.monotonic()
     budget_s = cfg.time_budget * 60 if cfg.time_budget else None
     stopped = "finished"
-    bar = progress(total=total_steps, initial=min(state.step, total_steps), unit="sample", unit_scale=effective,
-                   desc="train", disable=not main or os.environ.get("DIRIGENT_PROGRESS", "1") == "0")
+    bar = progress(
+        total=total_steps,
+        initial=min(state.step, total_steps),
+        unit="sample",
+        unit_scale=effective,
+        desc="train",
+        disable=not main or os.environ.get("DIRIGENT_PROGRESS", "1") == "0",
+    )
     rate_t, rate_steps = time.monotonic(), 0
     while state.epoch < cfg.epochs and stopped == "finished":
         if cfg.max_steps is not None and state.step >= cfg.max_steps:
@@ -386,7 +467,7 @@ def train(cfg: TrainConfig) -> TrainResult:
         if state.batch_in_epoch < steps_per_epoch:
             break  # stopped inside the epoch
         val = validate(policy, val_loader, accelerator, cfg.seed)
-        row = {"epoch": state.epoch, "step": state.step, **accum.means(), **val}
+        row = {"epoch": state.epoch, "step": state.step, **_reduced(accum, accelerator).means(), **val}
         history.append(row)
         state.epoch += 1
         state.batch_in_epoch = 0
@@ -405,9 +486,15 @@ def train(cfg: TrainConfig) -> TrainResult:
                 if key.startswith("val_") and key != "val_frames":
                     writer.add_scalar(f"val/{key[4:]}", value, state.step)
             writer.add_scalar("train/epoch_loss", row["train_loss"], state.step)
-        say(f"epoch {row['epoch'] + 1}/{cfg.epochs}: train loss {row['train_loss']:.4f}"
-            + (f", val loss {val['val_loss']:.4f}, val end-effector error {1000 * metric:.1f} mm"
-               if metric is not None else ""), file=sys.stderr)
+        say(
+            f"epoch {row['epoch'] + 1}/{cfg.epochs}: train loss {row['train_loss']:.4f}"
+            + (
+                f", val loss {val['val_loss']:.4f}, val end-effector error {1000 * metric:.1f} mm"
+                if metric is not None
+                else ""
+            ),
+            file=sys.stderr,
+        )
         checkpoint(names)
     bar.close()
     if state.step != saved_step:
@@ -415,7 +502,9 @@ def train(cfg: TrainConfig) -> TrainResult:
     if writer is not None:
         writer.close()
     if stopped != "finished":
-        say(f"stopped ({stopped}) at epoch {state.epoch}, step {state.step}; continue with --resume",
-            file=sys.stderr)
+        say(
+            f"stopped ({stopped}) at epoch {state.epoch}, step {state.step}; continue with --resume",
+            file=sys.stderr,
+        )
     accelerator.wait_for_everyone()
     return TrainResult(run_dir=run_dir, state=state, history=history, stopped=stopped)

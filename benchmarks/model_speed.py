@@ -1,0 +1,158 @@
+"""DIRIGENt model speed on this machine: inference latency and training throughput, against plain fp32 eager.
+
+    .venv/bin/python benchmarks/model_speed.py              # paper preset: fp32 eager vs bf16+channels_last
+    .venv/bin/python benchmarks/model_speed.py --presets paper fast --json speed.json
+
+Measures, for each variant, in one process:
+- single-step batch-1 inference latency, ms per frame (`policy.predict(batch, steps=1)`: condition path +
+  one denoising pass + denormalise/clamp), median and min over `--iters` calls after warm-up;
+- training samples/s at batch 6 (`compute_loss` with NICOL's FK loss + backward + Adam step), from the
+  median step time.
+The baseline is the same network in fp32, contiguous memory format. Because the machine may be shared, each
+timing block also records the load average and the share of the machine's CPU time used by *other*
+processes while it ran (from /proc/stat minus this process's CPU time); numbers taken with a high share are
+unreliable.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import sys
+import time
+from collections.abc import Callable
+from typing import Any
+
+import torch
+
+from dirigent.models import DirigentConfig, DirigentPolicy
+from dirigent.robots import load_robot
+from dirigent.utils.device import cpu_has_amx_bf16
+
+
+def _cpu_ticks() -> tuple[int, int]:
+    """(busy, total) jiffies of the whole machine."""
+    try:
+        with open("/proc/stat") as fh:
+            vals = [int(v) for v in fh.readline().split()[1:]]
+    except OSError:
+        return 0, 0
+    idle = vals[3] + (vals[4] if len(vals) > 4 else 0)
+    return sum(vals) - idle, sum(vals)
+
+
+def _timed(fn: Callable[[], Any], warmup: int, iters: int) -> dict[str, float]:
+    for _ in range(warmup):
+        fn()
+    busy0, total0 = _cpu_ticks()
+    own0 = time.process_time()
+    times = []
+    for _ in range(iters):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    busy1, total1 = _cpu_ticks()
+    own = (time.process_time() - own0) * os.sysconf("SC_CLK_TCK")
+    total = max(total1 - total0, 1)
+    return {
+        "median_s": statistics.median(times),
+        "min_s": min(times),
+        "others_cpu_share": max(0.0, (busy1 - busy0 - own) / total),
+        "loadavg_1min": os.getloadavg()[0],
+    }
+
+
+def bench_variant(
+    name: str, cfg: DirigentConfig, robot: Any, batch: int, warmup: int, iters: int, fused_adam: bool
+) -> dict:
+    torch.manual_seed(0)
+    policy = DirigentPolicy(cfg, robot)
+    g = torch.Generator().manual_seed(0)
+    one = {"image": torch.rand(1, 3, cfg.image_size, cfg.image_size, generator=g)}
+    train = {
+        "image": torch.rand(batch, 3, cfg.image_size, cfg.image_size, generator=g),
+        "action": robot.sample(batch, generator=g),
+    }
+    policy.eval()
+    with torch.inference_mode():
+        inf = _timed(lambda: policy.predict(one, steps=1), warmup, iters)
+    policy.train()
+    opt = torch.optim.Adam(policy.parameters(), lr=1e-4, fused=fused_adam or None)
+
+    def step() -> None:
+        loss, _ = policy.compute_loss(train)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+
+    tr = _timed(step, max(1, warmup // 2), max(2, iters // 2))
+    return {
+        "variant": name,
+        "precision": "bf16" if policy.bf16_enabled() else "fp32",
+        "channels_last": cfg.channels_last,
+        "fused_adam": fused_adam,
+        "attention_32": cfg.attention_32,
+        "parameters": sum(p.numel() for p in policy.network.parameters()),
+        "inference_ms_per_frame": 1000 * inf["median_s"],
+        "inference_ms_min": 1000 * inf["min_s"],
+        "inference_others_cpu_share": inf["others_cpu_share"],
+        "train_samples_per_s": batch / tr["median_s"],
+        "train_samples_per_s_best": batch / tr["min_s"],
+        "train_others_cpu_share": tr["others_cpu_share"],
+        "loadavg_1min": tr["loadavg_1min"],
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--presets", nargs="+", default=["paper"], help="model presets to time (paper, fast)")
+    parser.add_argument("--robot", default="nicol")
+    parser.add_argument("--batch", type=int, default=6, help="training batch size")
+    parser.add_argument("--iters", type=int, default=10, help="timed inference calls (training: half)")
+    parser.add_argument("--warmup", type=int, default=3)
+    parser.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's choice)")
+    parser.add_argument("--no-baseline", action="store_true", help="skip the fp32 eager baseline")
+    parser.add_argument(
+        "--fused-adam", action="store_true", help="Adam(fused=True) for the optimised variants"
+    )
+    parser.add_argument("--json", default=None, help="also write the results here")
+    args = parser.parse_args(argv)
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    robot = load_robot(args.robot)
+    header = {
+        "torch": torch.__version__,
+        "threads": torch.get_num_threads(),
+        "cpu_count": os.cpu_count(),
+        "amx_bf16": cpu_has_amx_bf16(),
+        "loadavg_at_start": os.getloadavg(),
+    }
+    print(json.dumps(header), file=sys.stderr)
+    variants: list[tuple[str, DirigentConfig]] = []
+    for preset in args.presets:
+        if not args.no_baseline:
+            base = DirigentConfig.preset(preset, precision="fp32", channels_last=False)
+            variants.append((f"{preset} fp32 eager (baseline)", base))
+        variants.append((f"{preset} auto precision + channels_last", DirigentConfig.preset(preset)))
+    rows = []
+    for name, cfg in variants:
+        fused = args.fused_adam and "baseline" not in name
+        row = bench_variant(name, cfg, robot, args.batch, args.warmup, args.iters, fused)
+        rows.append(row)
+        print(
+            f"{name:<42} {row['precision']:>4}{' fusedAdam' if fused else ''}  infer {row['inference_ms_per_frame']:7.1f} ms/frame "
+            f"(min {row['inference_ms_min']:.1f}, others {row['inference_others_cpu_share']:.0%})  "
+            f"train {row['train_samples_per_s']:5.1f} samples/s (best {row['train_samples_per_s_best']:.1f}, "
+            f"others {row['train_others_cpu_share']:.0%})  load {row['loadavg_1min']:.2f}",
+            flush=True,
+        )
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump({"machine": header, "results": rows}, fh, indent=2)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

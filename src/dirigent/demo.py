@@ -1,0 +1,282 @@
+"""`dirigent demo` (`make demo`): record a small simulated dataset, train, evaluate, write a report.
+
+Stages, each resumable (a rerun reuses what is finished):
+  1. `dirigent sim record`: a few simulated people imitating NICOL, seen by its left-eye camera.
+  2. `dirigent train`: DIRIGENt on every person but one (and 90% of their frames), within a time budget.
+  3. `dirigent eval`: the paper's metrics on the held-out frames, split into people seen in training and the
+     unseen person.
+  4. a report folder: the metrics table beside the paper's numbers, the trajectory figure, and frames
+     showing the person next to the robot in the predicted pose (index.html).
+"""
+
+from __future__ import annotations
+
+import argparse
+import html
+import shutil
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dirigent.utils.config import add_dataclass_arguments, dataclass_from_args, to_dict
+from dirigent.utils.io import read_json, write_json_atomic, write_text_atomic
+
+
+@dataclass
+class DemoConfig:
+    out: Path = Path("outputs/demo")
+    """Demo folder: data/, run/ and report/ are written inside it."""
+    participants: int = 5
+    """Simulated people to record; the last one is never seen in training."""
+    recordings: int = 1
+    """Recordings per person."""
+    seconds: float = 80.0
+    """Length of each recording (s); at 15 frames/s this gives about 1200 frames per recording."""
+    resolution: int = 128
+    """Stored frame size (px); the model sees 64x64."""
+    train_minutes: float = 15.0
+    """Training time budget (minutes) on this machine."""
+    epochs: int = 20
+    """Upper bound on epochs (the time budget usually ends training first)."""
+    preset: str = "fast"
+    """Model preset: paper (the paper's network), fast (no 32x32 attention; the CPU default) or tiny."""
+    batch_size: int = 6
+    """Training batch size (the paper: 6)."""
+    seed: int = 0
+    """Seed of the recording, split and training."""
+    report_frames: int = 6
+    """Frames shown in the report (half from seen people, half from the unseen person)."""
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    add_dataclass_arguments(parser, DemoConfig)
+
+
+def _cli(argv: list[str]) -> None:
+    from dirigent.cli import main
+
+    print("\n$ dirigent " + " ".join(argv), flush=True)
+    code = main(argv)
+    if code:
+        raise SystemExit(f"dirigent demo: `dirigent {' '.join(argv)}` failed with exit code {code}")
+
+
+def _aggregate(per_participant: dict[str, Any], people: list[str]) -> dict[str, Any] | None:
+    """Frame-weighted mean of per-participant metrics over `people`."""
+    rows = [(per_participant[p], per_participant[p]["n_frames"]) for p in people if p in per_participant]
+    if not rows:
+        return None
+    n = sum(w for _, w in rows)
+    out: dict[str, Any] = {"n_frames": n}
+    for key in ("joint_mse", "cartesian_mse"):
+        out[key] = sum(r[key] * w for r, w in rows) / n
+    out["axis_error_m"] = {a: sum(r["axis_error_m"][a] * w for r, w in rows) / n for a in "xyz"}
+    return out
+
+
+def _metrics_table(groups: dict[str, dict[str, Any] | None]) -> str:
+    from dirigent.evaluation.paper_numbers import TABLE1
+
+    lines = [
+        "| evaluation | frames | joint MSE | Cartesian MSE (m²) | x (m) | y (m) | z (m) |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for name, m in groups.items():
+        if m is None:
+            continue
+        ax = m["axis_error_m"]
+        lines.append(
+            f"| {name} | {m['n_frames']} | {m['joint_mse']:.4f} | {m['cartesian_mse']:.4f} "
+            f"| {ax['x']:.3f} | {ax['y']:.3f} | {ax['z']:.3f} |"
+        )
+    for row in TABLE1:
+        if row.name in ("DIRI random 90:10", "DIRI fold 10", "DIRI average from all folds"):
+            lines.append(
+                f"| paper: {row.name} | | {row.joint_loss} | {row.cartesian_loss} "
+                f"| {row.x} | {row.y} | {row.z} |"
+            )
+    return "\n".join(lines) + "\n"
+
+
+def _frames_figure(run: Path, data: Path, indices: np.ndarray, unseen: str, path: Path) -> None:
+    """Each chosen frame beside NICOL drawn in the predicted pose (and the pose the person imitated)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from PIL import Image
+
+    from dirigent.data import load_meta
+    from dirigent.inference import Imitator
+    from dirigent.robots.draw import draw_robot
+
+    meta = load_meta(data)
+    imitator = Imitator.from_pretrained(run)
+    robot = imitator.policy.robot
+    actions = meta.read_column("action")
+    n = len(indices)
+    fig = plt.figure(figsize=(6.4, 3.0 * n))
+    for row, idx in enumerate(indices):
+        image = np.asarray(Image.open(meta.image_path(int(idx))).convert("RGB"))
+        pred = imitator(image)
+        person = meta.frame_participant[idx]
+        ax = fig.add_subplot(n, 2, 2 * row + 1)
+        ax.imshow(image)
+        ax.set_axis_off()
+        tag = "unseen person" if person == unseen else "seen person, held-out frame"
+        ax.set_title(f"{person} ({tag}), frame {int(meta.frame_index[idx])}", fontsize=9)
+        ax3 = fig.add_subplot(n, 2, 2 * row + 2, projection="3d")
+        draw_robot(
+            ax3,
+            robot,
+            np.asarray(actions[idx], dtype=np.float32),
+            color="0.6",
+            label="imitated by person",
+        )
+        draw_robot(ax3, robot, pred, color="tab:red", label="DIRIGENt prediction")
+        ax3.view_init(elev=15, azim=200)
+        if row == 0:
+            ax3.legend(loc="upper left", fontsize=7)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def _index_html(report: Path, table_md: str, info: dict[str, Any]) -> None:
+    rows = [r for r in table_md.strip().splitlines() if not r.startswith("| ---")]
+    cells = [[c.strip() for c in r.strip("|").split("|")] for r in rows]
+    head = "".join(f"<th>{html.escape(c)}</th>" for c in cells[0])
+    body = "".join(
+        "<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>" for r in cells[1:]
+    )
+    figures = "".join(
+        f'<h2>{html.escape(title)}</h2><img src="{html.escape(name)}" style="max-width:100%">'
+        for title, name in info["figures"]
+    )
+    page = f"""<!doctype html><html><head><meta charset="utf-8"><title>DIRIGENt demo report</title>
+<style>body{{font-family:sans-serif;max-width:1100px;margin:2em auto}}table{{border-collapse:collapse}}
+td,th{{border:1px solid #ccc;padding:4px 8px;text-align:right}}</style></head><body>
+<h1>DIRIGENt demo</h1>
+<p>{html.escape(info["summary"])}</p>
+<table><tr>{head}</tr>{body}</table>
+<p>Joint MSE: mean squared error of the actions normalised to [-1, 1] by the joint limits.
+Cartesian MSE: mean squared end-effector position error in m². x, y, z: mean absolute end-effector
+distance per axis in metres, averaged over both arms. The paper's rows are from its Table 1 (real DIRI
+data, 20 epochs on a GPU); ours come from a small simulated dataset and a short CPU training, so they
+show the pipeline, not the paper's scale.</p>
+{figures}
+</body></html>
+"""
+    write_text_atomic(report / "index.html", page)
+
+
+def demo(cfg: DemoConfig) -> Path:
+    """Run the demo; returns the report folder."""
+    t0 = time.time()
+    data, run, report = cfg.out / "data", cfg.out / "run", cfg.out / "report"
+    _cli(
+        [
+            "sim",
+            "record",
+            "--out",
+            str(data),
+            "--participants",
+            str(cfg.participants),
+            "--recordings",
+            str(cfg.recordings),
+            "--seconds",
+            str(cfg.seconds),
+            "--resolution",
+            str(cfg.resolution),
+            "--seed",
+            str(cfg.seed),
+        ]
+    )
+
+    from dirigent.data import load_meta
+
+    meta = load_meta(data)
+    unseen = meta.participants[-1]
+    split = f"person={unseen}+random"
+    train = [
+        "train",
+        "--data",
+        str(data),
+        "--out",
+        str(run),
+        "--split",
+        split,
+        "--preset",
+        cfg.preset,
+        "--epochs",
+        str(cfg.epochs),
+        "--batch-size",
+        str(cfg.batch_size),
+        "--seed",
+        str(cfg.seed),
+        "--time-budget",
+        str(cfg.train_minutes),
+    ]
+    if (run / "checkpoints" / "last").exists():
+        state = read_json(run / "checkpoints" / "last" / "training_state" / "training_state.json")
+        finished = state.get("training_state", state).get("finished")
+        if not finished:
+            _cli([*train, "--resume"])
+    else:
+        _cli(train)
+    _cli(["eval", "--run", str(run)])
+
+    metrics = read_json(run / "metrics.json")
+    seen_people = [p for p in meta.participants if p != unseen]
+    groups = {
+        "ours: held-out frames of seen people": _aggregate(metrics["per_participant"], seen_people),
+        f"ours: unseen person ({unseen})": _aggregate(metrics["per_participant"], [unseen]),
+    }
+    table = _metrics_table(groups)
+    report.mkdir(parents=True, exist_ok=True)
+    write_text_atomic(report / "metrics.md", table)
+    write_json_atomic(
+        report / "metrics.json", {"groups": groups, "run_metrics": metrics, "demo": to_dict(cfg)}
+    )
+    figures = []
+    for png in sorted((run / "figures").glob("*.png")):
+        shutil.copy2(png, report / png.name)
+        figures.append((f"End-effector trajectory ({png.stem})", png.name))
+
+    from dirigent.training.loop import SPLIT_FILE
+
+    test = np.asarray(read_json(run / SPLIT_FILE)["test_indices"], dtype=np.int64)
+    rng = np.random.default_rng(cfg.seed)
+    is_unseen = meta.frame_participant[test] == unseen
+    k = max(cfg.report_frames // 2, 1)
+    picks = [
+        rng.choice(test[~is_unseen], size=min(k, int((~is_unseen).sum())), replace=False),
+        rng.choice(test[is_unseen], size=min(k, int(is_unseen.sum())), replace=False),
+    ]
+    _frames_figure(run, data, np.sort(np.concatenate(picks)), unseen, report / "frames.png")
+    figures.insert(0, ("The person (left) and NICOL in the predicted pose (right)", "frames.png"))
+    minutes = (time.time() - t0) / 60
+    summary = (
+        f"{meta.n_frames} simulated frames of {len(meta.participants)} people; trained on {len(seen_people)} "
+        f"of them (split {split}, preset {cfg.preset}, budget {cfg.train_minutes:g} min), evaluated with "
+        f"{metrics['steps']} denoising step(s). Whole demo: {minutes:.1f} min."
+    )
+    _index_html(report, table, {"summary": summary, "figures": figures})
+    print("\n" + table)
+    print(summary)
+    print(f"\nreport: {(report / 'index.html').resolve()}")
+    return report
+
+
+def run(args: argparse.Namespace) -> int:
+    try:
+        demo(dataclass_from_args(DemoConfig, args))
+    except (ValueError, FileNotFoundError) as e:
+        print(f"dirigent demo: {e}", file=sys.stderr)
+        return 2
+    return 0

@@ -1,0 +1,84 @@
+"""`dirigent sim record`: record simulated DIRI-style demonstrations into a dataset folder."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+from pathlib import Path
+
+from dirigent.utils.config import add_dataclass_arguments, dataclass_from_args, to_dict
+from dirigent.utils.io import write_json_atomic
+
+
+@dataclasses.dataclass
+class RecordConfig:
+    out: Path = Path("data/sim")
+    """Dataset folder (created, or resumed if it holds finished recordings)."""
+    participants: int = 10
+    """Number of simulated people (the shipped ten, reused with new stances beyond that)."""
+    recordings: int = 3
+    """Recordings per person."""
+    seconds: float | None = None
+    """Length of each recording in seconds (instead of --targets)."""
+    targets: int | None = None
+    """Target positions per recording (default 600, i.e. 3 to 5 minutes as in the paper)."""
+    seed: int = 0
+    """Random seed; the same seed gives identical files."""
+    resolution: int = 256
+    """Image width and height in pixels."""
+    participants_dir: Path | None = None
+    """Folder of participant .npz files (default: the shipped ones)."""
+    camera_fps: float = 15.0
+    """Nominal camera rate (Hz)."""
+    joint_rate: float = 50.0
+    """Joint state log rate (Hz)."""
+    shadows: bool = False
+    """Render shadows (a 512 px shadow map; on a CPU this triples the render time)."""
+    task: str = "imitate the robot"
+    """Task text stored with every episode."""
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    add_dataclass_arguments(parser, RecordConfig)
+
+
+def settings_from(cfg: RecordConfig):
+    from .recorder import RecordSettings, StreamConfig
+
+    if cfg.seconds is not None and cfg.targets is not None:
+        raise ValueError("give either --seconds or --targets, not both")
+    if cfg.resolution < 16:
+        raise ValueError(f"--resolution must be at least 16, got {cfg.resolution}")
+    return RecordSettings(
+        participants=cfg.participants,
+        recordings=cfg.recordings,
+        seconds=cfg.seconds,
+        targets=cfg.targets,
+        seed=cfg.seed,
+        resolution=cfg.resolution,
+        participants_dir=cfg.participants_dir,
+        task=cfg.task,
+        shadows=cfg.shadows,
+        streams=StreamConfig(camera_fps=cfg.camera_fps, joint_rate=cfg.joint_rate),
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    cfg = dataclass_from_args(RecordConfig, args)
+    from .recorder import record
+
+    try:
+        summary = record(cfg.out, settings_from(cfg))
+    except (ValueError, FileNotFoundError) as e:
+        print(f"dirigent sim record: {e}", file=sys.stderr)
+        return 2
+    stages = ", ".join(f"{k} {v:.1f} s" for k, v in summary["stages"].items())
+    print(
+        f"{summary['out']}: wrote {summary['recordings_written']} recordings ({summary['frames']} frames, "
+        f"{summary['fps']:.1f} frames/s; {stages}); skipped {summary['recordings_skipped']} already there; "
+        f"dataset now {summary['total_episodes']} episodes, {summary['total_frames']} frames"
+    )
+    # The settings only (no timings), so equal seeds keep giving byte-identical folders.
+    write_json_atomic(Path(cfg.out) / "meta" / "sim_record.json", {"config": to_dict(cfg)})
+    return 0

@@ -1,0 +1,366 @@
+"""One simulated DIRI session: per participant and recording, demonstrate, imitate, render, import.
+
+Each recording goes through `dirigent.data.importer.import_recording`, the code path of real recordings:
+a 50 Hz joint log and a ~15 Hz camera stream with jitter and dropped frames, on two clocks that differ by a
+small offset, synchronised by the importer. Finished recordings are kept; a rerun resumes after them.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .demonstration import (
+    Demonstration,
+    end_effector_positions,
+    joint_values,
+    link_origins,
+    make_plan,
+    robot_setup,
+    solve_demonstrations,
+)
+from .imitation import Imitation, RobotReference, imitate
+from .participants import Participant, load_participants
+from .scene import SceneRenderer, SceneStyle, random_style
+
+KEYPOINTS_KEY = "observation.human_keypoints"
+
+
+@dataclasses.dataclass
+class StreamConfig:
+    """The two recorded streams and their clocks."""
+
+    camera_fps: float = 15.0
+    """Nominal camera frame rate."""
+    camera_jitter: float = 0.004
+    """Std (s) of the camera frame interval jitter."""
+    drop_probability: float = 0.01
+    """Chance that a camera frame is lost."""
+    joint_rate: float = 50.0
+    """Joint state log rate (Hz)."""
+    clock_offset: float = 0.012
+    """Largest offset (s) between the camera and the joint clock (drawn per recording)."""
+    tolerance: float = 0.05
+    """Synchronisation tolerance (s) handed to import_recording."""
+
+
+class StageTimer:
+    """Seconds spent per named stage."""
+
+    def __init__(self) -> None:
+        self.seconds: dict[str, float] = {}
+
+    @contextlib.contextmanager
+    def __call__(self, stage: str) -> Iterator[None]:
+        t0 = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.add(stage, time.perf_counter() - t0)
+
+    def add(self, stage: str, seconds: float) -> None:
+        self.seconds[stage] = self.seconds.get(stage, 0.0) + seconds
+
+
+def recording_seed(seed: int, participant: int, recording: int) -> int:
+    return int(np.random.SeedSequence([seed, participant, recording]).generate_state(1)[0])
+
+
+def recording_name(person: Participant, recording: int) -> str:
+    return f"{person.name}/rec-{recording}"
+
+
+def robot_reference(robot) -> RobotReference:
+    setup = robot_setup(robot)
+    links = [setup.shoulder_link[a] for a in robot.arms]
+    origins = link_origins(robot, links)
+    shoulder = {a: origins[setup.shoulder_link[a]] for a in robot.arms}
+    # Reach: the distance from the shoulder to the farthest box corner, taken as 90 % of a stretched arm.
+    reach = {}
+    for a in robot.arms:
+        lo, hi = (np.array(c) for c in setup.boxes[a])
+        corners = np.array(
+            [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
+        )
+        reach[a] = float(np.linalg.norm(corners - shoulder[a], axis=1).max() / 0.9)
+    return RobotReference(shoulder=shoulder, reach=reach, mirror=dict(setup.mirror))
+
+
+@dataclasses.dataclass
+class SimRecording:
+    """Everything of one recording except the pixels."""
+
+    name: str
+    person: Participant
+    demo: Demonstration
+    style: SceneStyle
+    joint_times: np.ndarray
+    """[J] joint clock (s)."""
+    joint_values: np.ndarray
+    """[J, n_actions]."""
+    frame_times: np.ndarray
+    """[F] camera clock (s) of the delivered frames."""
+    frame_true_times: np.ndarray
+    """[F] simulation time of each delivered frame (the truth the clocks approximate)."""
+    clock_offset: float
+    frames_lost: int
+    imitation: Imitation
+    keypoints: np.ndarray
+    """[F, 17, 3]."""
+
+
+def camera_times(rng: np.random.Generator, duration: float, cfg: StreamConfig) -> tuple[np.ndarray, int]:
+    """Simulation times of the delivered camera frames and the number lost."""
+    period = 1.0 / cfg.camera_fps
+    n = int(duration / period * 1.1) + 10
+    steps = np.clip(period + rng.normal(0.0, cfg.camera_jitter, n), 0.3 * period, None)
+    t = rng.uniform(0.05, 0.15) + np.cumsum(steps)
+    t = t[t < duration - 0.05]
+    keep = rng.uniform(size=len(t)) >= cfg.drop_probability
+    return t[keep], int((~keep).sum())
+
+
+def simulate(
+    robot,
+    person: Participant,
+    demo: Demonstration,
+    name: str,
+    seed: int,
+    cfg: StreamConfig,
+    ref: RobotReference,
+    camera_pose: np.ndarray,
+    resolution: int,
+    timer: StageTimer,
+    shadow_size: int = 0,
+) -> tuple[SimRecording, SceneRenderer]:
+    """Streams, imitation and the scene of one recording (no rendering yet)."""
+    rng = np.random.default_rng(seed)
+    with timer("imitation"):
+        duration = demo.duration
+        n_joint = int(np.floor(duration * cfg.joint_rate)) + 1
+        t_true = np.arange(n_joint) / cfg.joint_rate
+        # The joint log's own clock ticks with a little jitter; values belong to the actual sample time.
+        jitter = np.clip(rng.normal(0.0, 0.0005, n_joint), -0.002, 0.002)
+        t_sample = np.clip(t_true + jitter, 0.0, duration)
+        t_sample = np.maximum.accumulate(t_sample + np.arange(n_joint) * 1e-9)
+        q = joint_values(robot, demo, t_sample)
+        ee_pos = end_effector_positions(robot, q)
+        ee = {a: ee_pos[:, i] for i, a in enumerate(robot.arms)}
+        frames_true, lost = camera_times(rng, duration, cfg)
+        offset = float(rng.uniform(-cfg.clock_offset, cfg.clock_offset))
+        im = imitate(person, ref, t_sample, ee, frames_true, rng)
+    style = random_style(rng)
+    with timer("render"):
+        renderer = SceneRenderer(person, style, camera_pose, resolution, shadow_size=shadow_size)
+    kp = renderer.keypoints(im.q)
+    rec = SimRecording(
+        name=name,
+        person=person,
+        demo=demo,
+        style=style,
+        joint_times=t_sample,
+        joint_values=q,
+        frame_times=frames_true + offset,
+        frame_true_times=frames_true,
+        clock_offset=offset,
+        frames_lost=lost,
+        imitation=im,
+        keypoints=kp,
+    )
+    return rec, renderer
+
+
+def render_frames(
+    rec: SimRecording, renderer: SceneRenderer, timer: StageTimer, bar=None
+) -> Iterator[np.ndarray]:
+    """Render the recording's frames in order (consumed lazily by the importer)."""
+    try:
+        for i in range(len(rec.frame_times)):
+            t0 = time.perf_counter()
+            img = renderer.render({s: v[i] for s, v in rec.imitation.q.items()})
+            timer.add("render", time.perf_counter() - t0)
+            if bar is not None:
+                bar.update(1)
+            yield img
+    finally:
+        renderer.close()
+
+
+@dataclasses.dataclass
+class RecordSettings:
+    """What `record` needs beyond the output folder (see record_cli.RecordConfig for the CLI)."""
+
+    participants: int = 10
+    recordings: int = 3
+    seconds: float | None = None
+    targets: int | None = None
+    seed: int = 0
+    resolution: int = 256
+    participants_dir: Path | None = None
+    task: str = "imitate the robot"
+    shadows: bool = False
+    shadow_size: int = 512
+    streams: StreamConfig = dataclasses.field(default_factory=StreamConfig)
+
+
+def person_demonstrations(robot, settings: RecordSettings, participant: int) -> list[Demonstration]:
+    """The robot demonstrations of all recordings of one participant, solved together (as `record` does, so
+    a resumed run reproduces the same IK results)."""
+    plans = [
+        make_plan(robot, recording_seed(settings.seed, participant, r), settings.targets, settings.seconds)
+        for r in range(settings.recordings)
+    ]
+    return solve_demonstrations(robot, plans)
+
+
+def simulate_recording(
+    robot,
+    person: Participant,
+    demo: Demonstration,
+    settings: RecordSettings,
+    participant: int,
+    recording: int,
+    ref: RobotReference | None = None,
+    camera_pose: np.ndarray | None = None,
+    timer: StageTimer | None = None,
+) -> tuple[SimRecording, SceneRenderer]:
+    """`simulate` with the seeds and settings `record` uses for (participant, recording)."""
+    ref = ref if ref is not None else robot_reference(robot)
+    cam = camera_pose if camera_pose is not None else robot.camera_pose().double().numpy()
+    return simulate(
+        robot,
+        person,
+        demo,
+        recording_name(person, recording),
+        recording_seed(settings.seed, participant, recording) + 1,
+        settings.streams,
+        ref,
+        cam,
+        settings.resolution,
+        timer or StageTimer(),
+        settings.shadow_size if settings.shadows else 0,
+    )
+
+
+def record(
+    out: str | Path,
+    settings: RecordSettings,
+    robot=None,
+    progress_bar: bool = True,
+    stop_after_frames: int | None = None,
+) -> dict[str, Any]:
+    """Write (or resume) a simulated dataset at `out`; returns a summary with per-stage timings.
+
+    stop_after_frames raises KeyboardInterrupt after that many rendered frames (tests of resuming).
+    """
+    from dirigent.data.importer import import_recording
+    from dirigent.data.writer import DatasetWriter
+    from dirigent.utils.progress import progress
+
+    if robot is None:
+        from dirigent.robots import load_robot
+
+        robot = load_robot("nicol")
+    if settings.seconds is not None and settings.targets is not None:
+        raise ValueError("give either seconds or targets, not both")
+    if settings.recordings < 1:
+        raise ValueError(f"recordings must be >= 1, got {settings.recordings}")
+    people = load_participants(settings.participants_dir, settings.participants)
+    names = [p.name for p in people]
+    if len(set(names)) != len(names):
+        raise ValueError(f"participant names are not unique: {names}")
+    timer = StageTimer()
+    t_start = time.perf_counter()
+    ref = robot_reference(robot)
+    camera_pose = robot.camera_pose().double().numpy()
+    writer = DatasetWriter(out, robot, fps=settings.streams.camera_fps)
+    plans = {
+        (i, r): make_plan(robot, recording_seed(settings.seed, i, r), settings.targets, settings.seconds)
+        for i in range(len(people))
+        for r in range(settings.recordings)
+    }
+    todo = [(i, r) for (i, r) in plans if not writer.has_episode(recording_name(people[i], r))]
+    expected = int(
+        sum(plans[k].target_interval * (plans[k].n_targets - 1) for k in todo)
+        * settings.streams.camera_fps
+        * (1 - settings.streams.drop_probability)
+    )
+    bar = progress(
+        total=expected, unit="frame", desc="sim record", **({} if progress_bar else {"disable": True})
+    )
+    reports, rendered = [], 0
+    try:
+        for i, person in enumerate(people):
+            mine = [r for (pi, r) in todo if pi == i]
+            if not mine:
+                continue
+            with timer("ik"):
+                demos = person_demonstrations(robot, settings, i)
+            for r in mine:
+                rec, renderer = simulate_recording(
+                    robot, person, demos[r], settings, i, r, ref, camera_pose, timer
+                )
+                frames = render_frames(rec, renderer, timer, bar)
+                if stop_after_frames is not None:
+                    frames = _interrupt_after(frames, stop_after_frames - rendered)
+                t0 = time.perf_counter()
+                render_before = timer.seconds.get("render", 0.0)
+                rep = import_recording(
+                    writer,
+                    frames,
+                    rec.frame_times,
+                    rec.joint_times,
+                    rec.joint_values,
+                    robot.action_names,
+                    participant=person.name,
+                    recording=rec.name,
+                    task=settings.task,
+                    tolerance=settings.streams.tolerance,
+                    extra={KEYPOINTS_KEY: rec.keypoints.reshape(len(rec.keypoints), -1)},
+                )
+                spent = time.perf_counter() - t0 - (timer.seconds.get("render", 0.0) - render_before)
+                timer.add("encode/write", spent)
+                rendered += len(rec.frame_times)
+                reports.append(
+                    {
+                        "recording": rec.name,
+                        "frames": rep.frames_kept,
+                        "frames_lost": rec.frames_lost,
+                        "dropped_by_sync": rep.frames_no_joint_sample,
+                        "clock_offset": rec.clock_offset,
+                        "ik_restarts": rec.demo.restarts,
+                        "ik_error_max": float(max(e.max() for e in rec.demo.ik_error.values())),
+                    }
+                )
+        with timer("encode/write"):
+            info = writer.finalize()
+    finally:
+        writer.close()
+        bar.close()
+    wall = time.perf_counter() - t_start
+    frames = sum(r["frames"] for r in reports)
+    return {
+        "out": str(out),
+        "recordings_written": len(reports),
+        "recordings_skipped": len(plans) - len(todo),
+        "frames": frames,
+        "seconds": wall,
+        "fps": frames / wall if wall > 0 else 0.0,
+        "stages": dict(timer.seconds),
+        "total_frames": info["total_frames"],
+        "total_episodes": info["total_episodes"],
+        "recordings": reports,
+    }
+
+
+def _interrupt_after(frames: Iterator[np.ndarray], n: int) -> Iterator[np.ndarray]:
+    for k, f in enumerate(frames):
+        if k >= n:
+            raise KeyboardInterrupt(f"simulated interruption after {n} frames")
+        yield f

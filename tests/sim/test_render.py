@@ -1,0 +1,75 @@
+import numpy as np
+import pytest
+
+from dirigent.sim.participants import COCO17
+from dirigent.sim.scene import SceneRenderer, random_style
+
+POSE = {"l": np.array([1.0, 0.4, 0.0, 0.8, 0.1, 0.0]), "r": np.array([0.6, 0.9, 0.2, 0.5, 0.1, 0.0])}
+
+
+@pytest.fixture(scope="module")
+def renderers(robot, people):
+    cam = robot.camera_pose().double().numpy()
+    out = [SceneRenderer(p, random_style(np.random.default_rng(i)), cam, 96) for i, p in enumerate(people)]
+    yield out
+    for r in out:
+        r.close()
+
+
+def foreground(r: SceneRenderer, q) -> np.ndarray:
+    with_person = r.render(q).astype(int)
+    without = r.render(q, person_visible=False).astype(int)
+    return np.abs(with_person - without).sum(axis=2) > 12
+
+
+def test_person_in_view_and_centred(renderers):
+    for r in renderers:
+        mask = foreground(r, POSE)
+        share = mask.mean()
+        assert 0.08 < share < 0.6, f"{r.person.name}: person covers {share:.2f} of the frame"
+        ys, xs = np.nonzero(mask)
+        assert 0.3 < xs.mean() / mask.shape[1] < 0.7
+        assert ys.min() > 0, "the head is cut off"  # rows from the top: the whole upper body is in view
+
+
+def test_keypoints_lie_on_the_person(renderers):
+    for r in renderers:
+        mask = foreground(r, POSE)
+        kp = r.keypoints({s: v[None] for s, v in POSE.items()})[0]
+        assert kp.shape == (17, 3)
+        upper = [
+            COCO17.index(n)
+            for n in (
+                "nose",
+                "left_shoulder",
+                "right_shoulder",
+                "left_elbow",
+                "right_elbow",
+                "left_wrist",
+                "right_wrist",
+            )
+        ]
+        assert (kp[upper, 2] == 2).all()
+        h = mask.shape[0]
+        grown = mask.copy()  # allow a pixel or two: keypoints sit on joint centres, near the silhouette
+        for _ in range(2):
+            grown[1:] |= grown[:-1]
+            grown[:-1] |= grown[1:]
+            grown[:, 1:] |= grown[:, :-1]
+            grown[:, :-1] |= grown[:, 1:]
+        for i in upper:
+            u, v = kp[i, :2]
+            assert grown[min(int(v * h), h - 1), min(int(u * h), h - 1)], COCO17[i]
+        # Mirror-view geometry: the person's left side appears on the image's right.
+        assert kp[COCO17.index("left_shoulder"), 0] > kp[COCO17.index("right_shoulder"), 0]
+
+
+def test_different_participants_look_different(renderers):
+    a, b = (r.render(POSE).astype(float) for r in renderers)
+    assert np.abs(a - b).mean() > 10
+
+
+def test_arms_move_the_image(renderers):
+    r = renderers[0]
+    q2 = {"l": POSE["l"] + [0.8, 0.3, 0, -0.5, 0, 0], "r": POSE["r"]}
+    assert (foreground(r, POSE) ^ foreground(r, q2)).mean() > 0.01
