@@ -8,10 +8,11 @@ Measures, for each variant, in one process:
   one denoising pass + denormalise/clamp), median and min over `--iters` calls after warm-up;
 - training samples/s at batch 6 (`compute_loss` with NICOL's FK loss + backward + Adam step), from the
   median step time.
-The baseline is the same network in fp32, contiguous memory format. Because the machine may be shared, each
-timing block also records the load average and the share of the machine's CPU time used by *other*
+The baseline is the same network in fp32, contiguous memory format. Because the machine may be shared,
+each timing block also records the load average and the share of the machine's CPU time used by *other*
 processes while it ran (from /proc/stat minus this process's CPU time); numbers taken with a high share are
-unreliable.
+unreliable. The process's own CPU time per call is recorded too: with `--threads 1` it is a
+contention-robust estimate of the idle-machine time.
 """
 
 from __future__ import annotations
@@ -43,9 +44,7 @@ def _cpu_ticks() -> tuple[int, int]:
     return sum(vals) - idle, sum(vals)
 
 
-def _timed(fn: Callable[[], Any], warmup: int, iters: int) -> dict[str, float]:
-    for _ in range(warmup):
-        fn()
+def _block(fn: Callable[[], Any], iters: int) -> dict[str, float]:
     busy0, total0 = _cpu_ticks()
     own0 = time.process_time()
     times = []
@@ -54,18 +53,35 @@ def _timed(fn: Callable[[], Any], warmup: int, iters: int) -> dict[str, float]:
         fn()
         times.append(time.perf_counter() - t)
     busy1, total1 = _cpu_ticks()
-    own = (time.process_time() - own0) * os.sysconf("SC_CLK_TCK")
-    total = max(total1 - total0, 1)
+    own_s = time.process_time() - own0
+    own = own_s * os.sysconf("SC_CLK_TCK")
     return {
+        "cpu_s_per_call": own_s / iters,
         "median_s": statistics.median(times),
         "min_s": min(times),
-        "others_cpu_share": max(0.0, (busy1 - busy0 - own) / total),
+        "others_cpu_share": max(0.0, (busy1 - busy0 - own) / max(total1 - total0, 1)),
         "loadavg_1min": os.getloadavg()[0],
     }
 
 
+def _timed(fn: Callable[[], Any], warmup: int, iters: int, repeats: int) -> dict[str, float]:
+    """`repeats` blocks of `iters` calls; the block in which other processes used the least CPU is kept."""
+    for _ in range(warmup):
+        fn()
+    blocks = [_block(fn, iters) for _ in range(repeats)]
+    best = min(blocks, key=lambda b: (round(b["others_cpu_share"], 1), b["median_s"]))
+    return {**best, "clean_blocks": sum(b["others_cpu_share"] < 0.1 for b in blocks)}
+
+
 def bench_variant(
-    name: str, cfg: DirigentConfig, robot: Any, batch: int, warmup: int, iters: int, fused_adam: bool
+    name: str,
+    cfg: DirigentConfig,
+    robot: Any,
+    batch: int,
+    warmup: int,
+    iters: int,
+    repeats: int,
+    fused_adam: bool,
 ) -> dict:
     torch.manual_seed(0)
     policy = DirigentPolicy(cfg, robot)
@@ -77,7 +93,7 @@ def bench_variant(
     }
     policy.eval()
     with torch.inference_mode():
-        inf = _timed(lambda: policy.predict(one, steps=1), warmup, iters)
+        inf = _timed(lambda: policy.predict(one, steps=1), warmup, iters, repeats)
     policy.train()
     opt = torch.optim.Adam(policy.parameters(), lr=1e-4, fused=fused_adam or None)
 
@@ -87,7 +103,7 @@ def bench_variant(
         loss.backward()
         opt.step()
 
-    tr = _timed(step, max(1, warmup // 2), max(2, iters // 2))
+    tr = _timed(step, max(1, warmup // 2), max(2, iters // 2), repeats)
     return {
         "variant": name,
         "precision": "bf16" if policy.bf16_enabled() else "fp32",
@@ -98,9 +114,13 @@ def bench_variant(
         "inference_ms_per_frame": 1000 * inf["median_s"],
         "inference_ms_min": 1000 * inf["min_s"],
         "inference_others_cpu_share": inf["others_cpu_share"],
+        "inference_clean_blocks": inf["clean_blocks"],
+        "inference_cpu_ms_per_frame": 1000 * inf["cpu_s_per_call"],
         "train_samples_per_s": batch / tr["median_s"],
         "train_samples_per_s_best": batch / tr["min_s"],
         "train_others_cpu_share": tr["others_cpu_share"],
+        "train_clean_blocks": tr["clean_blocks"],
+        "train_cpu_s_per_step": tr["cpu_s_per_call"],
         "loadavg_1min": tr["loadavg_1min"],
     }
 
@@ -112,6 +132,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--batch", type=int, default=6, help="training batch size")
     parser.add_argument("--iters", type=int, default=10, help="timed inference calls (training: half)")
     parser.add_argument("--warmup", type=int, default=3)
+    parser.add_argument("--repeats", type=int, default=3, help="timing blocks; the least disturbed is kept")
     parser.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's choice)")
     parser.add_argument("--no-baseline", action="store_true", help="skip the fp32 eager baseline")
     parser.add_argument(
@@ -128,6 +149,7 @@ def main(argv: list[str] | None = None) -> int:
         "cpu_count": os.cpu_count(),
         "amx_bf16": cpu_has_amx_bf16(),
         "loadavg_at_start": os.getloadavg(),
+        "repeats": args.repeats,
     }
     print(json.dumps(header), file=sys.stderr)
     variants: list[tuple[str, DirigentConfig]] = []
@@ -139,13 +161,16 @@ def main(argv: list[str] | None = None) -> int:
     rows = []
     for name, cfg in variants:
         fused = args.fused_adam and "baseline" not in name
-        row = bench_variant(name, cfg, robot, args.batch, args.warmup, args.iters, fused)
+        row = bench_variant(name, cfg, robot, args.batch, args.warmup, args.iters, args.repeats, fused)
         rows.append(row)
         print(
-            f"{name:<42} {row['precision']:>4}{' fusedAdam' if fused else ''}  infer {row['inference_ms_per_frame']:7.1f} ms/frame "
+            f"{name:<42} {row['precision']:>4}{' fusedAdam' if fused else ''}  "
+            f"infer {row['inference_ms_per_frame']:7.1f} ms/frame "
             f"(min {row['inference_ms_min']:.1f}, others {row['inference_others_cpu_share']:.0%})  "
             f"train {row['train_samples_per_s']:5.1f} samples/s (best {row['train_samples_per_s_best']:.1f}, "
-            f"others {row['train_others_cpu_share']:.0%})  load {row['loadavg_1min']:.2f}",
+            f"others {row['train_others_cpu_share']:.0%})  "
+            f"cpu/frame {row['inference_cpu_ms_per_frame']:.1f} ms, "
+            f"cpu/step {row['train_cpu_s_per_step']:.3f} s  load {row['loadavg_1min']:.2f}",
             flush=True,
         )
     if args.json:

@@ -1,6 +1,7 @@
 """End-to-end speed of `dirigent sim record` on this machine: frames/s and seconds per stage.
 
     .venv/bin/python benchmarks/sim_fps.py                        # 2 people x 1 recording x 40 s at 256 px
+    .venv/bin/python benchmarks/sim_fps.py --participants 1 --recordings 3 --targets 600   # one paper person
     .venv/bin/python benchmarks/sim_fps.py --seconds 120 --participants 3 --shadows --json sim.json
 
 Stages: ik (robot demonstration, pk.PseudoInverseIK), imitation (joint log, FK, the person's arm IK),
@@ -31,6 +32,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--participants", type=int, default=2)
     ap.add_argument("--recordings", type=int, default=1)
     ap.add_argument("--seconds", type=float, default=40.0)
+    ap.add_argument("--targets", type=int, default=None, help="targets per recording (instead of --seconds)")
     ap.add_argument("--resolution", type=int, default=256)
     ap.add_argument("--shadows", action="store_true", help="render shadows (512 px map)")
     ap.add_argument("--seed", type=int, default=0)
@@ -43,7 +45,8 @@ def main(argv: list[str] | None = None) -> int:
     settings = RecordSettings(
         participants=args.participants,
         recordings=args.recordings,
-        seconds=args.seconds,
+        seconds=None if args.targets else args.seconds,
+        targets=args.targets,
         resolution=args.resolution,
         seed=args.seed,
         shadows=args.shadows,

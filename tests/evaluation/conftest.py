@@ -6,6 +6,7 @@ import importlib.util
 from pathlib import Path
 
 import pytest
+import torch
 
 from dirigent.cli import main
 
@@ -21,6 +22,14 @@ def _quiet_progress(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("DIRIGENT_PROGRESS", "0")
 
 
+@pytest.fixture(autouse=True, scope="module")
+def _one_thread():
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
 @pytest.fixture(scope="session")
 def eval_data(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return tinyrun.write_learnable_dataset(tmp_path_factory.mktemp("evaldata") / "ds")
@@ -32,6 +41,8 @@ def person_run(eval_data: Path, tmp_path_factory: pytest.TempPathFactory) -> Pat
     run = tmp_path_factory.mktemp("evalruns") / "person"
     mp = pytest.MonkeyPatch()
     mp.setenv("DIRIGENT_PROGRESS", "0")
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # on a busy shared CPU two spinning threads make tiny steps 10x slower
     try:
         args = [
             "train",
@@ -52,4 +63,5 @@ def person_run(eval_data: Path, tmp_path_factory: pytest.TempPathFactory) -> Pat
         assert main(args) == 0
     finally:
         mp.undo()
+        torch.set_num_threads(threads)
     return run

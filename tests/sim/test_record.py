@@ -131,3 +131,13 @@ def test_cli_record_and_preview(tmp_path, capsys):
     )
     assert sheet2.exists()
     assert main(["sim", "record", "--out", str(out), "--seconds", "2", "--targets", "5"]) == 2
+
+
+def test_resume_refuses_other_settings(tiny_dataset, tiny, tmp_path, robot):
+    out = tmp_path / "guard"
+    record(out, RecordSettings(**dict(tiny, participants=1)), robot=robot, progress_bar=False)
+    with pytest.raises(ValueError, match="seed=3"):
+        record(out, RecordSettings(**dict(tiny, participants=1, seed=5)), robot=robot, progress_bar=False)
+    # More participants extend the dataset.
+    more = record(out, RecordSettings(**tiny), robot=robot, progress_bar=False)
+    assert more["recordings_written"] == 1 and more["total_episodes"] == 2

@@ -88,10 +88,10 @@ class DirigentConfig:
             errors.append(f"widths must be 3 positive ints, got {self.widths}")
         if self.image_size < 8 or self.image_size % 4:
             errors.append(f"image_size must be a multiple of 4 and >= 8, got {self.image_size}")
-        for name in ("widths", "bottleneck_width"):
-            vals = self.widths if name == "widths" else (self.bottleneck_width,)
-            if any(v % self.attention_heads for v in vals):
-                errors.append(f"{name} {vals} must be divisible by attention_heads={self.attention_heads}")
+        if (self.attention_32 or self.attention_16) and any(w % self.attention_heads for w in self.widths):
+            errors.append(f"widths {self.widths} must be divisible by attention_heads={self.attention_heads}")
+        if self.condition != "rgb" and self.past_frames:
+            errors.append("past_frames needs condition='rgb' (past frames are RGB images)")
         if self.time_embedding_dim % 2:
             errors.append(f"time_embedding_dim must be even, got {self.time_embedding_dim}")
         if self.condition not in ("rgb", "pose2d", "pose3d"):

@@ -148,7 +148,8 @@ def hand_motors(robot, plan: DemoPlan, t: np.ndarray) -> np.ndarray:
 class ArmIK:
     """Damped-least-squares IK (pk.PseudoInverseIK) for one arm, batched over recordings."""
 
-    def __init__(self, robot, arm: str, iterations: int = 12, retries: int = 16):
+    def __init__(self, robot, arm: str, iterations: int = 12, retries: int = 12):
+        self.robot = robot
         self.chain = robot.arm_chain(arm)
         self.idx = robot.arm_joint_indices(arm)
         low, high = robot.limits
@@ -162,6 +163,7 @@ class ArmIK:
             enforce_joint_limits=False,
             clamp_to_limits=True,
             pos_tolerance=5e-4,
+            rot_tolerance=1e3,  # position only: a solution counts as converged on its position error
         )
         self.warm = pk.PseudoInverseIK(
             self.chain, retry_configs=torch.zeros(1, self.dof), max_iterations=iterations, **kw
@@ -169,8 +171,7 @@ class ArmIK:
         self.cold = pk.PseudoInverseIK(
             self.chain,
             retry_configs=torch.zeros(retries, self.dof),
-            max_iterations=60,
-            early_stopping_any_converged=True,
+            max_iterations=30,
             **kw,
         )
 
@@ -209,38 +210,35 @@ class ArmIK:
         return torch.clamp(s[rows, pick], self.low, self.high), e[rows, pick]
 
 
+_IK_CACHE: dict[tuple[int, str], ArmIK] = {}
+
+
+def arm_ik(robot, arm: str) -> ArmIK:
+    """One ArmIK per (robot object, arm): building the chain copies the whole URDF tree."""
+    key = (id(robot), arm)
+    if key not in _IK_CACHE or _IK_CACHE[key].robot is not robot:
+        _IK_CACHE[key] = ArmIK(robot, arm)
+    return _IK_CACHE[key]
+
+
 def solve_demonstrations(
-    robot, plans: list[DemoPlan], restart_probability: float = 0.01, drift: float = 0.08
+    robot,
+    plans: list[DemoPlan],
+    restart_probability: float = 0.01,
+    drift: float = 0.08,
+    fail_tolerance: float = 3e-3,
 ) -> list[Demonstration]:
-    """Targets and IK solutions for several recordings at once (batched over `plans`, same length needed
-    per batch: plans are grouped by their number of targets)."""
-    out: dict[int, Demonstration] = {}
-    by_len: dict[int, list[int]] = {}
-    for i, p in enumerate(plans):
-        by_len.setdefault(p.n_targets, []).append(i)
-    for _, members in sorted(by_len.items()):
-        group = [plans[i] for i in members]
-        for i, demo in zip(members, _solve_group(robot, group, restart_probability, drift), strict=True):
-            out[i] = demo
-    return [out[i] for i in range(len(plans))]
+    """Targets and IK solutions for several recordings, solved together (one batched IK call per target).
 
-
-def _solve_group(
-    robot, plans: list[DemoPlan], restart_probability: float, drift: float, fail_tolerance: float = 3e-3
-) -> list[Demonstration]:
+    Shorter plans are padded by continuing their path; a recording's solutions depend only on its own plan
+    and on which recordings share the batch (keep that fixed for reproducible output)."""
     setup = robot_setup(robot)
-    m, n = len(plans), plans[0].n_targets
+    m, n = len(plans), max(p.n_targets for p in plans)
     times = [np.arange(n) * p.target_interval for p in plans]
     targets = {
         arm: np.stack(
             [
-                bounce(
-                    p.start[arm],
-                    p.velocity[arm],
-                    np.array(setup.boxes[arm][0]),
-                    np.array(setup.boxes[arm][1]),
-                    t,
-                )
+                bounce(p.start[arm], p.velocity[arm], *(np.array(c) for c in setup.boxes[arm]), t)
                 for p, t in zip(plans, times, strict=True)
             ]
         )
@@ -249,11 +247,11 @@ def _solve_group(
     q_all = np.zeros((m, n, robot.n_actions))
     err = {arm: np.zeros((m, n)) for arm in robot.arms}
     restarts = np.zeros(m, dtype=np.int64)
-    # One generator per recording keeps a recording's result independent of its batch companions.
+    # One generator per recording: its random choices do not depend on its batch companions.
     gens = [torch.Generator().manual_seed(int(p.seed) + 7919) for p in plans]
     rngs = [np.random.default_rng(int(p.seed) + 104729) for p in plans]
     for arm in robot.arms:
-        ik = ArmIK(robot, arm)
+        ik = arm_ik(robot, arm)
         goal = targets[arm]
         first = [ik.solve_random(goal[i, :1], gens[i]) for i in range(m)]
         q = torch.cat([f[0] for f in first])
@@ -262,12 +260,14 @@ def _solve_group(
         err[arm][:, 0] = torch.cat([f[1] for f in first]).numpy()
         for k in range(1, n):
             for i in range(m):
-                if rngs[i].uniform() < restart_probability:
+                if rngs[i].uniform() < restart_probability and k < plans[i].n_targets:
                     pref[i] = ik.solve_random(goal[i, k : k + 1], gens[i])[0][0]
                     restarts[i] += 1
             init = q + drift * (pref - q)
             q_new, e = ik.solve_warm(init, goal[:, k])
             for i in np.flatnonzero(e.numpy() > fail_tolerance):
+                if k >= plans[i].n_targets:
+                    continue
                 # Stuck (usually at a joint limit): restart around the current configuration.
                 qi, ei = ik.solve_random(goal[i, k : k + 1], gens[i], near=q[i : i + 1])
                 if ei[0] < e[i]:
@@ -276,17 +276,20 @@ def _solve_group(
             q = q_new
             q_all[:, k, ik.idx] = q.numpy()
             err[arm][:, k] = e.numpy()
-    return [
-        Demonstration(
-            plan=p,
-            target_times=times[i],
-            targets={a: targets[a][i] for a in robot.arms},
-            q_targets=q_all[i],
-            ik_error={a: err[a][i] for a in robot.arms},
-            restarts=int(restarts[i]),
+    out = []
+    for i, p in enumerate(plans):
+        k = p.n_targets
+        out.append(
+            Demonstration(
+                plan=p,
+                target_times=times[i][:k],
+                targets={a: targets[a][i, :k] for a in robot.arms},
+                q_targets=q_all[i, :k],
+                ik_error={a: err[a][i, :k] for a in robot.arms},
+                restarts=int(restarts[i]),
+            )
         )
-        for i, p in enumerate(plans)
-    ]
+    return out
 
 
 def joint_values(robot, demo: Demonstration, t: np.ndarray) -> np.ndarray:

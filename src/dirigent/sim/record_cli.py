@@ -7,8 +7,7 @@ import dataclasses
 import sys
 from pathlib import Path
 
-from dirigent.utils.config import add_dataclass_arguments, dataclass_from_args, to_dict
-from dirigent.utils.io import write_json_atomic
+from dirigent.utils.config import add_dataclass_arguments, dataclass_from_args
 
 
 @dataclasses.dataclass
@@ -79,6 +78,4 @@ def run(args: argparse.Namespace) -> int:
         f"{summary['fps']:.1f} frames/s; {stages}); skipped {summary['recordings_skipped']} already there; "
         f"dataset now {summary['total_episodes']} episodes, {summary['total_frames']} frames"
     )
-    # The settings only (no timings), so equal seeds keep giving byte-identical folders.
-    write_json_atomic(Path(cfg.out) / "meta" / "sim_record.json", {"config": to_dict(cfg)})
     return 0

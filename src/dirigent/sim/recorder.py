@@ -280,6 +280,11 @@ def record(
     ref = robot_reference(robot)
     camera_pose = robot.camera_pose().double().numpy()
     writer = DatasetWriter(out, robot, fps=settings.streams.camera_fps)
+    try:
+        _check_settings(Path(out), settings, [p.name for p in people])
+    except ValueError:
+        writer.close()
+        raise
     plans = {
         (i, r): make_plan(robot, recording_seed(settings.seed, i, r), settings.targets, settings.seconds)
         for i in range(len(people))
@@ -357,6 +362,35 @@ def record(
         "total_episodes": info["total_episodes"],
         "recordings": reports,
     }
+
+
+SETTINGS_FILE = "meta/sim_record.json"
+
+
+def _check_settings(root: Path, settings: RecordSettings, people: list[str]) -> None:
+    """Resume only with the settings the folder was started with (else recordings would mix)."""
+    from dirigent.utils.config import to_dict
+    from dirigent.utils.io import read_json, write_json_atomic
+
+    want = to_dict(settings)
+    want["participants_dir"] = None if settings.participants_dir is None else str(settings.participants_dir)
+    want["people"] = people
+    path = root / SETTINGS_FILE
+    if path.exists():
+        have = read_json(path)
+        # More participants or recordings extend a dataset; anything else would change finished ones.
+        keys = [k for k in want if k not in ("participants", "recordings", "people")]
+        diff = [k for k in keys if have.get(k) != want[k]]
+        shared = min(len(have.get("people", [])), len(people))
+        if diff or have.get("people", [])[:shared] != people[:shared]:
+            what = ", ".join(f"{k}={have.get(k)!r}" for k in diff) or f"participants {have.get('people')}"
+            raise ValueError(
+                f"{path}: this dataset was recorded with other settings ({what}); "
+                "use a new --out, or the same settings to resume"
+            )
+        if len(people) <= len(have.get("people", [])) and settings.recordings <= have.get("recordings", 0):
+            return
+    write_json_atomic(path, want)
 
 
 def _interrupt_after(frames: Iterator[np.ndarray], n: int) -> Iterator[np.ndarray]:

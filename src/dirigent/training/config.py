@@ -61,7 +61,7 @@ class TrainConfig:
     cache: bool = True
     """Decode the frames once into the dataset's uint8 cache and memory-map it."""
     device: str = "auto"
-    """auto (cuda if available), cpu or cuda; under torchrun every process takes its own GPU."""
+    """auto (cuda if available), cpu or cuda; under torchrun each process takes its own GPU."""
     ddp_find_unused_parameters: bool = False
     """Multi-process only: let DDP tolerate parameters without gradients (slower; for some ablations)."""
     preset: str | None = None
@@ -90,8 +90,10 @@ class TrainConfig:
             errors.append(f"max_steps must be >= 0, got {self.max_steps}")
         if self.time_budget is not None and self.time_budget <= 0:
             errors.append(f"time_budget must be > 0 minutes, got {self.time_budget}")
-        if self.device not in ("auto", "cpu", "cuda") and not self.device.startswith("cuda:"):
-            errors.append(f"device must be auto, cpu or cuda, got {self.device!r}")
+        if self.device not in ("auto", "cpu", "cuda"):
+            errors.append(
+                f"device must be auto, cpu or cuda (pick GPUs with CUDA_VISIBLE_DEVICES), got {self.device!r}"
+            )
         if self.preset is not None and self.preset not in PRESETS:
             errors.append(f"preset must be one of {sorted(PRESETS)}, got {self.preset!r}")
         if errors:
@@ -115,6 +117,8 @@ def dataset_kwargs(model: DirigentConfig, cache: bool = True) -> dict:
 
 def save_train_config(cfg: TrainConfig, run_dir: Path) -> None:
     data = to_dict(cfg)
+    if cfg.data is not None:  # absolute, so `dirigent eval --run RUN` works from any folder
+        data["data"] = str(Path(cfg.data).resolve())
     for name in SESSION_FIELDS:
         data.pop(name, None)
     write_json_atomic(run_dir / CONFIG_FILE, data)

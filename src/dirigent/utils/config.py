@@ -103,8 +103,8 @@ def add_dataclass_arguments(
             kw.update(type=Path)
         else:
             kw.update(type=str)
-        if optional and tp not in (bool,):
-            kw["metavar"] = kw.get("metavar", tp.__name__.upper() if hasattr(tp, "__name__") else None)
+        if "choices" not in kw and tp is not bool:
+            kw.setdefault("metavar", f.name.upper())
         parser.add_argument(flag, **kw)
 
 
