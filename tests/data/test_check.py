@@ -8,8 +8,8 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
+from data_helpers import EPISODES, write_dataset
 
-from conftest import EPISODES, write_dataset
 from dirigent.cli import main
 from dirigent.data.check import check_dataset
 

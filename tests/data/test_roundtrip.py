@@ -9,8 +9,8 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 import torch
+from data_helpers import EPISODES, KEYPOINTS, write_dataset
 
-from conftest import EPISODES, KEYPOINTS, write_dataset
 from dirigent.data import DiriDataset, load_meta
 
 
@@ -172,7 +172,8 @@ def test_cache_built_once_reused_and_rebuilt(dataset, robot):
     assert clone._images is None and torch.equal(clone[3]["image"], a[3]["image"])
 
     # appending an episode changes the data -> a new cache, the stale one is removed
-    from conftest import random_actions, smooth_frames
+    from data_helpers import random_actions, smooth_frames
+
     from dirigent.data import DatasetWriter
 
     rng = np.random.default_rng(5)

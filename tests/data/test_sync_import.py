@@ -6,9 +6,9 @@ import csv
 
 import numpy as np
 import pytest
+from data_helpers import random_actions, smooth_frames
 from PIL import Image
 
-from conftest import random_actions, smooth_frames
 from dirigent.cli import main
 from dirigent.data import DatasetError, DatasetWriter, import_recording, load_meta, synchronize
 

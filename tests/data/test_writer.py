@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from data_helpers import EPISODES, random_actions, smooth_frames, write_dataset
 
-from conftest import EPISODES, random_actions, smooth_frames, write_dataset
 from dirigent.data import DatasetError, DatasetWriter, DiriDataset, load_meta
 from dirigent.data.writer import DatasetWriter as _W
 

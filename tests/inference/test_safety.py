@@ -55,6 +55,8 @@ def test_reaches_a_target_at_the_velocity_limit():
     outs = [f([1.0, -0.05]) for _ in range(12)]
     assert np.allclose(outs[0], [0.1, -0.05]) and np.allclose(outs[-1], [1.0, -0.05])
     assert np.allclose(f([5.0, -5.0]), [1.0, -0.15])  # clamped target, rate limited approach
+    f.reset(initial=[-1.0, 1.0])
+    assert np.allclose(f([1.0, 1.0]), [-0.9, 1.0]) and f.rejected == 0
 
 
 def test_smoothing_filters_jitter():

@@ -2,7 +2,7 @@ import dataclasses
 
 import numpy as np
 
-from dirigent.sim.human import ArmModel
+from dirigent.sim.human import HIGH, LOW, ArmModel
 from dirigent.sim.imitation import imitate
 from dirigent.sim.participants import SIDES
 from dirigent.sim.recorder import robot_reference
@@ -67,3 +67,26 @@ def test_noise_makes_imitation_imperfect_but_deterministic(robot, people):
     b = imitate(people[0], ref, t, ee, frames, np.random.default_rng(4))
     np.testing.assert_array_equal(a.q["l"], b.q["l"])
     assert np.ptp(a.targets["l"], axis=0).max() > 0.005  # a still robot, yet the hand drifts
+
+
+def test_imitation_is_smooth_and_accurate(robot, people):
+    from dirigent.sim.demonstration import bounce, robot_setup
+
+    ref = robot_reference(robot)
+    setup = robot_setup(robot)
+    t = np.arange(0, 40, 0.02)
+    ee = {
+        arm: bounce(np.array(lo) + 0.1, np.array([0.05, -0.04, 0.03]), np.array(lo), np.array(hi), t)
+        for arm, (lo, hi) in setup.boxes.items()
+    }
+    frames = np.arange(0.2, 39.8, 1 / 15)
+    for person in people:
+        im = imitate(person, ref, t, ee, frames, np.random.default_rng(1))
+        arms = ArmModel(person)
+        for s in SIDES:
+            step = np.abs(np.diff(im.q[s][:, :4], axis=0)).max(axis=1)
+            assert np.median(step) < 0.05, "a slow robot is followed by slow arm motion"
+            assert (step > 0.3).mean() < 0.01, "no jitter between branches of the redundant arm"
+            err = np.linalg.norm(arms.fk(im.q[s], s)[0][:, 3] - im.targets[s], axis=1)
+            assert np.percentile(err, 99) < 0.01
+            assert ((im.q[s] >= LOW - 1e-9) & (im.q[s] <= HIGH + 1e-9)).all()

@@ -72,16 +72,9 @@ class SafeCommand:
         self.smoothing = smoothing
         self.ema_alpha = ema_alpha
         self.min_cutoff, self.beta, self.d_cutoff = min_cutoff, beta, d_cutoff
-        self.rejected = 0
         self._last: np.ndarray | None = None
         self._filtered: np.ndarray | None = None
-        self._dx = np.zeros(n)
-        if initial is not None:
-            init = np.asarray(initial, dtype=np.float64).reshape(-1)
-            if init.size != n or not np.isfinite(init).all():
-                raise ValueError(f"initial must hold {n} finite values")
-            self._last = np.clip(init, self.low, self.high)
-            self._filtered = self._last.copy()
+        self.reset(initial)
 
     @property
     def last(self) -> np.ndarray | None:
@@ -89,18 +82,16 @@ class SafeCommand:
         return None if self._last is None else self._last.astype(np.float32)
 
     def reset(self, initial: np.ndarray | list[float] | None = None) -> None:
-        self.__init__(
-            self.low,
-            self.high,
-            self.max_step / self.dt,
-            self.dt,
-            self.smoothing,  # type: ignore[misc]
-            self.ema_alpha,
-            self.min_cutoff,
-            self.beta,
-            self.d_cutoff,
-            initial,
-        )
+        """Forget the history (a new session); `initial` as in the constructor."""
+        self._last = self._filtered = None
+        self._dx = np.zeros(self.low.size)
+        self.rejected = 0
+        if initial is not None:
+            init = np.asarray(initial, dtype=np.float64).reshape(-1)
+            if init.size != self.low.size or not np.isfinite(init).all():
+                raise ValueError(f"initial must hold {self.low.size} finite values")
+            self._last = np.clip(init, self.low, self.high)
+            self._filtered = self._last.copy()
 
     def _alpha(self, cutoff: np.ndarray | float) -> np.ndarray | float:
         tau = 1.0 / (2.0 * math.pi * np.asarray(cutoff))

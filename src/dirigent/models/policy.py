@@ -75,6 +75,14 @@ class DirigentPolicy(nn.Module):
         self.diffusion = ActionDiffusion(cfg, scheduler)
         self.normalization = normalization or self.default_normalization(robot, cfg)
         norm = self.normalization
+        needed = ["action_low", "action_high"] + (
+            ["position_low", "position_high"] if self.cartesian_dim else []
+        )
+        missing = [k for k in needed if k not in norm]
+        if missing:
+            raise ValueError(f"normalization lacks {missing}")
+        if any(h <= lo for lo, h in zip(norm["action_low"], norm["action_high"], strict=False)):
+            raise ValueError("normalization: every action needs high > low")
         self.register_buffer(
             "action_low", torch.tensor(norm["action_low"], dtype=torch.float32), persistent=False
         )

@@ -109,7 +109,7 @@ def make_plan(
     n_motors = sum(len(robot.hand_motor_indices(a)) for a in robot.arms)
     hp = np.stack(
         [
-            rng.uniform(0.1, 0.45, (n_motors, 3)),
+            rng.uniform(0.05, 0.18, (n_motors, 3)),
             rng.uniform(8.0, 40.0, (n_motors, 3)),
             rng.uniform(0, 2 * np.pi, (n_motors, 3)),
         ],
@@ -122,7 +122,7 @@ def make_plan(
         start=start,
         velocity=vel,
         hand_params=hp,
-        hand_centre=rng.uniform(-1.2, 1.2, n_motors),
+        hand_centre=rng.uniform(-1.0, 1.0, n_motors),
     )
 
 
@@ -232,6 +232,18 @@ def solve_demonstrations(
 
     Shorter plans are padded by continuing their path; a recording's solutions depend only on its own plan
     and on which recordings share the batch (keep that fixed for reproducible output)."""
+    threads = torch.get_num_threads()
+    # The matrices are tiny: extra threads only add synchronisation, which stalls badly on a busy machine.
+    torch.set_num_threads(1)
+    try:
+        return _solve(robot, plans, restart_probability, drift, fail_tolerance)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _solve(
+    robot, plans: list[DemoPlan], restart_probability: float, drift: float, fail_tolerance: float
+) -> list[Demonstration]:
     setup = robot_setup(robot)
     m, n = len(plans), max(p.n_targets for p in plans)
     times = [np.arange(n) * p.target_interval for p in plans]

@@ -75,15 +75,18 @@ class ArmModel:
         iterations: int = 20,
         reg: float = 3e-4,
         damping: float = 1e-4,
+        q_init: np.ndarray | None = None,
     ) -> np.ndarray:
         """Joint values [N, 6] putting the palm centre at targets [N, 3].
 
         The four proximal joints are solved by damped Gauss-Newton with a pull towards the personal
         posture q_pref [N, 6] (which resolves the elbow redundancy); the wrist keeps q_pref's values.
+        The search starts at q_init (default: q_pref).
         """
         t = np.asarray(targets, dtype=np.float64).reshape(-1, 3)
         pref = np.broadcast_to(np.asarray(q_pref, dtype=np.float64), (len(t), N_ARM)).copy()
-        q = pref.copy()
+        q = pref.copy() if q_init is None else np.array(q_init, dtype=np.float64).reshape(len(t), N_ARM)
+        q[:, 4:] = pref[:, 4:]
         w = np.array([0.3, 1.0, 1.0, 0.2]) * reg
         for _ in range(iterations):
             pts, axes = self.fk(q, side)
@@ -97,14 +100,90 @@ class ArmModel:
             q[:, :4] = np.clip(q[:, :4] + dq, LOW[:4], HIGH[:4])
         return q
 
+    def track(
+        self,
+        targets: np.ndarray,
+        side: str,
+        q_pref: np.ndarray,
+        stride: int = 4,
+        max_jump: float = 0.3,
+        tolerance: float = 5e-3,
+    ) -> np.ndarray:
+        """`ik` for a time series that stays on one branch of the redundant arm.
+
+        Every `stride`-th frame is solved warm-started from the previous one; all frames then start from
+        the interpolation of those. Frames that still miss their target or jump away from their
+        predecessor are solved again from it.
+        """
+        t = np.asarray(targets, dtype=np.float64).reshape(-1, 3)
+        n = len(t)
+        pref = np.broadcast_to(np.asarray(q_pref, dtype=np.float64), (n, N_ARM))
+        keys = np.unique(np.append(np.arange(0, n, max(1, stride)), n - 1))
+        prev = self.ik(t[:1], side, pref[:1], iterations=40)
+        qk = np.zeros((len(keys), N_ARM))
+        for j, k in enumerate(keys):
+            prev, _ = self._best(t[k], side, pref[k], prev[0], iterations=5, tolerance=tolerance)
+            qk[j] = prev[0]
+        init = np.stack([np.interp(np.arange(n), keys, qk[:, i]) for i in range(N_ARM)], axis=1)
+        q = self.ik(t, side, pref, iterations=6, q_init=init)
+        err = np.linalg.norm(self.fk(q, side)[0][:, 3] - t, axis=1)
+        for k in range(1, n):
+            if err[k] <= tolerance and np.abs(q[k, :4] - q[k - 1, :4]).max() <= max_jump:
+                continue
+            cand, cand_err = self._best(t[k], side, pref[k], q[k - 1], iterations=12, tolerance=tolerance)
+            if cand_err <= max(err[k], tolerance):
+                q[k], err[k] = cand[0], cand_err
+        return q
+
+    def _best(
+        self,
+        target: np.ndarray,
+        side: str,
+        pref: np.ndarray,
+        prev: np.ndarray,
+        iterations: int,
+        tolerance: float,
+    ) -> tuple[np.ndarray, float]:
+        """Solve one frame from the previous posture; if that gets stuck (e.g. at a joint limit), restart from
+        a spread of postures and keep the accurate solution nearest the previous posture."""
+        q = self.ik(target[None], side, pref[None], iterations=iterations, q_init=prev[None])
+        e = float(np.linalg.norm(self.fk(q, side)[0][0, 3] - target))
+        if e <= tolerance:
+            return q, e
+        inits = np.concatenate([prev[None], pref[None], RESTARTS])
+        inits[:, 4:] = pref[4:]
+        many = self.ik(
+            np.tile(target, (len(inits), 1)),
+            side,
+            np.tile(pref, (len(inits), 1)),
+            iterations=30,
+            q_init=inits,
+        )
+        errs = np.linalg.norm(self.fk(many, side)[0][:, 3] - target, axis=1)
+        ok = errs <= max(errs.min() + 1e-3, tolerance)
+        dist = np.where(ok, np.abs(many[:, :4] - prev[:4]).max(axis=1), np.inf)
+        k = int(np.argmin(dist))
+        return many[k : k + 1], float(errs[k])
+
+
+# Postures to restart a stuck arm IK from: flexion x abduction x humeral rotation, elbow half bent.
+RESTARTS = np.array(
+    [[f, a, r, 1.0, 0.0, 0.0] for f in (0.2, 1.2) for a in (0.3, 1.5) for r in (-0.8, 0.6)], dtype=np.float64
+)
+
 
 def reachable(
-    targets: np.ndarray, shoulder: np.ndarray, reach: float, forward_min: float = 0.12, fraction: float = 0.96
+    targets: np.ndarray,
+    shoulder: np.ndarray,
+    reach: float,
+    forward_min: float = 0.15,
+    fraction: float = 0.96,
+    near_fraction: float = 0.42,
 ) -> np.ndarray:
-    """Targets pulled inside the arm's reach sphere and in front of the body (-y is forward)."""
-    d = targets - shoulder
+    """Targets moved into the arm's workspace: in front of the body (-y is forward), no farther than
+    `fraction` of the reach and no nearer than `near_fraction` (the elbow cannot fold further)."""
+    d = np.array(targets, dtype=np.float64) - shoulder
     d[:, 1] = np.minimum(d[:, 1], -forward_min)
     n = np.linalg.norm(d, axis=1, keepdims=True)
-    lim = fraction * reach
-    d = np.where(n > lim, d * lim / np.maximum(n, 1e-9), d)
+    d = d * np.clip(n, near_fraction * reach, fraction * reach) / np.maximum(n, 1e-9)
     return shoulder + d

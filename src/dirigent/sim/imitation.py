@@ -17,17 +17,22 @@ from .human import N_ARM, ArmModel, reachable, side_sign
 from .participants import SIDES, Participant
 
 
-def ou_process(
+def smooth_noise(
     rng: np.random.Generator, n: int, dt: float, tau: float, sigma: float, dims: int = 1
 ) -> np.ndarray:
-    """[n, dims] stationary Ornstein-Uhlenbeck samples (std `sigma`, correlation time `tau`) on a dt grid."""
-    a = np.exp(-dt / tau)
-    noise = rng.normal(0.0, sigma * np.sqrt(1 - a * a), (n, dims))
-    out = np.empty((n, dims))
-    out[0] = rng.normal(0.0, sigma, dims)
-    for i in range(1, n):
-        out[i] = a * out[i - 1] + noise[i]
-    return out
+    """[n, dims] smooth Gaussian noise with std `sigma` that varies over about `tau` seconds (dt grid).
+
+    White noise low-passed by a Gaussian kernel: unlike an Ornstein-Uhlenbeck process it has no rough
+    frame-to-frame steps, so a slowly drifting error does not become jitter.
+    """
+    from scipy.ndimage import gaussian_filter1d
+
+    width = max(tau / dt, 1e-3)
+    pad = int(4 * width) + 1
+    white = rng.normal(0.0, 1.0, (n + 2 * pad, dims))
+    out = gaussian_filter1d(white, width, axis=0, mode="wrap")[pad : pad + n]
+    # A Gaussian filter of width w scales unit white noise to std (2 w sqrt(pi))^-1/2.
+    return out * sigma * np.sqrt(2.0 * width * np.sqrt(np.pi))
 
 
 @dataclasses.dataclass
@@ -64,14 +69,14 @@ def imitate(
     arms = ArmModel(person)
     dt = float(np.median(np.diff(t_grid))) if len(t_grid) > 1 else 0.02
     g = len(t_grid)
-    lag_grid = np.clip(tr.lag + ou_process(rng, g, dt, 3.0, tr.lag_jitter)[:, 0], 0.12, 1.2)
+    lag_grid = np.clip(tr.lag + smooth_noise(rng, g, dt, 3.0, tr.lag_jitter)[:, 0], 0.12, 1.2)
     lag = np.interp(frame_times, t_grid, lag_grid)
     seen_t = np.clip(frame_times - lag, t_grid[0], t_grid[-1])
     out_q, out_t = {}, {}
     for arm, side in ref.mirror.items():
         s = side_sign(side)
         # P_P: perceived robot hand (base frame); x is the viewing direction, judged worst.
-        pn = ou_process(rng, g, dt, 1.5, tr.perception_noise, 3) * [tr.depth_noise_factor, 1.0, 1.0]
+        pn = smooth_noise(rng, g, dt, 1.5, tr.perception_noise, 3) * [tr.depth_noise_factor, 1.0, 1.0]
         seen = np.stack([np.interp(seen_t, t_grid, ee[arm][:, k] + pn[:, k]) for k in range(3)], axis=1)
         d = seen - ref.shoulder[arm]
         # P_M: mirror onto the person frame (x = person's left, -y forward), scaled to the person's arm.
@@ -87,7 +92,7 @@ def imitate(
         vertical = up * d[:, 2] + off[2]
         rel = np.stack([s * outward, -forward, vertical], axis=1)
         # P_A: motor noise and tremor.
-        mn = ou_process(rng, g, dt, 0.6, tr.motor_noise, 3)
+        mn = smooth_noise(rng, g, dt, 0.6, tr.motor_noise, 3)
         rel = rel + np.stack([np.interp(frame_times, t_grid, mn[:, k]) for k in range(3)], axis=1)
         rel = rel + rng.normal(0.0, tr.tremor, rel.shape)
         shoulder = person.joints[SIDES.index(side), 0].astype(np.float64)
@@ -95,7 +100,7 @@ def imitate(
         wrist = np.stack(
             [
                 np.interp(frame_times, t_grid, w)
-                for w in (ou_process(rng, g, dt, 4.0, 0.12, 2) + np.array(tr.wrist)).T
+                for w in (smooth_noise(rng, g, dt, 4.0, 0.12, 2) + np.array(tr.wrist)).T
             ],
             axis=1,
         )
@@ -105,6 +110,6 @@ def imitate(
         pref[:, 2] = tr.humeral_rotation
         pref[:, 3] = 0.9
         pref[:, 4:] = wrist
-        out_q[side] = arms.ik(target, side, pref)
+        out_q[side] = arms.track(target, side, pref)
         out_t[side] = target
     return Imitation(q=out_q, targets=out_t, lag=lag)

@@ -260,5 +260,10 @@ def load_participants(source: str | Path | None = None, count: int | None = None
         stance = dict(
             base.stance, lateral=float(rng.uniform(-0.12, 0.12)), distance=float(rng.uniform(1.9, 2.2))
         )
-        out.append(dataclasses.replace(base, name=f"{base.name}-copy{i}", stance=stance))
+        colors = base.colors.copy()  # a change of clothes
+        for m in ("shirt", "trousers"):
+            colors[MATERIALS.index(m)] = np.clip(
+                colors[MATERIALS.index(m)][::-1] * rng.uniform(0.6, 1.4, 3), 0, 1
+            )
+        out.append(dataclasses.replace(base, name=f"{base.name}-copy{i}", stance=stance, colors=colors))
     return out

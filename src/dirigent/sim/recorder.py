@@ -291,13 +291,13 @@ def record(
         for r in range(settings.recordings)
     }
     todo = [(i, r) for (i, r) in plans if not writer.has_episode(recording_name(people[i], r))]
-    expected = int(
-        sum(plans[k].target_interval * (plans[k].n_targets - 1) for k in todo)
-        * settings.streams.camera_fps
-        * (1 - settings.streams.drop_probability)
-    )
+    rate = settings.streams.camera_fps * (1 - settings.streams.drop_probability)
+    guess = {k: int(plans[k].target_interval * (plans[k].n_targets - 1) * rate) for k in todo}
     bar = progress(
-        total=expected, unit="frame", desc="sim record", **({} if progress_bar else {"disable": True})
+        total=sum(guess.values()),
+        unit="frame",
+        desc="sim record",
+        **({} if progress_bar else {"disable": True}),
     )
     reports, rendered = [], 0
     try:
@@ -311,6 +311,8 @@ def record(
                 rec, renderer = simulate_recording(
                     robot, person, demos[r], settings, i, r, ref, camera_pose, timer
                 )
+                bar.total += len(rec.frame_times) - guess[(i, r)]  # the exact count is known now
+                bar.refresh()
                 frames = render_frames(rec, renderer, timer, bar)
                 if stop_after_frames is not None:
                     frames = _interrupt_after(frames, stop_after_frames - rendered)

@@ -145,7 +145,9 @@ def _quat(R: np.ndarray) -> np.ndarray:
     return q
 
 
-def scene_xml(person: Participant, style: SceneStyle, cam: np.ndarray, shadow_size: int = 512) -> str:
+def scene_xml(
+    person: Participant, style: SceneStyle, cam: np.ndarray, shadow_size: int = 512, resolution: int = 256
+) -> str:
     """The MJCF of the room, the skinned person and the camera `cam` (optical frame [4,4])."""
     R, t = person_transform(person)
     root_quat = _quat(R)
@@ -163,7 +165,8 @@ def scene_xml(person: Participant, style: SceneStyle, cam: np.ndarray, shadow_si
 <visual><quality shadowsize="{max(shadow_size, 64)}" offsamples="0"/>
 <headlight ambient="{style.ambient:.3f} {style.ambient:.3f} {style.ambient:.3f}"
  diffuse="{style.headlight:.3f} {style.headlight:.3f} {style.headlight:.3f}" specular="0.05 0.05 0.05"/>
-<map znear="0.05" zfar="20"/><global offwidth="1024" offheight="1024"/></visual>
+<map znear="0.05" zfar="20"/><global offwidth="{max(resolution, 64)}" offheight="{max(resolution, 64)}"/>
+</visual>
 <asset>
 <texture name="wall" type="2d" builtin="{style.wall_texture}"
  rgb1="{_fmt(style.wall_rgb)}" rgb2="{_fmt(style.wall_rgb2)}" width="256" height="256"/>
@@ -265,7 +268,9 @@ class SceneRenderer:
         self.R, self.t = R, t
         target = R @ np.array([0.0, 0.0, style.look_height * person.height]) + t
         self.cam = look_at_camera(camera_pose, target, style)
-        self.model = mujoco.MjModel.from_xml_string(scene_xml(person, style, self.cam, shadow_size))
+        self.model = mujoco.MjModel.from_xml_string(
+            scene_xml(person, style, self.cam, shadow_size, resolution)
+        )
         self.data = mujoco.MjData(self.model)
         self.renderer = mujoco.Renderer(self.model, resolution, resolution)
         self.arms = ArmModel(person)

@@ -1,0 +1,22 @@
+"""The speed benchmark runs end to end (on the tiny preset) and writes its JSON."""
+
+from __future__ import annotations
+
+import json
+import runpy
+from pathlib import Path
+
+BENCH = Path(__file__).resolve().parents[2] / "benchmarks" / "model_speed.py"
+
+
+def test_model_speed_benchmark_smoke(tmp_path):
+    main = runpy.run_path(str(BENCH))["main"]
+    out = tmp_path / "speed.json"
+    args = ["--presets", "tiny", "--iters", "2", "--repeats", "1", "--warmup", "1", "--json", str(out)]
+    assert main(args) == 0
+    data = json.loads(out.read_text())
+    names = [r["variant"] for r in data["results"]]
+    assert names == ["tiny fp32 eager (baseline)", "tiny auto precision + channels_last"]
+    for row in data["results"]:
+        assert row["inference_ms_per_frame"] > 0 and row["train_samples_per_s"] > 0
+    assert "loadavg_at_start" in data["machine"]
