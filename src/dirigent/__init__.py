@@ -6,3 +6,7 @@ camera -> model -> safe command (`dirigent.inference`).
 """
 
 __version__ = "0.1.0"
+
+from dirigent.utils.gl import choose_gl_backend as _choose_gl_backend
+
+_choose_gl_backend()

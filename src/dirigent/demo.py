@@ -119,28 +119,26 @@ def _frames_figure(run: Path, data: Path, indices: np.ndarray, unseen: str, path
     robot = imitator.policy.robot
     actions = meta.read_column("action")
     n = len(indices)
-    fig = plt.figure(figsize=(6.4, 3.0 * n))
-    for row, idx in enumerate(indices):
+    cols = min(n, 3)  # three (frame, robot) pairs per row
+    rows = (n + cols - 1) // cols
+    fig = plt.figure(figsize=(4.4 * cols, 2.4 * rows))
+    for k, idx in enumerate(indices):
         image = np.asarray(Image.open(meta.image_path(int(idx))).convert("RGB"))
         pred = imitator(image)
         person = meta.frame_participant[idx]
-        ax = fig.add_subplot(n, 2, 2 * row + 1)
+        ax = fig.add_subplot(rows, 2 * cols, 2 * k + 1)
         ax.imshow(image)
         ax.set_axis_off()
-        tag = "unseen person" if person == unseen else "seen person, held-out frame"
-        ax.set_title(f"{person} ({tag}), frame {int(meta.frame_index[idx])}", fontsize=9)
-        ax3 = fig.add_subplot(n, 2, 2 * row + 2, projection="3d")
-        draw_robot(
-            ax3,
-            robot,
-            np.asarray(actions[idx], dtype=np.float32),
-            color="0.6",
-            label="imitated by person",
-        )
+        tag = "unseen person" if person == unseen else "seen, held-out frame"
+        ax.set_title(f"{person}\n({tag}), frame {int(meta.frame_index[idx])}", fontsize=8)
+        ax3 = fig.add_subplot(rows, 2 * cols, 2 * k + 2, projection="3d")
+        label = np.array(actions[idx], dtype=np.float32)
+        draw_robot(ax3, robot, label, color="0.6", label="pose the person imitated")
         draw_robot(ax3, robot, pred, color="tab:red", label="DIRIGENt prediction")
-        ax3.view_init(elev=15, azim=200)
-        if row == 0:
-            ax3.legend(loc="upper left", fontsize=7)
+        ax3.view_init(elev=15, azim=200)  # from behind NICOL, roughly its camera's view
+        ax3.tick_params(labelsize=6)
+        if k == 0:
+            ax3.legend(loc="upper left", fontsize=6)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=90)

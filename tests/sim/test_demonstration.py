@@ -85,3 +85,8 @@ def test_hand_motors_vary_slowly_within_limits(robot, demos):
     assert (q >= low[idx]).all() and (q <= high[idx]).all()
     assert np.abs(np.diff(q, axis=0)).max() < 0.05
     assert q.std(axis=0).min() > 0.0
+
+
+def test_too_short_recordings_are_refused(robot):
+    with pytest.raises(ValueError, match="under a second"):
+        make_plan(robot, 0, None, 0.4)

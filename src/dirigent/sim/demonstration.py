@@ -101,6 +101,10 @@ def make_plan(
     n_targets = 600 if n_targets is None else int(n_targets)
     if n_targets < 2:
         raise ValueError(f"a recording needs at least 2 targets, got {n_targets}")
+    if (n_targets - 1) * interval < 1.0:
+        raise ValueError(
+            f"{n_targets} targets at {interval:.2f} s each last under a second; use more targets or seconds"
+        )
     start, vel = {}, {}
     for arm in robot.arms:
         lo, hi = (np.array(c) for c in setup.boxes[arm])
