@@ -82,7 +82,8 @@ def _metrics_table(groups: dict[str, dict[str, Any] | None]) -> str:
     from dirigent.evaluation.paper_numbers import TABLE1
 
     lines = [
-        "| evaluation | frames | joint MSE | Cartesian MSE (m²) | x (m) | y (m) | z (m) |",
+        "| evaluation | frames | joint MSE | Cartesian MSE (ours: m², paper: unit not stated) "
+        "| x (m) | y (m) | z (m) |",
         "| --- | --- | --- | --- | --- | --- | --- |",
     ]
     for name, m in groups.items():
@@ -220,10 +221,10 @@ def demo(cfg: DemoConfig) -> Path:
         "--time-budget",
         str(cfg.train_minutes),
     ]
-    if (run / "checkpoints" / "last").exists():
-        state = read_json(run / "checkpoints" / "last" / "training_state" / "training_state.json")
-        finished = state.get("training_state", state).get("finished")
-        if not finished:
+    state_file = run / "checkpoints" / "last" / "training_state" / "training_state.json"
+    if any((run / "checkpoints" / d / "pretrained_model").is_dir() for d in ("last", ".old-last")):
+        finished = state_file.exists() and read_json(state_file).get("training_state", {}).get("finished")
+        if not finished:  # an interrupted demo: continue its training
             _cli([*train, "--resume"])
     else:
         _cli(train)

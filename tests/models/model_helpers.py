@@ -26,5 +26,7 @@ def make_batch(robot, batch: int = 3, size: int = SIZE, seed: int = 0, past: int
     if past:
         out["past_images"] = torch.rand(batch, past, 3, size, size, generator=g)
     kp = torch.rand(batch, 17, 3, generator=g)
+    kp[:, :, 2] = 2.0  # visibility, as the simulator stores it
     out["observation.human_keypoints"] = kp.reshape(batch, 51)
+    out["observation.human_keypoints_depth"] = 1.0 + 1.5 * torch.rand(batch, 17, generator=g)  # metres
     return out

@@ -6,14 +6,22 @@ import numpy as np
 import pytest
 import torch
 
-from dirigent.models.conditions import depth_colour, draw_keypoint_batch, draw_keypoints, overlay_past_frames
+from dirigent.models.conditions import (
+    DEPTH_FAR_M,
+    DEPTH_NEAR_M,
+    depth_colour,
+    draw_keypoint_batch,
+    draw_keypoints,
+    normalise_depth,
+    overlay_past_frames,
+)
 
 
-def _pose(depth: float = 0.5, visible: float = 1.0) -> np.ndarray:
+def _pose(visible: bool = True) -> np.ndarray:
     kp = np.zeros((17, 3))
     kp[:, 0] = np.linspace(0.2, 0.8, 17)
     kp[:, 1] = 0.5
-    kp[:, 2] = depth if visible else 0.0
+    kp[:, 2] = 2.0 if visible else 0.0
     return kp
 
 
@@ -34,11 +42,50 @@ def test_pose2d_draws_visible_keypoints_only():
 
 
 def test_pose3d_colours_by_depth():
-    near = draw_keypoints(_pose(depth=0.0), 32, "pose3d")
-    far = draw_keypoints(_pose(depth=1.0), 32, "pose3d")
+    near = draw_keypoints(_pose(), 32, "pose3d", depth=np.full(17, DEPTH_NEAR_M))
+    far = draw_keypoints(_pose(), 32, "pose3d", depth=np.full(17, DEPTH_FAR_M + 1.0))  # clipped to blue
     assert near[0].sum() > 0 and near[2].sum() == 0  # red
     assert far[2].sum() > 0 and far[0].sum() == 0  # blue
     assert depth_colour(0.5) == (0, 255, 0)
+    assert np.allclose(
+        normalise_depth(np.array([0.5, DEPTH_NEAR_M, 1.75, DEPTH_FAR_M, 9.0])), [0, 0, 0.5, 1, 1]
+    )
+
+
+def test_pose3d_changes_with_depth_alone():
+    kp = _pose()
+    a = draw_keypoints(kp, 32, "pose3d", depth=np.full(17, 1.5))
+    b = draw_keypoints(kp, 32, "pose3d", depth=np.full(17, 2.0))
+    assert not torch.allclose(a, b)
+    assert torch.equal(a.sum(0) > 0, b.sum(0) > 0)  # same shape, other colours
+    # Each keypoint's own depth matters, not just a global one.
+    ramp = draw_keypoints(kp, 32, "pose3d", depth=np.linspace(1.0, 2.5, 17))
+    assert ramp[0, :, :10].sum() > ramp[0, :, 22:].sum() and ramp[2, :, 22:].sum() > ramp[2, :, :10].sum()
+    # pose2d ignores the depth.
+    assert torch.equal(
+        draw_keypoints(kp, 32, "pose2d", depth=np.full(17, 1.5)), draw_keypoints(kp, 32, "pose2d")
+    )
+    batch = draw_keypoint_batch(np.stack([kp, kp]), 32, "pose3d", depths=np.stack([np.full(17, 1.5)] * 2))
+    assert torch.equal(batch[0], a) and torch.equal(batch[1], a)
+
+
+def test_pose3d_skips_invisible_keypoints_and_needs_depth():
+    depth = np.full(17, 1.5)
+    assert draw_keypoints(_pose(visible=False), 32, "pose3d", depth=depth).sum() == 0
+    one = _pose(visible=False)
+    one[9] = (0.25, 0.75, 2.0)
+    img = draw_keypoints(one, 32, "pose3d", depth=depth)
+    ys, xs = torch.nonzero(img.sum(0), as_tuple=True)
+    assert abs(xs.float().mean().item() - 8) <= 1 and abs(ys.float().mean().item() - 24) <= 1
+    nan_depth = depth.copy()
+    nan_depth[9] = np.nan
+    assert draw_keypoints(one, 32, "pose3d", depth=nan_depth).sum() == 0
+    with pytest.raises(ValueError, match="human_keypoints_depth"):
+        draw_keypoints(_pose(), 32, "pose3d")
+    with pytest.raises(ValueError, match="17 values"):
+        draw_keypoints(_pose(), 32, "pose3d", depth=np.ones(5))
+    with pytest.raises(ValueError, match=r"\[B, 17\]"):
+        draw_keypoint_batch(np.stack([_pose()] * 2), 32, "pose3d", depths=np.ones((3, 17)))
 
 
 def test_keypoint_batch_and_bad_input():

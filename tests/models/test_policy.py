@@ -175,3 +175,14 @@ def test_bf16_inference_copy_follows_the_weights(nicol):
     assert not torch.equal(before, after)
     fp32 = tiny_policy(nicol, precision="fp32")
     assert fp32.inference_network() is fp32.network
+
+
+def test_pose3d_condition_reads_the_keypoint_depth(nicol):
+    policy = tiny_policy(nicol, condition="pose3d")
+    batch = make_batch(nicol, batch=2)
+    drawn = policy.condition_image(batch)
+    farther = {**batch, "observation.human_keypoints_depth": batch["observation.human_keypoints_depth"] + 0.5}
+    assert drawn.shape == (2, 3, SIZE, SIZE) and not torch.equal(drawn, policy.condition_image(farther))
+    no_depth = {k: v for k, v in batch.items() if k != "observation.human_keypoints_depth"}
+    with pytest.raises(KeyError, match="human_keypoints_depth"):
+        policy.condition_image(no_depth)

@@ -154,3 +154,21 @@ def test_cuda_matches_cpu(robots):
     with torch.autocast("cuda", dtype=torch.bfloat16):
         fk = robot.forward_kinematics(q.cuda())
     assert fk.position.dtype == torch.float32
+
+
+@pytest.mark.parametrize("name", ["nicol", "nico"])
+def test_float32_limits_and_clamp_stay_inside_the_urdf_limits(name):
+    robot = load_robot(name)
+    low64 = torch.tensor([robot.spec.limits[a][0] for a in robot.action_names], dtype=torch.float64)
+    high64 = torch.tensor([robot.spec.limits[a][1] for a in robot.action_names], dtype=torch.float64)
+    low, high = robot.limits
+    assert low.dtype == torch.float32
+    assert bool((low.double() >= low64).all()) and bool((high.double() <= high64).all())
+    assert float((high.double() - high64).abs().max()) < 1e-6
+    assert float((low.double() - low64).abs().max()) < 1e-6
+    wild = torch.tensor([[-1e9] * robot.n_actions, [1e9] * robot.n_actions])
+    for dtype in (torch.float32, torch.float64):
+        c = robot.clamp(wild.to(dtype)).double()
+        assert bool((c >= low64).all()) and bool((c <= high64).all())
+    s = robot.sample(200, torch.Generator().manual_seed(0)).double()
+    assert bool((s >= low64).all()) and bool((s <= high64).all())

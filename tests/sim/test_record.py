@@ -7,8 +7,11 @@ import pyarrow.parquet as pq
 import pytest
 
 from dirigent.cli import main
+from dirigent.models.conditions import DEPTH_FAR_M, DEPTH_NEAR_M
 from dirigent.sim.demonstration import joint_values
+from dirigent.sim.participants import COCO17
 from dirigent.sim.recorder import (
+    KEYPOINTS_DEPTH_KEY,
     KEYPOINTS_KEY,
     RecordSettings,
     person_demonstrations,
@@ -38,6 +41,28 @@ def test_tiny_dataset_layout(tiny_dataset):
     assert set(summary["stages"]) == {"ik", "imitation", "render", "encode/write"}
     ts = np.array(table.column("timestamp").to_pylist())
     assert 0.05 < np.median(np.diff(ts)) < 0.08  # ~15 Hz camera
+
+
+def test_keypoint_depth_is_stored_and_plausible(tiny_dataset):
+    root, _ = tiny_dataset
+    info = json.loads((root / "meta" / "info.json").read_text())
+    assert info["features"][KEYPOINTS_DEPTH_KEY]["shape"] == [17]
+    for f in sorted((root / "data").rglob("*.parquet")):
+        table = pq.read_table(f)
+        depth = np.array(table.column(KEYPOINTS_DEPTH_KEY).to_pylist())
+        assert depth.shape == (table.num_rows, 17) and np.isfinite(depth).all()
+        # Inside the range pose3d colours (and the people stand well in front of the robot's eye camera).
+        assert depth.min() > DEPTH_NEAR_M and depth.max() < DEPTH_FAR_M, (f, depth.min(), depth.max())
+        i = COCO17.index
+        for a, b in (
+            ("left_shoulder", "right_shoulder"),
+            ("left_hip", "right_hip"),
+            ("left_eye", "right_eye"),
+        ):
+            assert np.abs(depth[:, i(a)] - depth[:, i(b)]).max() < 0.2, (a, b)
+        # Upright people seen by a camera above them: the head is nearer than the hips.
+        assert (depth[:, i("nose")] < depth[:, i("left_hip")]).all()
+        assert depth.std(axis=0)[[i("left_wrist"), i("right_wrist")]].max() > 0.005  # the arms move
 
 
 def test_synchronisation_error_is_bounded(tiny_dataset, tiny, robot, people):

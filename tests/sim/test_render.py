@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from dirigent.sim.participants import COCO17
+from dirigent.sim.participants import COCO17, TORSO_KEYPOINTS
 from dirigent.sim.scene import SceneRenderer, random_style
 
 POSE = {"l": np.array([1.0, 0.4, 0.0, 0.8, 0.1, 0.0]), "r": np.array([0.6, 0.9, 0.2, 0.5, 0.1, 0.0])}
@@ -73,3 +73,19 @@ def test_arms_move_the_image(renderers):
     r = renderers[0]
     q2 = {"l": POSE["l"] + [0.8, 0.3, 0, -0.5, 0, 0], "r": POSE["r"]}
     assert (foreground(r, POSE) ^ foreground(r, q2)).mean() > 0.01
+
+
+def test_keypoint_depth_back_projects_to_the_body(renderers):
+    """(u, v) and the optical-axis depth recover the 3D keypoints: torso distances match the participant's."""
+    q = {s: v[None] for s, v in POSE.items()}
+    for r in renderers:
+        kp, depth = r.keypoints_with_depth(q)
+        assert np.array_equal(kp, r.keypoints(q)) and depth.shape == (1, 17)
+        f = 1.0 / (2.0 * np.tan(np.radians(r.style.fovy) / 2.0))
+        z = depth[0]
+        rel = np.stack([(kp[0, :, 0] - 0.5) * z / f, (kp[0, :, 1] - 0.5) * z / f, z], axis=-1)
+        torso = dict(zip(TORSO_KEYPOINTS, r.person.torso_keypoints, strict=True))
+        for a, b in (("left_hip", "right_hip"), ("nose", "left_hip"), ("left_eye", "right_hip")):
+            want = np.linalg.norm(torso[a] - torso[b])
+            got = np.linalg.norm(rel[COCO17.index(a)] - rel[COCO17.index(b)])
+            assert abs(got - want) < 1e-6, (r.person.name, a, b, got, want)

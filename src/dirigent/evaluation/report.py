@@ -11,7 +11,7 @@ from dirigent.evaluation.metrics import natural_key
 from dirigent.evaluation.paper_numbers import PaperRow, rows_for
 from dirigent.utils.io import read_json, write_text_atomic
 
-COLUMNS = ("Joint loss", "Cartesian loss", "X (m)", "Y (m)", "Z (m)")
+COLUMNS = ("Joint loss", "Cartesian loss (ours: m², paper: unit not stated)", "X (m)", "Y (m)", "Z (m)")
 
 NOTE = (
     "Joint loss: MSE of normalised actions (ours: min-max to [-1, 1] per joint; the paper does not state "

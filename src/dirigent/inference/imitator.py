@@ -6,7 +6,8 @@
 
 Images of any size are resized to the model's input size exactly like the training cache does (PIL bicubic,
 antialiased). Models trained with past frames keep a history of the frames they were called with (`reset()`
-clears it); models with a pose condition take COCO-17 keypoints through `from_keypoints`.
+clears it); models with a pose condition take COCO-17 keypoints (and, for pose3d, their depths in metres)
+through `from_keypoints`.
 """
 
 from __future__ import annotations
@@ -172,12 +173,26 @@ class Imitator:
             batch["past_images"] = img.unsqueeze(1).repeat(1, self.policy.cfg.past_frames, 1, 1, 1)
         return self._run(batch, len(images))
 
-    def from_keypoints(self, keypoints: np.ndarray | torch.Tensor) -> np.ndarray:
-        """COCO-17 keypoints [17, 3] or [B, 17, 3] (u, v in [0, 1], visibility or depth) -> actions."""
+    def from_keypoints(
+        self, keypoints: np.ndarray | torch.Tensor, depth: np.ndarray | torch.Tensor | None = None
+    ) -> np.ndarray:
+        """COCO-17 keypoints [17, 3] or [B, 17, 3] (u, v in [0, 1], visibility) -> actions.
+
+        depth: each keypoint's depth along the camera's optical axis in metres, [17] or [B, 17]; pose3d models
+        need it (pose2d models ignore it).
+        """
         if self.policy.cfg.condition == "rgb":
             raise ValueError("this model is conditioned on RGB images: call the imitator with an image")
         kp = torch.as_tensor(np.asarray(keypoints, dtype=np.float32))
         single = kp.ndim == 2
-        kp = kp.reshape(1 if single else kp.shape[0], -1)
-        out = self._run({"observation.human_keypoints": kp}, kp.shape[0])
+        n = 1 if single else kp.shape[0]
+        batch: dict[str, Any] = {"observation.human_keypoints": kp.reshape(n, -1)}
+        if self.policy.cfg.condition == "pose3d":
+            if depth is None:
+                raise ValueError("this model is conditioned on pose3d: pass each keypoint's depth (metres)")
+            z = torch.as_tensor(np.asarray(depth, dtype=np.float32))
+            if z.numel() != 17 * n:
+                raise ValueError(f"depth must be [17] or [B, 17] for {n} keypoint sets, got {list(z.shape)}")
+            batch["observation.human_keypoints_depth"] = z.reshape(n, 17)
+        out = self._run(batch, n)
         return out[0] if single else out

@@ -133,8 +133,7 @@ class SafeCommand:
 
     @classmethod
     def for_robot(cls, robot, max_velocity: float | np.ndarray, dt: float, **kw) -> SafeCommand:
-        """A filter with the robot's limits (`robot.limits`, float tensors)."""
-        low, high = robot.limits
-        return cls(
-            np.asarray(low, dtype=np.float64), np.asarray(high, dtype=np.float64), max_velocity, dt, **kw
-        )
+        """A filter with the robot's float64 spec limits (rounded inwards to float32 by the filter)."""
+        low = np.array([robot.spec.limits[a][0] for a in robot.action_names], dtype=np.float64)
+        high = np.array([robot.spec.limits[a][1] for a in robot.action_names], dtype=np.float64)
+        return cls(low, high, max_velocity, dt, **kw)

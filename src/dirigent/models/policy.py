@@ -48,7 +48,8 @@ from dirigent.utils.config import from_dict, to_dict
 from dirigent.utils.device import use_bf16
 
 FORMAT = "dirigent-policy"
-KEYPOINT_KEYS = ("observation.human_keypoints", "keypoints")
+KEYPOINT_KEYS = ("observation.human_keypoints", "keypoints")  # [B, 51] COCO-17 (u, v, visibility)
+DEPTH_KEYS = ("observation.human_keypoints_depth", "keypoints_depth")  # [B, 17] metres, for pose3d
 __all__ = ["CONFIG_NAME", "FORMAT", "FORMAT_VERSION", "WEIGHTS_NAME", "DirigentPolicy"]
 
 
@@ -187,15 +188,23 @@ class DirigentPolicy(nn.Module):
             return overlay_past_frames(img, past, self.cfg.past_frames, self.cfg.past_opacity)
         if "keypoint_image" in batch:
             return self._image(batch, "keypoint_image")
-        for key in KEYPOINT_KEYS:
-            if key in batch:
-                return draw_keypoint_batch(batch[key], s, self.cfg.condition, self.cfg.keypoint_radius).to(
-                    device
+        key = next((k for k in KEYPOINT_KEYS if k in batch), None)
+        if key is None:
+            raise KeyError(
+                f"condition {self.cfg.condition!r} needs 'keypoint_image' or "
+                f"'observation.human_keypoints' in the batch; it has {sorted(batch)}"
+            )
+        depths = None
+        if self.cfg.condition == "pose3d":
+            depth_key = next((k for k in DEPTH_KEYS if k in batch), None)
+            if depth_key is None:
+                raise KeyError(
+                    "condition 'pose3d' needs each keypoint's depth, 'observation.human_keypoints_depth' "
+                    f"([B, 17] metres), in the batch; it has {sorted(batch)}"
                 )
-        raise KeyError(
-            f"condition {self.cfg.condition!r} needs 'keypoint_image' or "
-            f"'observation.human_keypoints' in the batch; it has {sorted(batch)}"
-        )
+            depths = batch[depth_key]
+        kp_img = draw_keypoint_batch(batch[key], s, self.cfg.condition, self.cfg.keypoint_radius, depths)
+        return kp_img.to(device)
 
     def _resize(self, img: torch.Tensor) -> torch.Tensor:
         s = self.cfg.image_size

@@ -91,6 +91,8 @@ class Robot:
         low = torch.tensor([spec.limits[a][0] for a in spec.actions], dtype=torch.float64)
         high = torch.tensor([spec.limits[a][1] for a in spec.actions], dtype=torch.float64)
         self._low, self._high = low, high
+        # float32 limits rounded inwards, so a value clamped to them is inside the URDF's (float64) limits.
+        self._low32, self._high32 = _inward_float32(low, up=True), _inward_float32(high, up=False)
 
         ee = [a.end_effector for a in spec.arms]
         kp = [k for a in spec.arms for k in a.keypoints]
@@ -126,8 +128,11 @@ class Robot:
 
     @property
     def limits(self) -> tuple[torch.Tensor, torch.Tensor]:
-        """(low, high), float32 tensors [n_actions] in action order, on the robot's device."""
-        return (self._low.to(self._device, torch.float32), self._high.to(self._device, torch.float32))
+        """(low, high), float32 tensors [n_actions] in action order, on the robot's device.
+
+        Rounded inwards from the spec's float64 limits: anything inside them is inside the URDF's limits.
+        """
+        return (self._low32.to(self._device), self._high32.to(self._device))
 
     def _arm(self, arm: str):
         for a in self.spec.arms:
@@ -271,17 +276,28 @@ class Robot:
         return low + (x + 1) * (high - low) / 2
 
     def clamp(self, q: torch.Tensor) -> torch.Tensor:
-        """q clipped into the joint limits."""
+        """q clipped into the joint limits (float32 and lower: the inward-rounded float32 limits)."""
         q = self._check(q)
-        low, high = self._lh(q)
-        return torch.clamp(q, low, high)
+        if q.dtype == torch.float64:
+            low, high = self._lh(q)
+            return torch.clamp(q, low, high)
+        out = torch.clamp(q.float(), self._low32.to(q.device), self._high32.to(q.device))
+        return out.to(q.dtype)
 
     def sample(
         self, n: int, generator: torch.Generator | None = None, dtype: torch.dtype = torch.float32
     ) -> torch.Tensor:
         """n uniform random in-limit configurations [n, n_actions] (CPU)."""
         u = torch.rand(n, self.n_actions, generator=generator, dtype=torch.float64)
-        return (self._low + u * (self._high - self._low)).to(dtype)
+        return self.clamp((self._low + u * (self._high - self._low)).to(dtype))
+
+
+def _inward_float32(x: torch.Tensor, up: bool) -> torch.Tensor:
+    """x (float64) as float32, moved one step inwards where rounding went outside (>= x if `up`, else <=)."""
+    f = x.to(torch.float32)
+    if up:
+        return torch.where(f.double() < x, torch.nextafter(f, torch.tensor(float("inf"))), f)
+    return torch.where(f.double() > x, torch.nextafter(f, torch.tensor(float("-inf"))), f)
 
 
 def load_robot(name_or_path: str | Path) -> Robot:

@@ -30,6 +30,7 @@ from .participants import Participant, load_participants
 from .scene import SceneRenderer, SceneStyle, random_style
 
 KEYPOINTS_KEY = "observation.human_keypoints"
+KEYPOINTS_DEPTH_KEY = "observation.human_keypoints_depth"
 
 
 @dataclasses.dataclass
@@ -112,7 +113,9 @@ class SimRecording:
     frames_lost: int
     imitation: Imitation
     keypoints: np.ndarray
-    """[F, 17, 3]."""
+    """[F, 17, 3] COCO-17 (u, v, visibility)."""
+    keypoints_depth: np.ndarray
+    """[F, 17] each keypoint's depth along the camera's optical axis (metres)."""
 
 
 def camera_times(rng: np.random.Generator, duration: float, cfg: StreamConfig) -> tuple[np.ndarray, int]:
@@ -158,7 +161,7 @@ def simulate(
     style = random_style(rng)
     with timer("render"):
         renderer = SceneRenderer(person, style, camera_pose, resolution, shadow_size=shadow_size)
-    kp = renderer.keypoints(im.q)
+    kp, kp_depth = renderer.keypoints_with_depth(im.q)
     rec = SimRecording(
         name=name,
         person=person,
@@ -172,6 +175,7 @@ def simulate(
         frames_lost=lost,
         imitation=im,
         keypoints=kp,
+        keypoints_depth=kp_depth,
     )
     return rec, renderer
 
@@ -329,7 +333,10 @@ def record(
                     recording=rec.name,
                     task=settings.task,
                     tolerance=settings.streams.tolerance,
-                    extra={KEYPOINTS_KEY: rec.keypoints.reshape(len(rec.keypoints), -1)},
+                    extra={
+                        KEYPOINTS_KEY: rec.keypoints.reshape(len(rec.keypoints), -1),
+                        KEYPOINTS_DEPTH_KEY: rec.keypoints_depth,
+                    },
                 )
                 spent = time.perf_counter() - t0 - (timer.seconds.get("render", 0.0) - render_before)
                 timer.add("encode/write", spent)

@@ -301,6 +301,15 @@ class SceneRenderer:
 
     def keypoints(self, q: dict[str, np.ndarray]) -> np.ndarray:
         """[N, 17, 3] COCO-17 (u, v in [0, 1], visibility 2 in view / 0 outside) for q = {side: [N, 6]}."""
+        return project(self._keypoints_world(q), self.cam, self.style.fovy)
+
+    def keypoints_with_depth(self, q: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        """`keypoints(q)` and each keypoint's depth [N, 17] along the camera's optical axis (metres)."""
+        world = self._keypoints_world(q)
+        return project(world, self.cam, self.style.fovy), camera_depth(world, self.cam)
+
+    def _keypoints_world(self, q: dict[str, np.ndarray]) -> np.ndarray:
+        """[N, 17, 3] COCO-17 keypoints in world coordinates for q = {side: [N, 6]}."""
         n = len(np.atleast_2d(q["l"]))
         pts = np.zeros((n, len(COCO17), 3))
         for k, name in enumerate(TORSO_KEYPOINTS):
@@ -309,16 +318,25 @@ class SceneRenderer:
             joints, _ = self.arms.fk(np.atleast_2d(q[side]), side)
             for k, part in enumerate(("shoulder", "elbow", "wrist")):
                 pts[:, COCO17.index(f"{word}_{part}")] = joints[:, k]
-        world = pts @ self.R.T + self.t
-        return project(world, self.cam, self.style.fovy)
+        return pts @ self.R.T + self.t
 
     def close(self) -> None:
         self.renderer.close()
 
 
+def camera_frame(points: np.ndarray, cam: np.ndarray) -> np.ndarray:
+    """[..., 3] world points -> [..., 3] in the optical frame `cam` (x right, y down, z along the view)."""
+    return (points - cam[:3, 3]) @ cam[:3, :3]
+
+
+def camera_depth(points: np.ndarray, cam: np.ndarray) -> np.ndarray:
+    """[..., 3] world points -> [...] depth along the optical axis of `cam` (metres, > 0 in front)."""
+    return camera_frame(points, cam)[..., 2]
+
+
 def project(points: np.ndarray, cam: np.ndarray, fovy_deg: float) -> np.ndarray:
     """[..., 3] world points -> [..., 3] (u, v, visibility) for a square image from optical frame `cam`."""
-    rel = (points - cam[:3, 3]) @ cam[:3, :3]
+    rel = camera_frame(points, cam)
     z = rel[..., 2]
     f = 1.0 / (2.0 * np.tan(np.radians(fovy_deg) / 2.0))
     safe = np.where(z > 1e-6, z, 1e-6)

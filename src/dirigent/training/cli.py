@@ -2,8 +2,12 @@
 
 dirigent train --data DIR --out RUN [--split random|person=<id>|task=<name>|fold=<k>] [--epochs 20]
                [--batch-size 6] [--lr 1e-4] [--seed 0] [--resume] [--max-steps N] [--time-budget MIN]
+               [--save-every-steps 500]
                [--preset paper|fast|tiny] [--model.<field> VALUE ...]
 torchrun --nproc-per-node=2 -m dirigent.training.cli --data DIR --out RUN ...
+
+Ctrl-C (SIGINT) or SIGTERM: the current step finishes, checkpoints/last is written, and the command exits with
+130 / 143; `--resume` continues from there.
 """
 
 from __future__ import annotations
@@ -58,6 +62,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
 def run(args: argparse.Namespace) -> int:
     from dirigent.data.errors import DatasetError
     from dirigent.training.loop import train
+    from dirigent.training.stop import exit_code
 
     try:
         cfg = config_from_args(args)
@@ -75,7 +80,7 @@ def run(args: argparse.Namespace) -> int:
             f"{result.run_dir}: {result.stopped} at epoch {result.state.epoch}, step {result.state.step}",
             file=sys.stderr,
         )
-    return 0
+    return exit_code(result.signum) if result.signum else 0
 
 
 def main(argv: list[str] | None = None) -> int:

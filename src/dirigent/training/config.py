@@ -54,6 +54,9 @@ class TrainConfig:
     """Also keep checkpoints/epoch-XXX after every epoch (checkpoints/last is always written)."""
     save_best: bool = False
     """Also keep checkpoints/best: the epoch with the lowest validation end-effector error."""
+    save_every_steps: int = 500
+    """Also write checkpoints/last (with the position in the epoch) every this many optimizer steps, so an
+    interrupted run loses at most these steps on --resume (0: only at epoch ends and stops)."""
     log_every: int = 10
     """Write training scalars to TensorBoard every this many steps."""
     num_workers: int = 2
@@ -81,7 +84,7 @@ class TrainConfig:
                 errors.append(f"{name} must be >= 1, got {getattr(self, name)}")
         if self.lr <= 0:
             errors.append(f"lr must be > 0, got {self.lr}")
-        for name in ("warmup_steps", "val_frames", "num_workers"):
+        for name in ("warmup_steps", "val_frames", "num_workers", "save_every_steps"):
             if getattr(self, name) < 0:
                 errors.append(f"{name} must be >= 0, got {getattr(self, name)}")
         if self.grad_clip < 0 or self.weight_decay < 0:
@@ -100,13 +103,17 @@ class TrainConfig:
             raise ValueError("train config: " + "; ".join(errors))
 
     def dataset_kwargs(self) -> dict:
-        """What DiriDataset needs for this model: image size, past frames, keypoints for pose conditions."""
+        """What DiriDataset needs for this model: image size, past frames, keypoints (+ depth for pose3d)."""
         return dataset_kwargs(self.model, self.cache)
 
 
 def dataset_kwargs(model: DirigentConfig, cache: bool = True) -> dict:
     """DiriDataset arguments matching a model config."""
-    extra = ("observation.human_keypoints",) if model.condition != "rgb" else ()
+    extra = {
+        "rgb": (),
+        "pose2d": ("observation.human_keypoints",),
+        "pose3d": ("observation.human_keypoints", "observation.human_keypoints_depth"),
+    }[model.condition]
     return {
         "image_size": model.image_size,
         "past_frames": model.past_frames,

@@ -4,6 +4,8 @@ Exactness: the sampler's order is a pure function of (seed, epoch) and its posit
 has its own generator (so iterating it never touches the global RNG), validation draws its noise from a
 private generator, and weights, Adam state and every rank's RNG states are checkpointed. A run stopped after
 K steps and resumed thus ends with the same weights as an uninterrupted one (fp32, deterministic kernels).
+Interruptions: SIGINT / SIGTERM end the run after the current step with a checkpoint (`stop.py`), and
+`save_every_steps` bounds what a hard kill (SIGKILL, power loss) loses.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ import hashlib
 import math
 import os
 import random
+import signal
 import sys
 import time
 from collections.abc import Iterator
@@ -35,6 +38,7 @@ from dirigent.training.checkpoint import (
     save_checkpoint,
 )
 from dirigent.training.config import TrainConfig, save_train_config
+from dirigent.training.stop import TIME_UP, GracefulStop, agreed_stop, ignore_stop_signals_in_worker
 from dirigent.utils.config import to_dict
 from dirigent.utils.io import read_json, write_json_atomic
 from dirigent.utils.progress import progress
@@ -182,7 +186,9 @@ class TrainResult:
     state: TrainingState
     history: list[dict[str, Any]] = field(default_factory=list)
     stopped: str = "finished"
-    """finished, max_steps or time_budget."""
+    """finished, max_steps, time_budget, SIGINT or SIGTERM."""
+    signum: int = 0
+    """The signal that stopped the run (0: none); `dirigent train` exits with 128 + signum."""
 
 
 @dataclass
@@ -357,9 +363,15 @@ def train(cfg: TrainConfig) -> TrainResult:
         pin_memory=pin,
         generator=torch.Generator().manual_seed(cfg.seed),
         persistent_workers=False,
+        worker_init_fn=ignore_stop_signals_in_worker if cfg.num_workers else None,
     )
     val_loader = DataLoader(
-        val_ds, batch_size=cfg.val_batch_size, shuffle=False, num_workers=cfg.num_workers, pin_memory=pin
+        val_ds,
+        batch_size=cfg.val_batch_size,
+        shuffle=False,
+        num_workers=cfg.num_workers,
+        pin_memory=pin,
+        worker_init_fn=ignore_stop_signals_in_worker if cfg.num_workers else None,
     )
 
     steps_per_epoch = sampler.batches_per_epoch
@@ -414,7 +426,7 @@ def train(cfg: TrainConfig) -> TrainResult:
 
     session_start = time.monotonic()
     budget_s = cfg.time_budget * 60 if cfg.time_budget else None
-    stopped = "finished"
+    stopped, signum = "finished", 0
     bar = progress(
         total=total_steps,
         initial=min(state.step, total_steps),
@@ -424,88 +436,127 @@ def train(cfg: TrainConfig) -> TrainResult:
         disable=not main or os.environ.get("DIRIGENT_PROGRESS", "1") == "0",
     )
     rate_t, rate_steps = time.monotonic(), 0
-    while state.epoch < cfg.epochs and stopped == "finished":
-        if cfg.max_steps is not None and state.step >= cfg.max_steps:
-            stopped = "max_steps"
-            break
-        sampler.set_epoch(state.epoch, state.batch_in_epoch)
-        t_session = time.monotonic()
-        for batch in loader:
-            batch = to_device(batch, device)
-            if cfg.warmup_steps:
-                for g in optimizer.param_groups:
-                    g["lr"] = cfg.lr * min(1.0, (state.step + 1) / cfg.warmup_steps)
-            loss, info = model(batch)
-            accelerator.backward(loss)
-            if cfg.grad_clip > 0:
-                accelerator.clip_grad_norm_(policy.parameters(), cfg.grad_clip)
-            optimizer.step()
-            optimizer.zero_grad(set_to_none=True)
-            state.step += 1
-            state.batch_in_epoch += 1
-            state.samples_seen += batch["action"].shape[0] * world
-            accum.add(info)
-            rate_steps += 1
-            bar.update(1)
-            if state.step % cfg.log_every == 0 or state.step == 1:
-                now = time.monotonic()
-                sps = rate_steps * effective / max(now - rate_t, 1e-9)
-                rate_t, rate_steps = now, 0
-                bar.set_postfix(epoch=state.epoch, loss=f"{info['loss']:.4f}")
-                if writer is not None:
-                    for key in ("loss", "joint_mse", "cartesian_mse"):
-                        if key in info:
-                            writer.add_scalar(f"train/{key}", info[key], state.step)
-                    writer.add_scalar("train/lr", optimizer.param_groups[0]["lr"], state.step)
-                    writer.add_scalar("train/samples_per_s", sps, state.step)
+    guard = GracefulStop(verbose=main)
+
+    def stop_code() -> int:
+        """0, TIME_UP or a signal number, the same on every rank (a collective when distributed)."""
+        local = guard.signum
+        if not local and budget_s is not None and time.monotonic() - session_start >= budget_s:
+            local = TIME_UP
+        return agreed_stop(local, accelerator)
+
+    def stop_reason(code: int) -> tuple[str, int]:
+        if code == TIME_UP:
+            return "time_budget", 0
+        return signal.Signals(code).name, code
+
+    with guard:
+        while state.epoch < cfg.epochs and stopped == "finished":
             if cfg.max_steps is not None and state.step >= cfg.max_steps:
                 stopped = "max_steps"
                 break
-            if budget_s is not None and time.monotonic() - session_start >= budget_s:
-                stopped = "time_budget"
-                break
-        state.train_seconds += time.monotonic() - t_session
-        if state.batch_in_epoch < steps_per_epoch:
-            break  # stopped inside the epoch
-        val = validate(policy, val_loader, accelerator, cfg.seed)
-        row = {"epoch": state.epoch, "step": state.step, **_reduced(accum, accelerator).means(), **val}
-        history.append(row)
-        state.epoch += 1
-        state.batch_in_epoch = 0
-        accum = _Accum()
-        names = ["last"]
-        if cfg.save_every_epoch:
-            names.append(f"epoch-{state.epoch:03d}")
-        metric = val.get("val_ee_error_m")
-        if metric is not None and (state.best_metric is None or metric < state.best_metric):
-            state.best_metric, state.best_epoch = metric, row["epoch"]
-            if cfg.save_best:
-                names.append("best")
-        state.finished = state.epoch >= cfg.epochs
-        if writer is not None:
-            for key, value in row.items():
-                if key.startswith("val_") and key != "val_frames":
-                    writer.add_scalar(f"val/{key[4:]}", value, state.step)
-            writer.add_scalar("train/epoch_loss", row["train_loss"], state.step)
-        say(
-            f"epoch {row['epoch'] + 1}/{cfg.epochs}: train loss {row['train_loss']:.4f}"
-            + (
-                f", val loss {val['val_loss']:.4f}, val end-effector error {1000 * metric:.1f} mm"
-                if metric is not None
-                else ""
-            ),
-            file=sys.stderr,
-        )
-        checkpoint(names)
-    bar.close()
-    if state.step != saved_step:
-        checkpoint(["last"])
+            sampler.set_epoch(state.epoch, state.batch_in_epoch)
+            t_session = time.monotonic()
+            for batch in loader:
+                batch = to_device(batch, device)
+                if cfg.warmup_steps:
+                    for g in optimizer.param_groups:
+                        g["lr"] = cfg.lr * min(1.0, (state.step + 1) / cfg.warmup_steps)
+                loss, info = model(batch)
+                accelerator.backward(loss)
+                if cfg.grad_clip > 0:
+                    accelerator.clip_grad_norm_(policy.parameters(), cfg.grad_clip)
+                optimizer.step()
+                optimizer.zero_grad(set_to_none=True)
+                state.step += 1
+                state.batch_in_epoch += 1
+                state.samples_seen += batch["action"].shape[0] * world
+                accum.add(info)
+                rate_steps += 1
+                bar.update(1)
+                if state.step % cfg.log_every == 0 or state.step == 1:
+                    now = time.monotonic()
+                    sps = rate_steps * effective / max(now - rate_t, 1e-9)
+                    rate_t, rate_steps = now, 0
+                    bar.set_postfix(epoch=state.epoch, loss=f"{info['loss']:.4f}")
+                    if writer is not None:
+                        for key in ("loss", "joint_mse", "cartesian_mse"):
+                            if key in info:
+                                writer.add_scalar(f"train/{key}", info[key], state.step)
+                        writer.add_scalar("train/lr", optimizer.param_groups[0]["lr"], state.step)
+                        writer.add_scalar("train/samples_per_s", sps, state.step)
+                code = stop_code()  # every step on every rank, before any break
+                if code > TIME_UP:
+                    stopped, signum = stop_reason(code)
+                    break
+                if cfg.max_steps is not None and state.step >= cfg.max_steps:
+                    stopped = "max_steps"
+                    break
+                if code:
+                    stopped, signum = stop_reason(code)
+                    break
+                if (
+                    cfg.save_every_steps
+                    and state.step % cfg.save_every_steps == 0
+                    and state.batch_in_epoch < steps_per_epoch  # the epoch's end writes one anyway
+                ):
+                    now = time.monotonic()
+                    state.train_seconds += now - t_session
+                    t_session = now
+                    checkpoint(["last"])
+            state.train_seconds += time.monotonic() - t_session
+            if state.batch_in_epoch < steps_per_epoch:
+                break  # stopped inside the epoch
+            val = validate(policy, val_loader, accelerator, cfg.seed)
+            row = {"epoch": state.epoch, "step": state.step, **_reduced(accum, accelerator).means(), **val}
+            history.append(row)
+            state.epoch += 1
+            state.batch_in_epoch = 0
+            accum = _Accum()
+            names = ["last"]
+            if cfg.save_every_epoch:
+                names.append(f"epoch-{state.epoch:03d}")
+            metric = val.get("val_ee_error_m")
+            if metric is not None and (state.best_metric is None or metric < state.best_metric):
+                state.best_metric, state.best_epoch = metric, row["epoch"]
+                if cfg.save_best:
+                    names.append("best")
+            state.finished = state.epoch >= cfg.epochs
+            if writer is not None:
+                for key, value in row.items():
+                    if key.startswith("val_") and key != "val_frames":
+                        writer.add_scalar(f"val/{key[4:]}", value, state.step)
+                writer.add_scalar("train/epoch_loss", row["train_loss"], state.step)
+            say(
+                f"epoch {row['epoch'] + 1}/{cfg.epochs}: train loss {row['train_loss']:.4f}"
+                + (
+                    f", val loss {val['val_loss']:.4f}, val end-effector error {1000 * metric:.1f} mm"
+                    if metric is not None
+                    else ""
+                ),
+                file=sys.stderr,
+            )
+            checkpoint(names)
+            if stopped == "finished" and not state.finished:  # a signal during the validation
+                code = stop_code()
+                if code:
+                    stopped, signum = stop_reason(code)
+        bar.close()
+        if state.step != saved_step:
+            checkpoint(["last"])  # still guarded: a SIGTERM now does not cut the save short
     if writer is not None:
         writer.close()
-    if stopped != "finished":
+    if signum:
+        say(
+            f"{stopped}: stopped at epoch {state.epoch + 1}/{cfg.epochs} "
+            f"(batch {state.batch_in_epoch}/{steps_per_epoch}), step {state.step}; "
+            f"saved {last}. Continue with: dirigent train --out {run_dir} --resume",
+            file=sys.stderr,
+        )
+    elif stopped != "finished":
         say(
             f"stopped ({stopped}) at epoch {state.epoch}, step {state.step}; continue with --resume",
             file=sys.stderr,
         )
     accelerator.wait_for_everyone()
-    return TrainResult(run_dir=run_dir, state=state, history=history, stopped=stopped)
+    return TrainResult(run_dir=run_dir, state=state, history=history, stopped=stopped, signum=signum)
