@@ -186,3 +186,22 @@ def test_pose3d_condition_reads_the_keypoint_depth(nicol):
     no_depth = {k: v for k, v in batch.items() if k != "observation.human_keypoints_depth"}
     with pytest.raises(KeyError, match="human_keypoints_depth"):
         policy.condition_image(no_depth)
+
+
+def test_bf16_inference_copy_is_rebuilt_after_fused_adam_training(nicol):
+    # Fused Adam updates weights in place without bumping tensor versions: the train/eval switch of a
+    # training loop must still drop the stale bf16 copy.
+    policy = tiny_policy(nicol, precision="bf16")
+    batch = make_batch(nicol, batch=2)
+    policy.eval()
+    before = policy.predict(batch, generator=torch.Generator().manual_seed(0))
+    policy.train()
+    opt = torch.optim.Adam(policy.parameters(), lr=0.05, fused=True)
+    for _ in range(3):
+        loss, _ = policy.compute_loss(batch)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    policy.eval()
+    after = policy.predict(batch, generator=torch.Generator().manual_seed(0))
+    assert not torch.equal(before, after)

@@ -160,8 +160,9 @@ class DirigentPolicy(nn.Module):
 
     def inference_network(self) -> DirigentNetwork:
         """The network for sampling: with bf16, a cached copy whose weights are already bf16 (autocast
-        would re-cast every weight on every call, ~7 ms of a 23 ms CPU forward); rebuilt when any
-        parameter changes (optimizer steps and load_state_dict bump the tensors' versions)."""
+        would re-cast every weight on every call, ~7 ms of a 23 ms CPU forward); rebuilt when a parameter's
+        version changes (load_state_dict, plain optimizers) and after every `train()`/`eval()` switch, since
+        fused optimizers update weights in place without bumping versions."""
         if not self.bf16_enabled():
             return self.network
         params = list(self.network.parameters())
@@ -172,6 +173,10 @@ class DirigentPolicy(nn.Module):
             net.head.float()  # the output layer stays float32 (see DirigentNetwork.denoise)
             self._bf16_cache = (key, net)
         return self._bf16_cache[1]
+
+    def train(self, mode: bool = True) -> DirigentPolicy:
+        self._bf16_cache = None  # weights may change while training (see inference_network)
+        return super().train(mode)
 
     def condition_image(self, batch: dict[str, Any]) -> torch.Tensor:
         """The model's condition [B, 3, S, S] float32 on the policy's device, from a batch dict."""
