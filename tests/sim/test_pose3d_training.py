@@ -10,8 +10,8 @@ import pytest
 import torch
 
 from dirigent.cli import main
+from dirigent.data.keypoints import KEYPOINTS_DEPTH_KEY, KEYPOINTS_KEY
 from dirigent.inference.imitator import Imitator
-from dirigent.sim.recorder import KEYPOINTS_DEPTH_KEY, KEYPOINTS_KEY
 from dirigent.training.config import TrainConfig
 
 # fp32, 16 px, no workers or cache: one epoch of ~5 steps of ~50 ms.

@@ -7,9 +7,9 @@ import pyarrow.parquet as pq
 import pytest
 
 from dirigent.cli import main
+from dirigent.data.keypoints import COCO17
 from dirigent.models.conditions import DEPTH_FAR_M, DEPTH_NEAR_M
 from dirigent.sim.demonstration import joint_values
-from dirigent.sim.participants import COCO17
 from dirigent.sim.recorder import (
     KEYPOINTS_DEPTH_KEY,
     KEYPOINTS_KEY,

@@ -1,7 +1,8 @@
 import numpy as np
 import pytest
 
-from dirigent.sim.participants import COCO17, TORSO_KEYPOINTS
+from dirigent.data.keypoints import COCO17
+from dirigent.sim.participants import TORSO_KEYPOINTS
 from dirigent.sim.scene import SceneRenderer, random_style
 
 POSE = {"l": np.array([1.0, 0.4, 0.0, 0.8, 0.1, 0.0]), "r": np.array([0.6, 0.9, 0.2, 0.5, 0.1, 0.0])}

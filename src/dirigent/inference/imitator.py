@@ -22,6 +22,7 @@ import numpy as np
 import torch
 from PIL import Image, UnidentifiedImageError
 
+from dirigent.data.keypoints import KEYPOINTS_DEPTH_KEY, KEYPOINTS_KEY
 from dirigent.models.checkpoint import CONFIG_NAME, load_pretrained
 
 ImageLike = str | os.PathLike | np.ndarray | Image.Image
@@ -186,13 +187,13 @@ class Imitator:
         kp = torch.as_tensor(np.asarray(keypoints, dtype=np.float32))
         single = kp.ndim == 2
         n = 1 if single else kp.shape[0]
-        batch: dict[str, Any] = {"observation.human_keypoints": kp.reshape(n, -1)}
+        batch: dict[str, Any] = {KEYPOINTS_KEY: kp.reshape(n, -1)}
         if self.policy.cfg.condition == "pose3d":
             if depth is None:
                 raise ValueError("this model is conditioned on pose3d: pass each keypoint's depth (metres)")
             z = torch.as_tensor(np.asarray(depth, dtype=np.float32))
             if z.numel() != 17 * n:
                 raise ValueError(f"depth must be [17] or [B, 17] for {n} keypoint sets, got {list(z.shape)}")
-            batch["observation.human_keypoints_depth"] = z.reshape(n, 17)
+            batch[KEYPOINTS_DEPTH_KEY] = z.reshape(n, 17)
         out = self._run(batch, n)
         return out[0] if single else out

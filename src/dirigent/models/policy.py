@@ -31,6 +31,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from dirigent.data.keypoints import KEYPOINTS_DEPTH_KEY, KEYPOINTS_KEY
 from dirigent.models.checkpoint import (
     CONFIG_NAME,
     FORMAT_VERSION,
@@ -48,8 +49,8 @@ from dirigent.utils.config import from_dict, to_dict
 from dirigent.utils.device import use_bf16
 
 FORMAT = "dirigent-policy"
-KEYPOINT_KEYS = ("observation.human_keypoints", "keypoints")  # [B, 51] COCO-17 (u, v, visibility)
-DEPTH_KEYS = ("observation.human_keypoints_depth", "keypoints_depth")  # [B, 17] metres, for pose3d
+KEYPOINT_KEYS = (KEYPOINTS_KEY, "keypoints")  # [B, 51] COCO-17 (u, v, visibility)
+DEPTH_KEYS = (KEYPOINTS_DEPTH_KEY, "keypoints_depth")  # [B, 17] metres, for pose3d
 __all__ = ["CONFIG_NAME", "FORMAT", "FORMAT_VERSION", "WEIGHTS_NAME", "DirigentPolicy"]
 
 

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dirigent.data.keypoints import KEYPOINTS_KEY
 from dirigent.utils.config import add_dataclass_arguments, dataclass_from_args
 
 
@@ -64,8 +65,8 @@ def rows_from_dataset(root: Path, frames: int) -> list[Row]:
         paths = [table.column(key)[int(i)].as_py() for i in pick]
         images = [np.asarray(Image.open(root / p).convert("RGB")) for p in paths]
         kp = None
-        if "observation.human_keypoints" in table.column_names:
-            allkp = np.array(table.column("observation.human_keypoints").to_pylist(), dtype=np.float32)
+        if KEYPOINTS_KEY in table.column_names:
+            allkp = np.array(table.column(KEYPOINTS_KEY).to_pylist(), dtype=np.float32)
             kp = allkp[pick].reshape(len(pick), -1, 3)
         rows.append((f"{ep['recording']}", images, actions, kp))
     return rows

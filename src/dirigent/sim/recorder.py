@@ -16,6 +16,8 @@ from typing import Any
 
 import numpy as np
 
+from dirigent.data.keypoints import KEYPOINTS_DEPTH_KEY, KEYPOINTS_KEY
+
 from .demonstration import (
     Demonstration,
     end_effector_positions,
@@ -28,9 +30,6 @@ from .demonstration import (
 from .imitation import Imitation, RobotReference, imitate
 from .participants import Participant, load_participants
 from .scene import SceneRenderer, SceneStyle, random_style
-
-KEYPOINTS_KEY = "observation.human_keypoints"
-KEYPOINTS_DEPTH_KEY = "observation.human_keypoints_depth"
 
 
 @dataclasses.dataclass

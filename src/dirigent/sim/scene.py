@@ -10,9 +10,11 @@ import dataclasses
 
 import numpy as np
 
+from dirigent.data.keypoints import COCO17
+
 from . import choose_gl_backend
 from .human import N_ARM, ArmModel, joint_axes
-from .participants import COCO17, GROUPS, MATERIALS, SIDES, TORSO_KEYPOINTS, Participant
+from .participants import GROUPS, MATERIALS, SIDES, TORSO_KEYPOINTS, Participant
 
 choose_gl_backend()
 import mujoco  # noqa: E402  (the GL backend must be chosen first)

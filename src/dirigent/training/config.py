@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from dirigent.data.keypoints import KEYPOINTS_DEPTH_KEY, KEYPOINTS_KEY
 from dirigent.models import PRESETS, DirigentConfig
 from dirigent.utils.config import from_dict, to_dict
 from dirigent.utils.io import read_json, write_json_atomic
@@ -111,8 +112,8 @@ def dataset_kwargs(model: DirigentConfig, cache: bool = True) -> dict:
     """DiriDataset arguments matching a model config."""
     extra = {
         "rgb": (),
-        "pose2d": ("observation.human_keypoints",),
-        "pose3d": ("observation.human_keypoints", "observation.human_keypoints_depth"),
+        "pose2d": (KEYPOINTS_KEY,),
+        "pose3d": (KEYPOINTS_KEY, KEYPOINTS_DEPTH_KEY),
     }[model.condition]
     return {
         "image_size": model.image_size,

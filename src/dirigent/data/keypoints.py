@@ -1,0 +1,49 @@
+"""The keypoint convention of the dataset's `observation.human_keypoints*` features: COCO-17."""
+
+from __future__ import annotations
+
+# [17 * 3]: u, v in [0, 1] image coordinates, visibility (0 = not in view)
+KEYPOINTS_KEY = "observation.human_keypoints"
+# [17]: each keypoint's depth along the camera's optical axis, metres
+KEYPOINTS_DEPTH_KEY = "observation.human_keypoints_depth"
+
+COCO17 = (
+    "nose",
+    "left_eye",
+    "right_eye",
+    "left_ear",
+    "right_ear",
+    "left_shoulder",
+    "right_shoulder",
+    "left_elbow",
+    "right_elbow",
+    "left_wrist",
+    "right_wrist",
+    "left_hip",
+    "right_hip",
+    "left_knee",
+    "right_knee",
+    "left_ankle",
+    "right_ankle",
+)
+COCO17_SKELETON = (
+    (15, 13),
+    (13, 11),
+    (16, 14),
+    (14, 12),
+    (11, 12),
+    (5, 11),
+    (6, 12),
+    (5, 6),
+    (5, 7),
+    (6, 8),
+    (7, 9),
+    (8, 10),
+    (1, 2),
+    (0, 1),
+    (0, 2),
+    (1, 3),
+    (2, 4),
+    (3, 5),
+    (4, 6),
+)
