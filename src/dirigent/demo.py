@@ -78,6 +78,32 @@ def _aggregate(per_participant: dict[str, Any], people: list[str]) -> dict[str, 
     return out
 
 
+def _mean_pose_groups(meta: Any, run: Path, unseen: str) -> dict[str, dict[str, Any]]:
+    """Reference rows: always answer the training frames' mean end-effector positions (a model that
+    ignores the image). Anything that learned from the image must beat these."""
+    import torch
+
+    from dirigent.robots import load_robot
+    from dirigent.training.loop import SPLIT_FILE
+
+    actions = torch.tensor(np.stack(meta.read_column("action")), dtype=torch.float32)
+    pos = load_robot(meta.robot).forward_kinematics(actions).position.numpy()
+    test = np.asarray(read_json(run / SPLIT_FILE)["test_indices"], dtype=np.int64)
+    train = np.setdiff1d(np.arange(meta.n_frames), test)
+    mean = pos[train].mean(axis=0)
+    is_unseen = meta.frame_participant[test] == unseen
+    out = {}
+    for name, idx in (("seen people", test[~is_unseen]), (f"unseen person ({unseen})", test[is_unseen])):
+        if len(idx):
+            err = np.abs(pos[idx] - mean).reshape(-1, 3)
+            out[f"reference, mean pose: {name}"] = {
+                "n_frames": int(len(idx)),
+                "cartesian_mse": float((err**2).mean()),
+                "axis_error_m": dict(zip("xyz", err.mean(axis=0).tolist(), strict=True)),
+            }
+    return out
+
+
 def _metrics_table(groups: dict[str, dict[str, Any] | None]) -> str:
     from dirigent.evaluation.paper_numbers import TABLE1
 
@@ -90,8 +116,9 @@ def _metrics_table(groups: dict[str, dict[str, Any] | None]) -> str:
         if m is None:
             continue
         ax = m["axis_error_m"]
+        joint = f"{m['joint_mse']:.4f}" if "joint_mse" in m else ""
         lines.append(
-            f"| {name} | {m['n_frames']} | {m['joint_mse']:.4f} | {m['cartesian_mse']:.4f} "
+            f"| {name} | {m['n_frames']} | {joint} | {m['cartesian_mse']:.4f} "
             f"| {ax['x']:.3f} | {ax['y']:.3f} | {ax['z']:.3f} |"
         )
     for row in TABLE1:
@@ -167,7 +194,8 @@ td,th{{border:1px solid #ccc;padding:4px 8px;text-align:right}}</style></head><b
 Cartesian MSE: mean squared end-effector position error in m². x, y, z: mean absolute end-effector
 distance per axis in metres, averaged over both arms. The paper's rows are from its Table 1 (real DIRI
 data, 20 epochs on a GPU); ours come from a small simulated dataset and a short CPU training, so they
-show the pipeline, not the paper's scale.</p>
+show the pipeline, not the paper's scale. The reference rows answer the training frames' mean pose for
+every image: a model that learned from the images must beat them.</p>
 {figures}
 </body></html>
 """
@@ -223,9 +251,11 @@ def demo(cfg: DemoConfig) -> Path:
     ]
     state_file = run / "checkpoints" / "last" / "training_state" / "training_state.json"
     if any((run / "checkpoints" / d / "pretrained_model").is_dir() for d in ("last", ".old-last")):
-        finished = state_file.exists() and read_json(state_file).get("training_state", {}).get("finished")
-        if not finished:  # an interrupted demo: continue its training
-            _cli([*train, "--resume"])
+        state = read_json(state_file).get("training_state", {}) if state_file.exists() else {}
+        # An interrupted demo continues with what is left of its time budget; a spent budget is done.
+        left = cfg.train_minutes - float(state.get("train_seconds", 0.0)) / 60
+        if not state.get("finished") and left > 0.25:
+            _cli([*train[:-1], f"{left:.2f}", "--resume"])
     else:
         _cli(train)
     _cli(["eval", "--run", str(run)])
@@ -236,6 +266,7 @@ def demo(cfg: DemoConfig) -> Path:
         "ours: held-out frames of seen people": _aggregate(metrics["per_participant"], seen_people),
         f"ours: unseen person ({unseen})": _aggregate(metrics["per_participant"], [unseen]),
     }
+    groups.update(_mean_pose_groups(meta, run, unseen))
     table = _metrics_table(groups)
     report.mkdir(parents=True, exist_ok=True)
     write_text_atomic(report / "metrics.md", table)
