@@ -21,6 +21,12 @@ TINY = [
     "--model.precision", "fp32", "--model.channels-last", "false",
     "--num-workers", "0", "--cache", "false", "--val-frames", "8", "--log-every", "2",
 ]  # fmt: skip
+# The same for the HoRoPose-style baseline (32 px: the smallest image it takes).
+BASELINE_TINY = [
+    "--model-kind", "baseline", "--preset", "tiny", "--baseline.image-size", "32",
+    "--baseline.precision", "fp32", "--baseline.channels-last", "false",
+    "--num-workers", "0", "--cache", "false", "--val-frames", "8", "--log-every", "2",
+]  # fmt: skip
 
 
 def write_learnable_dataset(root: Path, seed: int = 0) -> Path:

@@ -34,7 +34,8 @@ class EvalConfig:
     split: str | None = None
     """Held-out split (default: the run's own, with exactly its saved held-out frames)."""
     steps: int | None = None
-    """Denoising steps: 1 (the paper's default) or e.g. 50 (default: the model's inference_steps)."""
+    """Denoising steps: 1 (the paper's default) or e.g. 50 (default: the model's inference_steps; the
+    baseline ignores it)."""
     checkpoint: str = "last"
     """Checkpoint name under RUN/checkpoints (last, best, epoch-XXX) or a checkpoint folder."""
     batch_size: int = 32
@@ -130,7 +131,7 @@ def evaluate(
     from torch.utils.data import DataLoader
 
     from dirigent.data import DiriDataset, load_meta
-    from dirigent.models import DirigentPolicy
+    from dirigent.models import BaselinePolicy, load_pretrained
     from dirigent.training.checkpoint import PRETRAINED, STATE, STATE_FILE, resolve_checkpoint
     from dirigent.training.config import dataset_kwargs, load_train_config
     from dirigent.utils.config import to_dict
@@ -144,10 +145,11 @@ def evaluate(
     split = split or run_cfg.split
     ckpt = resolve_checkpoint(run_dir, checkpoint)
     dev = default_device() if device == "auto" else torch.device(device)
-    policy = DirigentPolicy.from_pretrained(ckpt / PRETRAINED, device=dev, precision=precision)
+    policy = load_pretrained(ckpt / PRETRAINED, device=dev, precision=precision)  # DIRIGENt or the baseline
     policy.robot.to(dev)
     cfg = policy.cfg
-    steps = int(steps or cfg.inference_steps)
+    default_steps = int(getattr(cfg, "inference_steps", 1))  # the baseline has no denoising steps
+    steps = int(steps or default_steps)
     state_path = ckpt / STATE / STATE_FILE
     ck_state = read_json(state_path).get("training_state", {}) if state_path.exists() else {}
     checkpoint_info = {
@@ -195,6 +197,7 @@ def evaluate(
         split_info=split_info,
         steps=steps,
         checkpoint=checkpoint_info,
+        model_kind="baseline" if isinstance(policy, BaselinePolicy) else "dirigent",
         model=to_dict(cfg),
         robot=policy.robot.name,
         seed=seed,
@@ -205,7 +208,7 @@ def evaluate(
     )
     if not write:
         return metrics
-    suffix = output_suffix(split, run_cfg.split, steps, cfg.inference_steps, checkpoint)
+    suffix = output_suffix(split, run_cfg.split, steps, default_steps, checkpoint)
     metrics["figures"] = []
     if figures:
         fig_rel = f"figures/trajectory{suffix}.png"

@@ -1,9 +1,11 @@
-"""`dirigent train`: train a DIRIGENt model (also `python -m dirigent.training.cli`, e.g. under torchrun).
+"""`dirigent train`: train a DIRIGENt model or the baseline (also `python -m dirigent.training.cli`, e.g.
+under torchrun).
 
 dirigent train --data DIR --out RUN [--split random|person=<id>|task=<name>|fold=<k>] [--epochs 20]
                [--batch-size 6] [--lr 1e-4] [--seed 0] [--resume] [--max-steps N] [--time-budget MIN]
                [--save-every-steps 500]
                [--preset paper|fast|tiny] [--model.<field> VALUE ...]
+dirigent train --model-kind baseline --data DIR --out RUN [--preset paper|tiny] [--baseline.<field> VALUE ...]
 torchrun --nproc-per-node=2 -m dirigent.training.cli --data DIR --out RUN ...
 
 Ctrl-C (SIGINT) or SIGTERM: the current step finishes, checkpoints/last is written, and the command exits with
@@ -22,11 +24,13 @@ from dirigent.utils.config import add_dataclass_arguments, dataclass_from_args
 
 # Model fields that may change when a run is resumed (they do not change the weights' meaning).
 RESUMABLE_MODEL_FIELDS = ("precision", "channels_last")
+MODEL_PREFIXES = ("model__", "baseline__")
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.description = (
-        "Train a DIRIGENt model (Adam, batch 6, 20 epochs, lr 1e-4 by default, as in the paper). Writes "
+        "Train a DIRIGENt model, or with --model-kind baseline the HoRoPose-style baseline (Adam, batch 6, "
+        "20 epochs, lr 1e-4 by default, as in the paper). Writes "
         "RUN/train_config.json, RUN/split.json, RUN/checkpoints/{last,epoch-XXX}/ and RUN/tb/. Multi-GPU / "
         "multi-node: run the same command under torchrun."
     )
@@ -36,23 +40,30 @@ def configure(parser: argparse.ArgumentParser) -> None:
 def config_from_args(args: argparse.Namespace) -> TrainConfig:
     """The TrainConfig of this invocation: defaults (or the preset, or the saved run config on --resume),
     overridden by the flags that were given."""
-    from dirigent.models import DirigentConfig
+    from dirigent.models import BaselineConfig, DirigentConfig
 
     out = getattr(args, "out", None)
     resume = bool(getattr(args, "resume", False))
     preset = getattr(args, "preset", None)
+    kind = getattr(args, "model_kind", None)
     if resume and out is not None and (Path(out) / CONFIG_FILE).exists():
         base = load_train_config(out)
         changed = sorted(
-            k[len("model__") :]
+            k.replace("__", ".")
             for k in vars(args)
-            if k.startswith("model__") and k[len("model__") :] not in RESUMABLE_MODEL_FIELDS
+            if k.startswith(MODEL_PREFIXES) and k.split("__", 1)[1] not in RESUMABLE_MODEL_FIELDS
         )
+        if kind is not None and kind != base.model_kind:
+            changed.append(f"--model-kind {kind}")
         if changed or (preset is not None and preset != base.preset):
             raise ValueError(
                 f"{Path(out) / CONFIG_FILE}: the model of a run cannot change on --resume "
                 f"(given: {changed or ['--preset ' + str(preset)]}); start a new --out instead"
             )
+    elif kind == "baseline":
+        # BaselineConfig.preset names its presets when given an unknown one
+        baseline = BaselineConfig.preset(preset) if preset else BaselineConfig()
+        base = TrainConfig(model_kind=kind, baseline=baseline)
     else:
         # DirigentConfig.preset names the presets when given an unknown one
         base = TrainConfig(model=DirigentConfig.preset(preset) if preset else DirigentConfig())

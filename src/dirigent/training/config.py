@@ -1,7 +1,8 @@
 """`TrainConfig`: one training run (data, split, optimisation, limits, checkpoints), model config nested.
 
 Defaults follow the paper: Adam, batch 6, 20 epochs, lr 1e-4. The field docstrings are the `dirigent train`
-help text; `--model.<field>` sets a field of the nested `DirigentConfig`.
+help text; `--model.<field>` sets a field of the nested `DirigentConfig`, and with `--model-kind baseline`
+`--baseline.<field>` one of the HoRoPose-style baseline's `BaselineConfig` (the other one is then unused).
 """
 
 from __future__ import annotations
@@ -10,13 +11,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from dirigent.data.keypoints import KEYPOINTS_DEPTH_KEY, KEYPOINTS_KEY
-from dirigent.models import PRESETS, DirigentConfig
+from dirigent.models import PRESETS, BaselineConfig, DirigentConfig
 from dirigent.utils.config import from_dict, to_dict
 from dirigent.utils.io import read_json, write_json_atomic
 
 CONFIG_FILE = "train_config.json"
 # Limits of one invocation: a resumed run does not inherit them from train_config.json.
 SESSION_FIELDS = ("resume", "max_steps", "time_budget")
+MODEL_KINDS = ("dirigent", "baseline")
 
 
 @dataclass
@@ -68,10 +70,15 @@ class TrainConfig:
     """auto (cuda if available), cpu or cuda; under torchrun each process takes its own GPU."""
     ddp_find_unused_parameters: bool = False
     """Multi-process only: let DDP tolerate parameters without gradients (slower; for some ablations)."""
+    model_kind: str = "dirigent"
+    """Which model to train: dirigent (--model.*) or baseline (the HoRoPose-style regressor, --baseline.*)."""
     preset: str | None = None
-    """Model preset giving the --model.* defaults: paper, fast (no 32x32 attention) or tiny (tests)."""
+    """Model preset giving the --model.* defaults: paper, fast (no 32x32 attention) or tiny (tests); with
+    --model-kind baseline the --baseline.* defaults: paper or tiny."""
     model: DirigentConfig = field(default_factory=DirigentConfig)
     """The DIRIGENt network, diffusion and loss."""
+    baseline: BaselineConfig = field(default_factory=BaselineConfig)
+    """The HoRoPose-style baseline (used with --model-kind baseline)."""
 
     def validate(self) -> None:
         """Raise ValueError naming every bad field."""
@@ -98,18 +105,30 @@ class TrainConfig:
             errors.append(
                 f"device must be auto, cpu or cuda (pick GPUs with CUDA_VISIBLE_DEVICES), got {self.device!r}"
             )
-        if self.preset is not None and self.preset not in PRESETS:
+        if self.model_kind not in MODEL_KINDS:
+            errors.append(f"model_kind must be one of {list(MODEL_KINDS)}, got {self.model_kind!r}")
+        elif self.preset is not None and self.model_kind == "baseline":
+            try:
+                BaselineConfig.preset(self.preset)
+            except ValueError as e:  # names the baseline's presets
+                errors.append(str(e))
+        elif self.preset is not None and self.preset not in PRESETS:
             errors.append(f"preset must be one of {sorted(PRESETS)}, got {self.preset!r}")
         if errors:
             raise ValueError("train config: " + "; ".join(errors))
 
     def dataset_kwargs(self) -> dict:
         """What DiriDataset needs for this model: image size, past frames, keypoints (+ depth for pose3d)."""
-        return dataset_kwargs(self.model, self.cache)
+        return dataset_kwargs(self.model_config(), self.cache)
+
+    def model_config(self) -> DirigentConfig | BaselineConfig:
+        """The config of the model this run trains (`model` or `baseline`, by `model_kind`)."""
+        return self.baseline if self.model_kind == "baseline" else self.model
 
 
-def dataset_kwargs(model: DirigentConfig, cache: bool = True) -> dict:
-    """DiriDataset arguments matching a model config."""
+def dataset_kwargs(model: DirigentConfig | BaselineConfig, cache: bool = True) -> dict:
+    """DiriDataset arguments matching a model config (either kind: both have condition, image size, past
+    frames)."""
     extra = {
         "rgb": (),
         "pose2d": (KEYPOINTS_KEY,),

@@ -231,7 +231,8 @@ def _reduced(accum: _Accum, accelerator: Any) -> _Accum:
 # ---------------------------------------------------------------------------------------------- validation
 @torch.no_grad()
 def validate(policy: Any, loader: Any, accelerator: Any, seed: int) -> dict[str, float]:
-    """Held-out loss and mean absolute end-effector error (x, y, z averaged over arms), over all ranks."""
+    """Held-out loss and mean absolute end-effector error (x, y, z averaged over arms), over all ranks.
+    (The baseline's loss and prediction ignore the generator.)"""
     device = accelerator.device
     gen = torch.Generator(device=device).manual_seed(seed)
     was_training = policy.training
@@ -283,7 +284,7 @@ def train(cfg: TrainConfig) -> TrainResult:
     from torch.utils.data import DataLoader
 
     from dirigent.data import DiriDataset, load_meta, make_split
-    from dirigent.models import DirigentPolicy
+    from dirigent.models import BaselinePolicy, DirigentPolicy
     from dirigent.robots import load_robot
 
     cfg.validate()
@@ -316,12 +317,14 @@ def train(cfg: TrainConfig) -> TrainResult:
     seed_everything(cfg.seed)
     state = TrainingState(world_size=world)
     extra: dict[str, Any] = {}
+    policy_cls = BaselinePolicy if cfg.model_kind == "baseline" else DirigentPolicy
+    model_cfg = cfg.model_config()
     if cfg.resume:
         ckpt = resolve_checkpoint(run_dir, "last")
-        policy = DirigentPolicy.from_pretrained(ckpt / PRETRAINED, robot=robot, precision=cfg.model.precision)
+        policy = policy_cls.from_pretrained(ckpt / PRETRAINED, robot=robot, precision=model_cfg.precision)
         state, opt_state, rng, extra = load_training_state(ckpt, rank)
     else:
-        policy = DirigentPolicy(cfg.model, robot)
+        policy = policy_cls(model_cfg, robot)
     policy.to(device)
     policy.robot.to(device)
     policy.train()
@@ -383,7 +386,7 @@ def train(cfg: TrainConfig) -> TrainResult:
     say(
         f"train: {len(train_idx)} frames, held out ({cfg.split}): {len(test_idx)} "
         f"(validating on {len(val_idx)}); "
-        f"{n_params / 1e6:.2f} M parameters; device {device}, "
+        f"{cfg.model_kind} model, {n_params / 1e6:.2f} M parameters; device {device}, "
         f"{'bf16 autocast' if policy.bf16_enabled() else 'fp32'}; "
         f"effective batch {effective} = {cfg.batch_size} "
         f"x {world} process(es); {steps_per_epoch} steps/epoch x {cfg.epochs} epochs"
