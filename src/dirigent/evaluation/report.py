@@ -11,6 +11,9 @@ from dirigent.evaluation.metrics import natural_key
 from dirigent.evaluation.paper_numbers import PaperRow, rows_for
 from dirigent.utils.io import read_json, write_text_atomic
 
+BREAKDOWN_COLUMNS = (
+    "participant", "frames", "Joint MSE", "Cartesian MSE", "X (m)", "Y (m)", "Z (m)", "distance (m)"
+)
 COLUMNS = ("Joint loss", "Cartesian loss (ours: m², paper: unit not stated)", "X (m)", "Y (m)", "Z (m)")
 
 NOTE = (
@@ -104,16 +107,7 @@ def metrics_markdown(metrics: dict[str, Any]) -> str:
             "## Per participant",
             "",
             _md_table(
-                [
-                    "participant",
-                    "frames",
-                    "Joint MSE",
-                    "Cartesian MSE",
-                    "X (m)",
-                    "Y (m)",
-                    "Z (m)",
-                    "distance (m)",
-                ],
+                list(BREAKDOWN_COLUMNS),
                 _breakdown_rows(metrics["per_participant"], with_joint=True),
             ),
         ]
@@ -180,16 +174,7 @@ def write_report_html(run_dir: str | Path) -> Path:
             sec.append("<h3>Per participant</h3>")
             sec.append(
                 _html_table(
-                    [
-                        "participant",
-                        "frames",
-                        "Joint MSE",
-                        "Cartesian MSE",
-                        "X (m)",
-                        "Y (m)",
-                        "Z (m)",
-                        "distance (m)",
-                    ],
+                    list(BREAKDOWN_COLUMNS),
                     _breakdown_rows(m["per_participant"], True),
                 )
             )

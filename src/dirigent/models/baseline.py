@@ -290,9 +290,7 @@ class BaselinePolicy(nn.Module):
         """Actions [B, n] in radians, inside the robot's limits (the diffusion arguments are ignored)."""
         with self.autocast():
             pred = self.network(self._image(batch)).float()
-        q = self.denormalize_actions(pred.clamp(-1.0, 1.0))
-        low, high = self.robot.limits
-        return torch.clamp(q, low.to(q.device, q.dtype), high.to(q.device, q.dtype))
+        return self.robot.clamp(self.denormalize_actions(pred.clamp(-1.0, 1.0)))
 
     def save_pretrained(self, directory: str | Path) -> Path:
         meta = {

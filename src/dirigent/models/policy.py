@@ -132,8 +132,7 @@ class DirigentPolicy(nn.Module):
 
     def clamp_actions(self, q: torch.Tensor) -> torch.Tensor:
         """Clamp into the robot's limits (which may be narrower than the normalisation limits)."""
-        low, high = self.robot.limits
-        return torch.clamp(q, low.to(q.device, q.dtype), high.to(q.device, q.dtype))
+        return self.robot.clamp(q)
 
     def _normalize_positions(self, p: torch.Tensor) -> torch.Tensor:
         return 2 * (p - self.position_low) / (self.position_high - self.position_low) - 1
