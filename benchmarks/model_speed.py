@@ -1,7 +1,7 @@
 """DIRIGENt model speed on this machine: inference latency and training throughput, against plain fp32 eager.
 
     .venv/bin/python benchmarks/model_speed.py              # paper preset: fp32 eager vs bf16+channels_last
-    .venv/bin/python benchmarks/model_speed.py --presets paper fast --json speed.json
+    .venv/bin/python benchmarks/model_speed.py --presets paper fast predecessor --fused-adam --json speed.json
 
 Measures, for each variant, in one process:
 - single-step batch-1 inference latency, ms per frame (`policy.predict(batch, steps=1)`: condition path +
@@ -9,10 +9,11 @@ Measures, for each variant, in one process:
 - training samples/s at batch 6 (`compute_loss` with NICOL's FK loss + backward + Adam step), from the
   median step time.
 The baseline is the same network in fp32, contiguous memory format. Because the machine may be shared,
-each timing block also records the load average and the share of the machine's CPU time used by *other*
-processes while it ran (from /proc/stat minus this process's CPU time); numbers taken with a high share are
-unreliable. The process's own CPU time per call is recorded too: with `--threads 1` it is a
-contention-robust estimate of the idle-machine time.
+the variants are timed round-robin (`--repeats` rounds, each variant one inference block and one training
+block per round), so a slow spell hits all of them alike, and each variant keeps its least-disturbed block.
+Each block records the load average and the share of the machine's CPU time used by *other* processes while
+it ran (from /proc/stat minus this process's CPU time; contention from outside a virtual machine does not
+show there, which is why the rounds interleave). The process's own CPU time per call is recorded too.
 """
 
 from __future__ import annotations
@@ -64,48 +65,55 @@ def _block(fn: Callable[[], Any], iters: int) -> dict[str, float]:
     }
 
 
-def _timed(fn: Callable[[], Any], warmup: int, iters: int, repeats: int) -> dict[str, float]:
-    """`repeats` blocks of `iters` calls; the block in which other processes used the least CPU is kept."""
-    for _ in range(warmup):
-        fn()
-    blocks = [_block(fn, iters) for _ in range(repeats)]
+def _best(blocks: list[dict[str, float]]) -> dict[str, float]:
+    """The block in which other processes used the least CPU (ties: the faster one)."""
     best = min(blocks, key=lambda b: (round(b["others_cpu_share"], 1), b["median_s"]))
     return {**best, "clean_blocks": sum(b["others_cpu_share"] < 0.1 for b in blocks)}
 
 
-def bench_variant(
-    name: str,
-    cfg: DirigentConfig,
-    robot: Any,
-    batch: int,
-    warmup: int,
-    iters: int,
-    repeats: int,
-    fused_adam: bool,
-) -> dict:
-    torch.manual_seed(0)
-    policy = DirigentPolicy(cfg, robot)
-    g = torch.Generator().manual_seed(0)
-    one = {"image": torch.rand(1, 3, cfg.image_size, cfg.image_size, generator=g)}
-    train = {
-        "image": torch.rand(batch, 3, cfg.image_size, cfg.image_size, generator=g),
-        "action": robot.sample(batch, generator=g),
-    }
-    policy.eval()
-    with torch.inference_mode():
-        inf = _timed(lambda: policy.predict(one, steps=1), warmup, iters, repeats)
-    policy.train()
-    opt = torch.optim.Adam(policy.parameters(), lr=1e-4, fused=fused_adam or None)
+class Variant:
+    """One configuration: its policy, inputs and optimizer, timed one block at a time."""
 
-    def step() -> None:
-        loss, _ = policy.compute_loss(train)
-        opt.zero_grad(set_to_none=True)
+    def __init__(self, name: str, cfg: DirigentConfig, robot: Any, batch: int, fused_adam: bool):
+        self.name, self.cfg, self.fused_adam = name, cfg, fused_adam
+        torch.manual_seed(0)
+        self.policy = DirigentPolicy(cfg, robot)
+        g = torch.Generator().manual_seed(0)
+        self.one = {"image": torch.rand(1, 3, cfg.image_size, cfg.image_size, generator=g)}
+        self.train_batch = {
+            "image": torch.rand(batch, 3, cfg.image_size, cfg.image_size, generator=g),
+            "action": robot.sample(batch, generator=g),
+        }
+        self.batch = batch
+        self.opt = torch.optim.Adam(self.policy.parameters(), lr=1e-4, fused=fused_adam or None)
+        self.inference: list[dict[str, float]] = []
+        self.training: list[dict[str, float]] = []
+
+    def _predict(self) -> None:
+        self.policy.predict(self.one, steps=1)
+
+    def _step(self) -> None:
+        loss, _ = self.policy.compute_loss(self.train_batch)
+        self.opt.zero_grad(set_to_none=True)
         loss.backward()
-        opt.step()
+        self.opt.step()
 
-    tr = _timed(step, max(1, warmup // 2), max(2, iters // 2), repeats)
-    return {
-        "variant": name,
+    def run_round(self, warmup: int, iters: int) -> None:
+        self.policy.eval()
+        with torch.inference_mode():
+            for _ in range(warmup):
+                self._predict()
+            self.inference.append(_block(self._predict, iters))
+        self.policy.train()
+        for _ in range(max(1, warmup // 2)):
+            self._step()
+        self.training.append(_block(self._step, max(2, iters // 2)))
+
+    def result(self) -> dict:
+        inf, tr = _best(self.inference), _best(self.training)
+        cfg, policy, batch, fused_adam = self.cfg, self.policy, self.batch, self.fused_adam
+        return {
+        "variant": self.name,
         "precision": "bf16" if policy.bf16_enabled() else "fp32",
         "channels_last": cfg.channels_last,
         "fused_adam": fused_adam,
@@ -118,6 +126,8 @@ def bench_variant(
         "inference_cpu_ms_per_frame": 1000 * inf["cpu_s_per_call"],
         "train_samples_per_s": batch / tr["median_s"],
         "train_samples_per_s_best": batch / tr["min_s"],
+        "train_samples_per_s_fastest_step": batch / min(b["min_s"] for b in self.training),
+        "inference_ms_fastest_call": 1000 * min(b["min_s"] for b in self.inference),
         "train_others_cpu_share": tr["others_cpu_share"],
         "train_clean_blocks": tr["clean_blocks"],
         "train_cpu_s_per_step": tr["cpu_s_per_call"],
@@ -127,12 +137,17 @@ def bench_variant(
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--presets", nargs="+", default=["paper"], help="model presets to time (paper, fast)")
+    parser.add_argument(
+        "--presets", nargs="+", default=["paper"], help="model presets to time (paper, fast, predecessor)"
+    )
     parser.add_argument("--robot", default="nicol")
     parser.add_argument("--batch", type=int, default=6, help="training batch size")
     parser.add_argument("--iters", type=int, default=10, help="timed inference calls (training: half)")
     parser.add_argument("--warmup", type=int, default=3)
-    parser.add_argument("--repeats", type=int, default=3, help="timing blocks; the least disturbed is kept")
+    parser.add_argument(
+        "--repeats", type=int, default=3, help="round-robin rounds (timing blocks per variant); the least "
+        "disturbed block of each variant is kept"
+    )
     parser.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's choice)")
     parser.add_argument("--no-baseline", action="store_true", help="skip the fp32 eager baseline")
     parser.add_argument(
@@ -158,10 +173,16 @@ def main(argv: list[str] | None = None) -> int:
             base = DirigentConfig.preset(preset, precision="fp32", channels_last=False)
             variants.append((f"{preset} fp32 eager (baseline)", base))
         variants.append((f"{preset} auto precision + channels_last", DirigentConfig.preset(preset)))
+    runs = [
+        Variant(name, cfg, robot, args.batch, args.fused_adam and "baseline" not in name)
+        for name, cfg in variants
+    ]
+    for _ in range(args.repeats):
+        for run in runs:
+            run.run_round(args.warmup, args.iters)
     rows = []
-    for name, cfg in variants:
-        fused = args.fused_adam and "baseline" not in name
-        row = bench_variant(name, cfg, robot, args.batch, args.warmup, args.iters, args.repeats, fused)
+    for run in runs:
+        row, name, fused = run.result(), run.name, run.fused_adam
         rows.append(row)
         print(
             f"{name:<42} {row['precision']:>4}{' fusedAdam' if fused else ''}  "

@@ -42,8 +42,8 @@ class DemoConfig:
     """Training time budget (minutes) on this machine."""
     epochs: int = 20
     """Upper bound on epochs (the time budget usually ends training first)."""
-    preset: str = "fast"
-    """Model preset: paper (the paper's network), fast (no 32x32 attention; the CPU default) or tiny."""
+    preset: str = "paper"
+    """Model preset: paper (the paper's network), fast (no 32x32 attention), predecessor or tiny."""
     batch_size: int = 6
     """Training batch size (the paper: 6)."""
     seed: int = 0

@@ -6,17 +6,46 @@ import math
 
 import pytest
 import torch
+import torch.nn.functional as F
 from model_helpers import SIZE, make_batch, tiny_config, tiny_policy
 
 from dirigent.models import DirigentConfig
-from dirigent.models.network import DirigentNetwork, count_parameters, timestep_embedding
+from dirigent.models.config import upgrade_model_dict
+from dirigent.models.network import DirigentNetwork, SelfAttention, count_parameters, timestep_embedding
+from dirigent.utils.config import from_dict, to_dict
 
 
 def test_paper_parameter_count_is_pinned():
-    # 8.17M wiring of research/cpu-envelope.md without path B's two time projections (see network.py).
-    assert count_parameters(DirigentNetwork(DirigentConfig.preset("paper"), 26)) == 8_103_840
-    assert count_parameters(DirigentNetwork(DirigentConfig.preset("fast"), 26)) == 7_879_456
-    assert 8_103_840 - 7_879_456 == 2 * 99_584 + 25_216  # the three 32x32 attention blocks
+    assert count_parameters(DirigentNetwork(DirigentConfig.preset("paper"), 26)) == 7_893_152
+    assert count_parameters(DirigentNetwork(DirigentConfig.preset("fast"), 26)) == 7_693_984
+    assert 7_893_152 - 7_693_984 == 2 * 99_584  # the two 32x32 attention blocks (paths A and B)
+    # The perspective-taking code's block internals: the 8.17M wiring of research/cpu-envelope.md without
+    # path B's two time projections (see network.py).
+    assert count_parameters(DirigentNetwork(DirigentConfig.preset("predecessor"), 26)) == 8_103_840
+
+
+def test_attention_equals_multihead_attention_with_pooled_keys():
+    torch.manual_seed(0)
+    sa = SelfAttention(16, 4, kv_pool=2)
+    x = torch.randn(2, 16, 8, 8)
+    tokens = sa.norm(x.flatten(2).transpose(1, 2))
+    pooled = F.avg_pool2d(tokens.transpose(1, 2).reshape(2, 16, 8, 8), 2).flatten(2).transpose(1, 2)
+    expected = sa.mha(tokens, pooled, pooled, need_weights=False)[0]
+    assert torch.allclose(sa.attend(tokens, pooled), expected, atol=1e-6)
+    assert torch.allclose(sa.attend(tokens, tokens), sa.mha(tokens, tokens, tokens)[0], atol=1e-6)
+    out = sa(x)
+    manual = x.flatten(2).transpose(1, 2) + expected
+    manual = manual + sa.ff(manual)
+    assert torch.allclose(out, manual.transpose(1, 2).reshape(2, 16, 8, 8), atol=1e-6)
+
+
+def test_configs_saved_before_the_block_options_load_as_the_predecessor_wiring():
+    old = {k: v for k, v in to_dict(DirigentConfig.preset("predecessor")).items()
+           if k not in ("attention_32_kv_pool", "decoder_attention", "up_block")}
+    cfg = from_dict(DirigentConfig, upgrade_model_dict(old))
+    assert cfg == DirigentConfig.preset("predecessor")
+    new = to_dict(DirigentConfig.preset("paper"))
+    assert from_dict(DirigentConfig, upgrade_model_dict(new)) == DirigentConfig.preset("paper")
 
 
 def test_repeat_lift_has_no_parameters_and_pads():
@@ -43,6 +72,7 @@ VARIANTS = {
     "repeat_lift": {"lift": "repeat"},
     "legacy_time_embedding": {"legacy_time_embedding": True},
     "no_attention_32": {"attention_32": False},
+    "predecessor_blocks": {"attention_32_kv_pool": 1, "decoder_attention": True, "up_block": "predecessor"},
     "contiguous": {"channels_last": False},
     "bf16": {"precision": "bf16"},
     "ddim_50": {"inference_steps": 50, "ddim_eta": 0.1},

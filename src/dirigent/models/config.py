@@ -2,8 +2,12 @@
 
 Presets (`DirigentConfig.preset(name)`):
 
-- ``paper``: the paper's configuration (widths 64/128/128, attention at 32x32 and 16x16, 1-step inference).
-- ``fast``: the same network without the 32x32 self-attention (about 2x faster on CPU, see the benchmark).
+- ``paper``: the paper's configuration (widths 64/128/128, multi-head attention in the encoding blocks at
+  32x32 and 16x16, U-Net up blocks, 1-step inference; 7.89 M parameters).
+- ``fast``: the same network without the 32x32 self-attention.
+- ``predecessor``: the block internals of the perspective-taking code the paper builds on (full 1024-token
+  attention at 32x32, attention after the first up block, its heavier up blocks; 8.10 M parameters), about
+  half as fast on CPU (see the benchmark).
 - ``tiny``: widths 8/16/16 on 32x32 images, for tests and smoke runs.
 
 The ablations of the paper map to fields: ``condition`` (pose 2D / 3D), ``past_frames`` (overlaid past
@@ -28,7 +32,7 @@ class DirigentConfig:
     """Side of the square condition image (and of the lifted action map), pixels."""
     widths: tuple[int, int, int] = (64, 128, 128)
     """Channels of the contracting paths at full, 1/2 and 1/4 resolution (the paper: 64, 128, 128)."""
-    bottleneck_width: int = 384
+    bottleneck_width: int = 512
     """Channels inside the bottleneck double convolutions (16x16 in the paper configuration)."""
     head_channels: int = 6
     """Channels of the 1x1 convolution before the linear head to the action vector."""
@@ -38,6 +42,16 @@ class DirigentConfig:
     """Self-attention at half resolution (32x32 in the paper configuration); the CPU hot spot."""
     attention_16: bool = True
     """Self-attention at quarter resolution (16x16)."""
+    attention_32_kv_pool: int = 4
+    """Average-pool the keys and values of the half-resolution attention by this factor (spatial-reduction
+    attention as in PVT, whose second stage uses 4: at 32x32, 1024 queries attend to 8x8 pooled tokens);
+    1 = full attention."""
+    decoder_attention: bool = False
+    """Self-attention after the first up block, as in the predecessor code (the paper puts attention only in
+    the contracting paths)."""
+    up_block: Literal["unet", "predecessor"] = "unet"
+    """Up block after upsample + concat: unet = one DoubleConv(in -> out), as in the U-Net; predecessor =
+    residual DoubleConv(in) + DoubleConv(in -> out, mid in/2), 2-5x the compute at full resolution."""
     time_embedding_dim: int = 256
     """Size of the sinusoidal noise-level embedding."""
     legacy_time_embedding: bool = False
@@ -98,6 +112,10 @@ class DirigentConfig:
             errors.append(f"condition must be rgb, pose2d or pose3d, got {self.condition!r}")
         if self.lift not in ("linear", "repeat"):
             errors.append(f"lift must be linear or repeat, got {self.lift!r}")
+        if self.up_block not in ("unet", "predecessor"):
+            errors.append(f"up_block must be unet or predecessor, got {self.up_block!r}")
+        if self.attention_32_kv_pool < 1:
+            errors.append(f"attention_32_kv_pool must be >= 1, got {self.attention_32_kv_pool}")
         if self.precision not in ("auto", "bf16", "fp32"):
             errors.append(f"precision must be auto, bf16 or fp32, got {self.precision!r}")
         if self.past_frames < 0 or not 0.0 <= self.past_opacity <= 1.0:
@@ -122,6 +140,12 @@ class DirigentConfig:
 PRESETS: dict[str, dict[str, Any]] = {
     "paper": {},
     "fast": {"attention_32": False},
+    "predecessor": {
+        "bottleneck_width": 384,
+        "attention_32_kv_pool": 1,
+        "decoder_attention": True,
+        "up_block": "predecessor",
+    },
     "tiny": {
         "image_size": 32,
         "widths": (8, 16, 16),
@@ -130,3 +154,15 @@ PRESETS: dict[str, dict[str, Any]] = {
         "time_embedding_dim": 32,
     },
 }
+
+
+def upgrade_model_dict(data: dict[str, Any]) -> dict[str, Any]:
+    """A saved model config with the fields that configs written before they existed (dirigent 0.1
+    checkpoints and runs) left out, filled in with the values those versions used."""
+    legacy = {
+        "attention_32_kv_pool": 1,
+        "decoder_attention": bool(data.get("attention_32", True)),
+        "up_block": "predecessor",
+        "bottleneck_width": 384,
+    }
+    return {**legacy, **data} if "up_block" not in data else dict(data)

@@ -1,31 +1,39 @@
 """The DIRIGENt network: a conditional U-Net mapping (noisy action vector, noise level, condition) to x0.
 
-Wiring (paper section 3.2, the perspective-taking predecessor, and the 8.17M benchmark model of
-research/cpu-envelope.md), for image size S = 64 and widths (64, 128, 128):
+Wiring (paper section 3.2: "two contracting paths, one expanding path"), for image size S = 64 and widths
+(64, 128, 128):
 
 - Path A (noisy input): the diffused vector (normalised actions, optionally + Cartesian values) is lifted to
   3xSxS by ``Linear(D -> 3*S*S)`` (or a parameter-free repeat-and-zero-pad, ``lift="repeat"``) and encoded:
-  DoubleConv(3->64) at 64x64, Down(64->128) + self-attention at 32x32, Down(128->128) + self-attention at
-  16x16. Its Down blocks receive the noise-level embedding.
+  DoubleConv(3->64) at 64x64, Down(64->128) + multi-head attention at 32x32, Down(128->128) + multi-head
+  attention at 16x16 ("encoding blocks that consist of convolutional layers enhanced through multi-head
+  attention ... down-sampled from 64 x 64 x 3 to 16 x 16 x 128 through max-pooling"). Its Down blocks receive
+  the noise-level embedding.
 - Path B (condition): the same encoder layout on the RGB (or pose) image. It does NOT see the noise level,
   so its features are computed once per frame and reused by every denoising step (`encode_condition`).
-- Bottleneck: concat(A 16x16, B 16x16) = 256 ch -> DoubleConv(256->384) -> DoubleConv(384->128): path A
-  leads through two double-conv blocks into the first up block.
-- Expanding path: Up(128+128 -> 64) with B's 32x32 skip, then self-attention(64) at 32x32; Up(64+64 -> 64)
-  with B's 64x64 skip. Both Up blocks receive the noise-level embedding.
+- Bottleneck: concat(A 16x16, B 16x16) = 256 ch -> DoubleConv(256->512) -> DoubleConv(512->128): path A
+  "leads into two double convolutional blocks and then into the first up-sampling block".
+- Expanding path: Up(128+128 -> 64) with B's 32x32 features, Up(64+64 -> 64) with B's 64x64 features (path B
+  "connected between the self-attention blocks of the contracting path and the up-sampling blocks"), up to
+  64 x 64 x 64. Both Up blocks receive the noise-level embedding.
 - Head: Conv1x1(64 -> 6), flatten, Linear(6*64*64 -> D) (the linear layer runs in float32).
 
 Blocks: DoubleConv = Conv3x3 (no bias), GroupNorm(1), GELU, Conv3x3, GroupNorm(1), and GELU(x + block(x))
 when residual. Down = MaxPool2 + DoubleConv(residual) + DoubleConv, plus SiLU -> Linear(256 -> C) of the
-embedding added over H, W. Up = bilinear x2 (align_corners) + concat [skip, x] + DoubleConv(residual) +
-DoubleConv(mid = in/2) + embedding. Self-attention = LayerNorm + nn.MultiheadAttention(4 heads,
-need_weights=False) + residual, then LayerNorm, Linear, GELU, Linear + residual.
+embedding added over H, W. Up = bilinear x2 (align_corners) + concat [skip, x] + DoubleConv(in -> out), as in
+the U-Net, + embedding. Self-attention = LayerNorm + 4-head attention (fused SDPA) + residual, then
+LayerNorm, Linear, GELU, Linear + residual. At 32x32 the keys and values are the 4x4 average-pooled tokens
+(PVT's spatial-reduction attention with its second stage's ratio): each of the 1024 positions attends to the
+whole image through 8x8 = 64 tokens, 1/16 of the attention cost.
 
-Parameter count of the paper configuration with NICOL's 26 actions: **8,103,840** (``fast``, without the
-32x32 attention: 7,879,456). This is the 8,169,632 wiring of cpu-envelope.md less the two time-embedding
-projections of path B (2 x 32,896), which path B must not have so that it can run once per frame. The
-alternative 8.02M wiring (path A skips into the Up blocks) is not used: the paper connects only the
-condition path to the expanding path at several resolutions.
+Parameter count of the paper configuration with NICOL's 26 actions: **7,893,152** (the paper: "close to
+eight million"; ``fast``, without the 32x32 attention: 7,693,984). The paper leaves the blocks' insides open.
+``predecessor`` (8,103,840) takes them from the perspective-taking code instead (research/model-reference.md
+section 1): full 1024-token attention at 32x32, attention after the first Up, and Up =
+DoubleConv(in, residual) + DoubleConv(in -> out, mid in/2), which at 32x32 and 64x64 costs more than the whole
+rest of the network; it runs at about half the speed on CPU (benchmarks/model_speed.py). Path B has no
+time-embedding projections, so that it can run once per frame; path A's own skips are not used: the paper
+connects only the condition path to the expanding path at several resolutions.
 
 Noise-level embedding: 256-d sinusoidal [sin(t f_i), cos(t f_i)], f_i = 10000^(-i/128), i = 0..127 (for
 other sizes d: 10000^(-i/(d/2))). ``legacy_time_embedding=True`` reproduces the predecessor's bug,
@@ -76,21 +84,48 @@ class DoubleConv(nn.Module):
 
 
 class SelfAttention(nn.Module):
-    """Token self-attention over all H*W positions (no positional encoding, as in the predecessor)."""
+    """Token self-attention over the H*W positions (no positional encoding, as in the predecessor).
 
-    def __init__(self, channels: int, heads: int):
+    With ``kv_pool`` > 1 the keys and values are the normalised map average-pooled by that factor (PVT's
+    spatial-reduction attention): every position still attends to the whole image, at 1/kv_pool^2 the cost.
+    """
+
+    def __init__(self, channels: int, heads: int, kv_pool: int = 1):
         super().__init__()
+        self.kv_pool = kv_pool
         self.norm = nn.LayerNorm(channels)
         self.mha = nn.MultiheadAttention(channels, heads, batch_first=True)
         self.ff = nn.Sequential(
             nn.LayerNorm(channels), nn.Linear(channels, channels), nn.GELU(), nn.Linear(channels, channels)
         )
 
+    def attend(self, q_in: torch.Tensor, kv_in: torch.Tensor) -> torch.Tensor:
+        """nn.MultiheadAttention's computation with its weights, always through fused SDPA (its own
+        inference fast path falls back to unfused bmm + softmax on CPU)."""
+        mha, c = self.mha, q_in.shape[-1]
+        weight, bias = mha.in_proj_weight, mha.in_proj_bias
+        if kv_in is q_in:
+            q, k, v = F.linear(q_in, weight, bias).chunk(3, dim=-1)
+        else:
+            q = F.linear(q_in, weight[:c], bias[:c])
+            k, v = F.linear(kv_in, weight[c:], bias[c:]).chunk(2, dim=-1)
+        heads = mha.num_heads
+
+        def split(t: torch.Tensor) -> torch.Tensor:
+            return t.unflatten(-1, (heads, c // heads)).transpose(1, 2)
+
+        out = F.scaled_dot_product_attention(split(q), split(k), split(v))
+        return mha.out_proj(out.transpose(1, 2).flatten(2))
+
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         b, c, h, w = x.shape
         tokens = x.flatten(2).transpose(1, 2)
         normed = self.norm(tokens)
-        tokens = tokens + self.mha(normed, normed, normed, need_weights=False)[0]
+        kv = normed
+        if self.kv_pool > 1:
+            kv_map = normed.transpose(1, 2).reshape(b, c, h, w)
+            kv = F.avg_pool2d(kv_map, self.kv_pool, ceil_mode=True).flatten(2).transpose(1, 2)
+        tokens = tokens + self.attend(normed, kv)
         tokens = tokens + self.ff(tokens)
         out = tokens.transpose(1, 2).reshape(b, c, h, w)
         if x.is_contiguous(memory_format=torch.channels_last):
@@ -113,9 +148,14 @@ class Down(nn.Module):
 
 
 class Up(nn.Module):
-    def __init__(self, cin: int, cout: int, emb_dim: int):
+    def __init__(self, cin: int, cout: int, emb_dim: int, kind: str = "unet"):
         super().__init__()
-        self.conv = nn.Sequential(DoubleConv(cin, cin, residual=True), DoubleConv(cin, cout, cmid=cin // 2))
+        if kind == "predecessor":
+            self.conv = nn.Sequential(
+                DoubleConv(cin, cin, residual=True), DoubleConv(cin, cout, cmid=cin // 2)
+            )
+        else:
+            self.conv = DoubleConv(cin, cout)
         self.emb = nn.Sequential(nn.SiLU(), nn.Linear(emb_dim, cout))
 
     def forward(self, x: torch.Tensor, skip: torch.Tensor, emb: torch.Tensor) -> torch.Tensor:
@@ -132,7 +172,11 @@ class Encoder(nn.Module):
         w0, w1, w2 = cfg.widths
         self.inc = DoubleConv(3, w0)
         self.down1 = Down(w0, w1, emb_dim)
-        self.sa1 = SelfAttention(w1, cfg.attention_heads) if cfg.attention_32 else nn.Identity()
+        self.sa1 = (
+            SelfAttention(w1, cfg.attention_heads, cfg.attention_32_kv_pool)
+            if cfg.attention_32
+            else nn.Identity()
+        )
         self.down2 = Down(w1, w2, emb_dim)
         self.sa2 = SelfAttention(w2, cfg.attention_heads) if cfg.attention_16 else nn.Identity()
 
@@ -165,9 +209,13 @@ class DirigentNetwork(nn.Module):
         self.bottleneck = nn.Sequential(
             DoubleConv(2 * w2, cfg.bottleneck_width), DoubleConv(cfg.bottleneck_width, w2)
         )
-        self.up1 = Up(w2 + w1, w0, emb)
-        self.sa_up = SelfAttention(w0, cfg.attention_heads) if cfg.attention_32 else nn.Identity()
-        self.up2 = Up(w0 + w0, w0, emb)
+        self.up1 = Up(w2 + w1, w0, emb, cfg.up_block)
+        self.sa_up = (
+            SelfAttention(w0, cfg.attention_heads, cfg.attention_32_kv_pool)
+            if cfg.decoder_attention
+            else nn.Identity()
+        )
+        self.up2 = Up(w0 + w0, w0, emb, cfg.up_block)
         self.head_conv = nn.Conv2d(w0, cfg.head_channels, 1)
         self.head = nn.Linear(cfg.head_channels * s * s, vector_dim)
 

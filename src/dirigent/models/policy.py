@@ -42,7 +42,7 @@ from dirigent.models.checkpoint import (
     save_checkpoint,
 )
 from dirigent.models.conditions import draw_keypoint_batch, overlay_past_frames
-from dirigent.models.config import DirigentConfig
+from dirigent.models.config import DirigentConfig, upgrade_model_dict
 from dirigent.models.diffusion import ActionDiffusion
 from dirigent.models.network import DirigentNetwork
 from dirigent.utils.config import from_dict, to_dict
@@ -349,7 +349,8 @@ class DirigentPolicy(nn.Module):
         """Load a `save_pretrained` folder. `robot` defaults to the checkpoint's built-in robot; a robot whose
         name or action names differ is refused, as are unknown config fields and truncated/corrupt weights."""
         config_path, meta = read_meta(directory, (FORMAT,))
-        cfg = from_dict(DirigentConfig, meta["model"], source=f"{config_path} model")
+        model = upgrade_model_dict(meta["model"]) if isinstance(meta["model"], dict) else meta["model"]
+        cfg = from_dict(DirigentConfig, model, source=f"{config_path} model")
         if precision is not None:
             cfg = dataclasses.replace(cfg, precision=precision)
         robot = check_robot(config_path, meta["robot"], robot)

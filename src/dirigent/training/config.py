@@ -12,6 +12,7 @@ from pathlib import Path
 
 from dirigent.data.keypoints import KEYPOINTS_DEPTH_KEY, KEYPOINTS_KEY
 from dirigent.models import PRESETS, BaselineConfig, DirigentConfig
+from dirigent.models.config import upgrade_model_dict
 from dirigent.utils.config import from_dict, to_dict
 from dirigent.utils.io import read_json, write_json_atomic
 
@@ -73,7 +74,8 @@ class TrainConfig:
     model_kind: str = "dirigent"
     """Which model to train: dirigent (--model.*) or baseline (the HoRoPose-style regressor, --baseline.*)."""
     preset: str | None = None
-    """Model preset giving the --model.* defaults: paper, fast (no 32x32 attention) or tiny (tests); with
+    """Model preset giving the --model.* defaults: paper, fast (no 32x32 attention), predecessor (the
+    perspective-taking code's heavier block internals) or tiny (tests); with
     --model-kind baseline the --baseline.* defaults: paper or tiny."""
     model: DirigentConfig = field(default_factory=DirigentConfig)
     """The DIRIGENt network, diffusion and loss."""
@@ -159,4 +161,6 @@ def load_train_config(run_dir: str | Path) -> TrainConfig:
         raise ValueError(f"{path}: expected a JSON object")
     for name in SESSION_FIELDS:
         data.pop(name, None)
+    if isinstance(data.get("model"), dict):
+        data["model"] = upgrade_model_dict(data["model"])
     return from_dict(TrainConfig, data, source=str(path))
