@@ -93,7 +93,7 @@ def test_saved_and_reloaded_checkpoint_predicts_the_same(nicol, tmp_path):
     assert len(meta["normalization"]["action_low"]) == 26 and "position_low" in meta["normalization"]
     loaded = DirigentPolicy.from_pretrained(tmp_path / "ckpt", robot=nicol)
     assert not loaded.training
-    policy.eval()  # attention takes a different (fused) path in eval mode
+    policy.eval()
     for steps in (1, 4):
         a = policy.predict(batch, steps=steps, generator=torch.Generator().manual_seed(0))
         b = loaded.predict(batch, steps=steps, generator=torch.Generator().manual_seed(0))
@@ -101,6 +101,23 @@ def test_saved_and_reloaded_checkpoint_predicts_the_same(nicol, tmp_path):
     assert loaded.cfg == policy.cfg
     # Without a robot argument the built-in robot named in the checkpoint is loaded.
     assert DirigentPolicy.from_pretrained(tmp_path / "ckpt").robot.name == "nicol"
+
+
+def test_checkpoint_written_before_the_block_options_loads_with_its_old_wiring(nicol, tmp_path):
+    # dirigent 0.1 wrote no attention_32_kv_pool / decoder_attention / up_block: its network was the
+    # predecessor wiring, which a missing field must mean, or the weights would not fit.
+    policy = tiny_policy(nicol, attention_32_kv_pool=1, decoder_attention=True, up_block="predecessor").eval()
+    policy.save_pretrained(tmp_path / "old")
+    path = tmp_path / "old" / "config.json"
+    meta = json.loads(path.read_text())
+    for name in ("attention_32_kv_pool", "decoder_attention", "up_block"):
+        del meta["model"][name]
+    path.write_text(json.dumps(meta))
+    loaded = DirigentPolicy.from_pretrained(tmp_path / "old", robot=nicol)
+    assert loaded.cfg == policy.cfg
+    batch = make_batch(nicol, batch=2)
+    a = policy.predict(batch, generator=torch.Generator().manual_seed(0))
+    assert torch.equal(a, loaded.predict(batch, generator=torch.Generator().manual_seed(0)))
 
 
 @pytest.fixture()

@@ -178,3 +178,16 @@ def test_train_help_shows_field_docs():
     ):
         assert flag in text
     assert "Adam learning rate" in text
+
+
+def test_run_config_written_before_the_block_options_resumes_with_its_old_wiring(tmp_path: Path):
+    from dirigent.models import DirigentConfig
+    from dirigent.training.config import CONFIG_FILE, TrainConfig, load_train_config
+
+    cfg = TrainConfig(data=tmp_path, out=tmp_path / "run", model=DirigentConfig.preset("predecessor"))
+    save_train_config(cfg, tmp_path)
+    data = json.loads((tmp_path / CONFIG_FILE).read_text())
+    for name in ("attention_32_kv_pool", "decoder_attention", "up_block"):
+        del data["model"][name]
+    (tmp_path / CONFIG_FILE).write_text(json.dumps(data))
+    assert load_train_config(tmp_path).model == DirigentConfig.preset("predecessor")
