@@ -31,7 +31,9 @@ def test_attention_equals_multihead_attention_with_pooled_keys():
     tokens = sa.norm(x.flatten(2).transpose(1, 2))
     pooled = F.avg_pool2d(tokens.transpose(1, 2).reshape(2, 16, 8, 8), 2).flatten(2).transpose(1, 2)
     expected = sa.mha(tokens, pooled, pooled, need_weights=False)[0]
-    assert torch.allclose(sa.attend(tokens, pooled), expected, atol=1e-6)
+    assert torch.allclose(sa.attend(tokens, pooled), expected, atol=1e-6)  # training on CPU: matmul + softmax
+    with torch.no_grad():  # fused SDPA
+        assert torch.allclose(sa.attend(tokens, pooled), expected, atol=1e-6)
     assert torch.allclose(sa.attend(tokens, tokens), sa.mha(tokens, tokens, tokens)[0], atol=1e-6)
     out = sa(x)
     manual = x.flatten(2).transpose(1, 2) + expected

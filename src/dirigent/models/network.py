@@ -83,6 +83,9 @@ class DoubleConv(nn.Module):
         return F.gelu(x + self.block(x)) if self.residual else self.block(x)
 
 
+SMALL_SCORES = 1024 * 256
+
+
 class SelfAttention(nn.Module):
     """Token self-attention over the H*W positions (no positional encoding, as in the predecessor).
 
@@ -100,8 +103,9 @@ class SelfAttention(nn.Module):
         )
 
     def attend(self, q_in: torch.Tensor, kv_in: torch.Tensor) -> torch.Tensor:
-        """nn.MultiheadAttention's computation with its weights, always through fused SDPA (its own
-        inference fast path falls back to unfused bmm + softmax on CPU)."""
+        """nn.MultiheadAttention's computation with its weights. Fused SDPA, except when training on CPU
+        with a small score matrix (at most 1024 x 256 per head), where CPU flash attention's backward is
+        slower than plain matmul + softmax (benchmarks/model_speed.py)."""
         mha, c = self.mha, q_in.shape[-1]
         weight, bias = mha.in_proj_weight, mha.in_proj_bias
         if kv_in is q_in:
@@ -114,7 +118,12 @@ class SelfAttention(nn.Module):
         def split(t: torch.Tensor) -> torch.Tensor:
             return t.unflatten(-1, (heads, c // heads)).transpose(1, 2)
 
-        out = F.scaled_dot_product_attention(split(q), split(k), split(v))
+        q, k, v = split(q), split(k), split(v)
+        if q.device.type == "cpu" and torch.is_grad_enabled() and q.shape[-2] * k.shape[-2] <= SMALL_SCORES:
+            scores = (q * q.shape[-1] ** -0.5) @ k.transpose(-1, -2)
+            out = torch.softmax(scores, dim=-1) @ v
+        else:
+            out = F.scaled_dot_product_attention(q, k, v)
         return mha.out_proj(out.transpose(1, 2).flatten(2))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
