@@ -163,6 +163,5 @@ def upgrade_model_dict(data: dict[str, Any]) -> dict[str, Any]:
         "attention_32_kv_pool": 1,
         "decoder_attention": bool(data.get("attention_32", True)),
         "up_block": "predecessor",
-        "bottleneck_width": 384,
     }
     return {**legacy, **data} if "up_block" not in data else dict(data)

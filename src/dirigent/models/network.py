@@ -21,10 +21,10 @@ Wiring (paper section 3.2: "two contracting paths, one expanding path"), for ima
 Blocks: DoubleConv = Conv3x3 (no bias), GroupNorm(1), GELU, Conv3x3, GroupNorm(1), and GELU(x + block(x))
 when residual. Down = MaxPool2 + DoubleConv(residual) + DoubleConv, plus SiLU -> Linear(256 -> C) of the
 embedding added over H, W. Up = bilinear x2 (align_corners) + concat [skip, x] + DoubleConv(in -> out), as in
-the U-Net, + embedding. Self-attention = LayerNorm + 4-head attention (fused SDPA) + residual, then
-LayerNorm, Linear, GELU, Linear + residual. At 32x32 the keys and values are the 4x4 average-pooled tokens
-(PVT's spatial-reduction attention with its second stage's ratio): each of the 1024 positions attends to the
-whole image through 8x8 = 64 tokens, 1/16 of the attention cost.
+the U-Net, + embedding. Self-attention = LayerNorm + 4-head attention (`SelfAttention.attend`) + residual,
+then LayerNorm, Linear, GELU, Linear + residual. At 32x32 the keys and values are the 4x4 average-pooled
+tokens (PVT's spatial-reduction attention with its second stage's ratio): each of the 1024 positions attends
+to the whole image through 8x8 = 64 tokens, 1/16 of the attention cost.
 
 Parameter count of the paper configuration with NICOL's 26 actions: **7,893,152** (the paper: "close to
 eight million"; ``fast``, without the 32x32 attention: 7,693,984). The paper leaves the blocks' insides open.
