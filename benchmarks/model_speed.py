@@ -10,7 +10,9 @@ Measures, for each variant, in one process:
   median step time.
 The baseline is the same network in fp32, contiguous memory format. Because the machine may be shared,
 the variants are timed round-robin (`--repeats` rounds, each variant one inference block and one training
-block per round), so a slow spell hits all of them alike, and each variant keeps its least-disturbed block.
+block per round), so a slow spell hits all of them alike, and each variant keeps its least-disturbed block
+(least CPU used by others, then the fastest: host load only ever slows a block down); the median over all
+blocks is reported beside it as the typical figure.
 Each block records the load average and the share of the machine's CPU time used by *other* processes while
 it ran (from /proc/stat minus this process's CPU time; contention from outside a virtual machine does not
 show there, which is why the rounds interleave). The process's own CPU time per call is recorded too.
@@ -132,6 +134,11 @@ class Variant:
             "train_samples_per_s_best": batch / tr["min_s"],
             "train_samples_per_s_fastest_step": batch / min(b["min_s"] for b in self.training),
             "inference_ms_fastest_call": 1000 * min(b["min_s"] for b in self.inference),
+            # Typical rather than least-disturbed: the median over all rounds' block medians.
+            "train_samples_per_s_all_blocks": batch / statistics.median(b["median_s"] for b in self.training),
+            "inference_ms_all_blocks": 1000 * statistics.median(b["median_s"] for b in self.inference),
+            "train_samples_per_s_per_block": [round(batch / b["median_s"], 2) for b in self.training],
+            "inference_ms_per_block": [round(1000 * b["median_s"], 2) for b in self.inference],
             "train_others_cpu_share": tr["others_cpu_share"],
             "train_clean_blocks": tr["clean_blocks"],
             "train_cpu_s_per_step": tr["cpu_s_per_call"],
@@ -191,8 +198,10 @@ def main(argv: list[str] | None = None) -> int:
         print(
             f"{name:<42} {row['precision']:>4}{' fusedAdam' if fused else ''}  "
             f"infer {row['inference_ms_per_frame']:7.1f} ms/frame "
-            f"(min {row['inference_ms_min']:.1f}, others {row['inference_others_cpu_share']:.0%})  "
+            f"(min {row['inference_ms_min']:.1f}, all blocks {row['inference_ms_all_blocks']:.1f}, "
+            f"others {row['inference_others_cpu_share']:.0%})  "
             f"train {row['train_samples_per_s']:5.1f} samples/s (best {row['train_samples_per_s_best']:.1f}, "
+            f"all blocks {row['train_samples_per_s_all_blocks']:.1f}, "
             f"others {row['train_others_cpu_share']:.0%})  "
             f"cpu/frame {row['inference_cpu_ms_per_frame']:.1f} ms, "
             f"cpu/step {row['train_cpu_s_per_step']:.3f} s  load {row['loadavg_1min']:.2f}",

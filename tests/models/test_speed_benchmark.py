@@ -12,11 +12,14 @@ BENCH = Path(__file__).resolve().parents[2] / "benchmarks" / "model_speed.py"
 def test_model_speed_benchmark_smoke(tmp_path):
     main = runpy.run_path(str(BENCH))["main"]
     out = tmp_path / "speed.json"
-    args = ["--presets", "tiny", "--iters", "2", "--repeats", "1", "--warmup", "1", "--json", str(out)]
+    args = ["--presets", "tiny", "--iters", "2", "--repeats", "2", "--warmup", "1", "--json", str(out)]
     assert main(args) == 0
     data = json.loads(out.read_text())
     names = [r["variant"] for r in data["results"]]
     assert names == ["tiny fp32 eager (baseline)", "tiny auto precision + channels_last"]
     for row in data["results"]:
         assert row["inference_ms_per_frame"] > 0 and row["train_samples_per_s"] > 0
+        blocks = row["train_samples_per_s_per_block"]
+        assert len(blocks) == 2 == len(row["inference_ms_per_block"])
+        assert min(blocks) - 0.01 <= row["train_samples_per_s_all_blocks"] <= max(blocks) + 0.01
     assert "loadavg_at_start" in data["machine"]
