@@ -1,4 +1,4 @@
-"""The speed benchmark runs end to end (on the tiny preset) and writes its JSON."""
+"""The speed benchmarks run end to end on the tiny preset (model_speed writes JSON, profile_step a table)."""
 
 from __future__ import annotations
 
@@ -23,3 +23,13 @@ def test_model_speed_benchmark_smoke(tmp_path):
         assert len(blocks) == 2 == len(row["inference_ms_per_block"])
         assert min(blocks) - 0.01 <= row["train_samples_per_s_all_blocks"] <= max(blocks) + 0.01
     assert "loadavg_at_start" in data["machine"]
+
+
+def test_profile_step_groups_the_step(capsys):
+    script = BENCH.with_name("profile_step.py")
+    main = runpy.run_path(str(script))["main"]
+    assert main(["--preset", "tiny", "--steps", "1", "--shapes"]) == 0
+    out = capsys.readouterr().out
+    assert "per training step (batch 6)" in out
+    assert "convolution" in out and "aten::convolution_backward" in out
+    assert runpy.run_path(str(script))["group_of"]("aten::_fused_adam_") == "optimizer"
