@@ -23,6 +23,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "train": ("dirigent.training.cli", "Train a DIRIGENt model."),
     "eval": ("dirigent.evaluation.cli", "Evaluate a trained run with the paper's metrics."),
     "predict": ("dirigent.inference.cli", "Predict joint values for images."),
+    "imitate": ("dirigent.inference.imitate_cli", "Imitate a video, camera or frame folder: safe commands."),
     "demo": ("dirigent.demo", "The end-to-end demo: record, train, evaluate, report."),
 }
 

@@ -1,0 +1,220 @@
+"""Imitation from a stream of frames: a video file, a camera or a folder of images -> safe joint commands.
+
+    from dirigent.inference import Imitator, SafeCommand
+    from dirigent.inference.stream import open_source, imitate
+    imitator = Imitator.from_pretrained("runs/r1")
+    with open_source(video="demo.mp4") as source:
+        safe = SafeCommand.for_robot(imitator.policy.robot, max_velocity=1.0, dt=1 / source.fps)
+        for record in imitate(imitator, source, safe):
+            send_to_robot(record.command)     # float32 [n], inside the joint limits
+
+Sources yield RGB uint8 frames with their time stamps (seconds). A video file is read frame by frame (every
+frame, on the video's clock); a camera is read live, and `imitate` takes the newest frame each time the model
+is ready, so a model slower than the camera drops frames instead of falling behind. The rate limiter's `dt`
+should be the command period: 1 / the video's frame rate, or the camera's (`--fps`).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".webp")
+
+
+class SourceError(ValueError):
+    """A video, camera or frame folder that cannot be read; the message names it."""
+
+
+@dataclass
+class Frame:
+    index: int
+    """Position in the source (frames dropped by a live loop leave gaps)."""
+    time_s: float
+    """Time stamp: the video's clock for files and folders, seconds since the start for a camera."""
+    rgb: np.ndarray
+    """uint8 [H, W, 3]."""
+
+
+class FrameSource:
+    """Base class: iterate for `Frame`s; `fps` is the nominal frame rate; `live` sources drop stale frames."""
+
+    fps: float = 15.0
+    live: bool = False
+    name: str = ""
+
+    def __iter__(self) -> Iterator[Frame]:
+        raise NotImplementedError
+
+    def close(self) -> None:
+        pass
+
+    def __enter__(self) -> FrameSource:
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+
+class VideoSource(FrameSource):
+    """A video file (anything OpenCV's FFmpeg backend decodes) or a camera (an index or a device path)."""
+
+    def __init__(self, target: str | int, fps: float | None = None, live: bool | None = None):
+        import cv2
+
+        self._cv2 = cv2
+        self.name = f"camera {target}" if isinstance(target, int) else str(target)
+        if isinstance(target, str) and not target.startswith("/dev/") and not Path(target).is_file():
+            raise SourceError(f"{target}: video file not found")
+        is_camera = isinstance(target, int) or str(target).startswith("/dev/")
+        self.cap = cv2.VideoCapture(target)
+        if not self.cap.isOpened():
+            kind = "camera" if is_camera else "video"
+            raise SourceError(f"{self.name}: cannot open this {kind} (not a video OpenCV can decode?)")
+        self.live = is_camera if live is None else live
+        native = float(self.cap.get(cv2.CAP_PROP_FPS) or 0.0)
+        self.fps = float(fps) if fps else (native if 0 < native < 1000 else 15.0)
+        self.frame_count = int(self.cap.get(cv2.CAP_PROP_FRAME_COUNT) or 0) if not self.live else 0
+
+    def __iter__(self) -> Iterator[Frame]:
+        start, index = time.monotonic(), 0
+        while True:
+            ok, bgr = self.cap.read()
+            if not ok or bgr is None:
+                if index == 0:
+                    raise SourceError(f"{self.name}: no frame could be read")
+                return
+            rgb = self._cv2.cvtColor(bgr, self._cv2.COLOR_BGR2RGB)
+            t = time.monotonic() - start if self.live else index / self.fps
+            yield Frame(index, t, rgb)
+            index += 1
+
+    def close(self) -> None:
+        self.cap.release()
+
+
+class FolderSource(FrameSource):
+    """The images of a folder in name order, as frames at `fps`."""
+
+    def __init__(self, folder: str | Path, fps: float = 15.0):
+        self.folder = Path(folder)
+        self.name = str(self.folder)
+        if not self.folder.is_dir():
+            raise SourceError(f"{self.folder}: frame folder not found")
+        self.paths = sorted(p for p in self.folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+        if not self.paths:
+            raise SourceError(f"{self.folder}: no image files ({', '.join(IMAGE_SUFFIXES)}) in it")
+        self.fps = float(fps)
+        self.frame_count = len(self.paths)
+
+    def __iter__(self) -> Iterator[Frame]:
+        from PIL import Image, UnidentifiedImageError
+
+        for i, path in enumerate(self.paths):
+            try:
+                with Image.open(path) as img:
+                    rgb = np.asarray(img.convert("RGB"), dtype=np.uint8)
+            except (UnidentifiedImageError, OSError, SyntaxError, ValueError) as e:
+                raise SourceError(f"{path}: not a readable image ({e})") from None
+            yield Frame(i, i / self.fps, rgb)
+
+
+def open_source(
+    video: str | Path | None = None,
+    camera: int | str | None = None,
+    frames: str | Path | None = None,
+    fps: float | None = None,
+) -> FrameSource:
+    """Exactly one of a video file, a camera (index or /dev path) or a folder of images."""
+    given = [x is not None for x in (video, camera, frames)]
+    if sum(given) != 1:
+        raise SourceError("give exactly one source: a video file, a camera or a frame folder")
+    if video is not None:
+        return VideoSource(str(video), fps=fps, live=False)
+    if camera is not None:
+        target: str | int = int(camera) if str(camera).isdigit() else str(camera)
+        return VideoSource(target, fps=fps, live=True)
+    return FolderSource(frames, fps=fps or 15.0)  # type: ignore[arg-type]
+
+
+@dataclass
+class Record:
+    frame: int
+    time_s: float
+    latency_ms: float
+    """Model time for this frame (image resize + network + denormalise)."""
+    raw: np.ndarray
+    """The imitator's output, float32 [n] (inside the limits, not rate limited)."""
+    command: np.ndarray
+    """The safe command, float32 [n]: finite, inside the limits, rate limited."""
+    dropped: int = 0
+    """Frames of a live source skipped before this one because the model was busy."""
+
+
+@dataclass
+class StreamStats:
+    frames: int = 0
+    dropped: int = 0
+    latencies_ms: list[float] = field(default_factory=list)
+    wall_s: float = 0.0
+
+    def summary(self) -> dict[str, float | int]:
+        lat = np.asarray(self.latencies_ms or [float("nan")])
+        return {
+            "frames": self.frames,
+            "dropped": self.dropped,
+            "latency_ms_median": float(np.median(lat)),
+            "latency_ms_p95": float(np.percentile(lat, 95)),
+            "latency_ms_max": float(lat.max()),
+            "frames_per_s": self.frames / self.wall_s if self.wall_s > 0 else 0.0,
+        }
+
+
+STALE_FRAMES = 4
+"""At most this many buffered frames are skipped in a row (OpenCV's capture buffer holds a few)."""
+
+
+def _latest(frames: Iterator[Frame], period_s: float) -> Iterator[tuple[Frame, int]]:
+    """For live sources: skip frames that were buffered while the consumer was busy (their time is past)."""
+    ready = time.monotonic()
+    dropped = 0
+    for frame in frames:
+        # A read that returns sooner than half a period after the consumer got ready came from the buffer.
+        now = time.monotonic()
+        if now - ready < 0.5 * period_s and dropped < STALE_FRAMES and frame.index > 0:
+            dropped += 1
+            continue
+        yield frame, dropped
+        dropped = 0
+        ready = time.monotonic()
+
+
+def imitate(
+    imitator: Any,
+    source: FrameSource,
+    safe: Any,
+    max_frames: int | None = None,
+    stats: StreamStats | None = None,
+) -> Iterator[Record]:
+    """One `Record` per processed frame; `stats` (if given) collects frames, drops and latencies."""
+    stats = stats if stats is not None else StreamStats()
+    live = source.live
+    frames = _latest(iter(source), 1.0 / source.fps) if live else ((f, 0) for f in source)
+    t0 = time.monotonic()
+    for frame, dropped in frames:
+        if max_frames is not None and stats.frames >= max_frames:
+            break
+        t = time.perf_counter()
+        raw = imitator(frame.rgb)
+        latency = 1000 * (time.perf_counter() - t)
+        command = safe(raw)
+        stats.frames += 1
+        stats.dropped += dropped
+        stats.latencies_ms.append(latency)
+        stats.wall_s = time.monotonic() - t0
+        yield Record(frame.index, frame.time_s, latency, raw, command, dropped)
