@@ -145,3 +145,23 @@ def test_live_source_drops_buffered_frames(nicol):
     step = STALE_FRAMES + 1
     assert seen == [r.frame for r in records] == [0, *range(step, 20, step)]
     assert stats.dropped == sum(r.dropped for r in records) == 20 - len(records) - (20 - 1) % step
+
+
+def test_imitate_speed_benchmark_runs_an_episode(run_dir, tmp_path, capsys):
+    import importlib.util
+    import runpy
+    from pathlib import Path
+
+    tests = Path(__file__).resolve().parents[1]
+    spec = importlib.util.spec_from_file_location("tinyrun_for_imitate", tests / "training" / "tinyrun.py")
+    tinyrun = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tinyrun)
+    data = tinyrun.write_learnable_dataset(tmp_path / "ds")
+    bench = runpy.run_path(str(tests.parent / "benchmarks" / "imitate_speed.py"))["main"]
+    out = tmp_path / "speed"
+    argv = ["--run", str(run_dir), "--data", str(data), "--episode", "1", "--max-frames", "6"]
+    argv += ["--out", str(out)]
+    assert bench(argv) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["frames"] == 6 and summary["fps"] == pytest.approx(10.0)
+    assert len((out / "imitation" / "commands.jsonl").read_text().splitlines()) == 6

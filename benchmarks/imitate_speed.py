@@ -1,0 +1,65 @@
+"""Imitation from a video end to end: a dataset episode written to MP4, then `dirigent imitate` on it.
+
+    .venv/bin/python benchmarks/imitate_speed.py --run outputs/demo/run --data outputs/demo/data --episode 4
+
+Writes the episode's stored frames (in order, at the dataset's fps) to OUT/episode.mp4 with OpenCV, runs
+`dirigent imitate --video OUT/episode.mp4 --out OUT/imitation` (decoding, resizing, one denoising step,
+SafeCommand, JSONL writing, all included) and prints its summary: frames/s over the whole loop and the model
+latency per frame (median, p95).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import cv2
+
+from dirigent.cli import main as dirigent_main
+from dirigent.data import load_meta
+
+
+def write_episode_video(data: Path, episode: int, path: Path, max_frames: int | None = None) -> int:
+    meta = load_meta(data)
+    rows = [i for i in range(meta.n_frames) if int(meta.frame_episode[i]) == episode]
+    if not rows:
+        raise SystemExit(f"{data}: no frames of episode {episode}")
+    rows = sorted(rows, key=lambda i: int(meta.frame_index[i]))[:max_frames]
+    paths = meta.read_column(meta.image_key)
+    writer = None
+    for i in rows:
+        bgr = cv2.imread(str(data / paths[i]))
+        if bgr is None:
+            raise SystemExit(f"{data / paths[i]}: not a readable image")
+        if writer is None:
+            h, w = bgr.shape[:2]
+            writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), float(meta.fps), (w, h))
+        writer.write(bgr)
+    assert writer is not None
+    writer.release()
+    return len(rows)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--run", required=True, type=Path, help="a trained run (e.g. outputs/demo/run)")
+    parser.add_argument("--data", required=True, type=Path, help="the dataset holding the episode")
+    parser.add_argument("--episode", type=int, default=0)
+    parser.add_argument("--max-frames", type=int, default=450, help="frames of the episode to use")
+    parser.add_argument("--out", type=Path, default=Path("outputs/imitate_speed"))
+    args = parser.parse_args(argv)
+    args.out.mkdir(parents=True, exist_ok=True)
+    video = args.out / "episode.mp4"
+    n = write_episode_video(args.data, args.episode, video, args.max_frames)
+    print(f"wrote {n} frames to {video}", file=sys.stderr)
+    out = args.out / "imitation"
+    code = dirigent_main(["imitate", "--run", str(args.run), "--video", str(video), "--out", str(out)])
+    if code == 0:
+        print(json.dumps(json.loads((out / "summary.json").read_text()), indent=2))
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())
