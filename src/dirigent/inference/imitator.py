@@ -138,7 +138,8 @@ class Imitator:
 
     def _run(self, batch: dict[str, Any], size: int) -> np.ndarray:
         gen = None if self.seed is None else torch.Generator().manual_seed(self.seed + 1)
-        q = self.policy.predict(batch, steps=self.steps, generator=gen, noise=self._noise(size))
+        with torch.inference_mode():  # the answer leaves as numpy: no autograd bookkeeping at all
+            q = self.policy.predict(batch, steps=self.steps, generator=gen, noise=self._noise(size))
         return q.float().cpu().numpy().astype(np.float32)
 
     def __call__(self, image: ImageLike) -> np.ndarray:
