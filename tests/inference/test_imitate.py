@@ -114,6 +114,8 @@ def test_bad_sources_are_named(run_dir, tmp_path, capsys):
     Image.fromarray(np.zeros((8, 8, 3), np.uint8)).save(folder / "a.png")
     assert main(["imitate", "--run", str(run_dir), "--frames", str(folder), "--initial", str(state)]) == 2
     assert "state.json: no value for" in capsys.readouterr().err
+    assert main(["imitate", "--run", str(run_dir), "--frames", str(folder), "--fps", "-1"]) == 2
+    assert "--fps must be > 0" in capsys.readouterr().err
     with pytest.raises(SourceError, match="exactly one"):
         open_source()
 

@@ -137,6 +137,10 @@ def run(args: argparse.Namespace) -> int:
         print(f"dirigent imitate: error: {msg}", file=sys.stderr)
         return 2
 
+    if args.fps is not None and not args.fps > 0:
+        return fail(f"--fps must be > 0 frames/s, got {args.fps}")
+    if args.max_frames is not None and args.max_frames < 1:
+        return fail(f"--max-frames must be >= 1, got {args.max_frames}")
     try:
         imitator = Imitator.from_pretrained(
             args.run, steps=args.steps, device=args.device or str(default_device()), seed=args.seed
