@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from dirigent.data.keypoints import COCO17
+from dirigent.data.keypoints import COCO17, COCO17_ARMS
 from dirigent.sim.participants import TORSO_KEYPOINTS
 from dirigent.sim.scene import SceneRenderer, random_style
 
@@ -38,18 +38,7 @@ def test_keypoints_lie_on_the_person(renderers):
         mask = foreground(r, POSE)
         kp = r.keypoints({s: v[None] for s, v in POSE.items()})[0]
         assert kp.shape == (17, 3)
-        upper = [
-            COCO17.index(n)
-            for n in (
-                "nose",
-                "left_shoulder",
-                "right_shoulder",
-                "left_elbow",
-                "right_elbow",
-                "left_wrist",
-                "right_wrist",
-            )
-        ]
+        upper = [COCO17.index(n) for n in ("nose", *COCO17_ARMS)]
         assert (kp[upper, 2] == 2).all()
         h = mask.shape[0]
         grown = mask.copy()  # allow a pixel or two: keypoints sit on joint centres, near the silhouette

@@ -26,6 +26,9 @@ COCO17 = (
     "left_ankle",
     "right_ankle",
 )
+# The arm keypoints (what a demonstrator moves) and the rest (fixed to the torso and the head), in COCO order.
+COCO17_ARMS = ("left_shoulder", "right_shoulder", "left_elbow", "right_elbow", "left_wrist", "right_wrist")
+COCO17_TORSO = tuple(name for name in COCO17 if name not in COCO17_ARMS)
 COCO17_SKELETON = (
     (15, 13),
     (13, 11),

@@ -15,25 +15,15 @@ from typing import Any
 
 import numpy as np
 
+from dirigent.data.keypoints import COCO17_TORSO
+
 FORMAT_VERSION = 1
 ASSETS = Path(__file__).resolve().parent / "assets"
 MATERIALS = ("skin", "shirt", "trousers", "hair", "shoes", "eyes")
 GROUPS = ("torso", "upper_l", "fore_l", "hand_l", "upper_r", "fore_r", "hand_r")
 SIDES = ("l", "r")
 # COCO-17 keypoints fixed to the torso body; the arm ones come from the arm model.
-TORSO_KEYPOINTS = (
-    "nose",
-    "left_eye",
-    "right_eye",
-    "left_ear",
-    "right_ear",
-    "left_hip",
-    "right_hip",
-    "left_knee",
-    "right_knee",
-    "left_ankle",
-    "right_ankle",
-)
+TORSO_KEYPOINTS = COCO17_TORSO
 
 
 @dataclasses.dataclass
