@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from dirigent.training.budget import train_within_budget
 from dirigent.utils.config import add_dataclass_arguments, dataclass_from_args, to_dict
 from dirigent.utils.io import read_json, write_json_atomic, write_text_atomic
 
@@ -231,11 +232,8 @@ def demo(cfg: DemoConfig) -> Path:
     unseen = meta.participants[-1]
     split = f"person={unseen}+random"
     train = [
-        "train",
         "--data",
         str(data),
-        "--out",
-        str(run),
         "--split",
         split,
         "--preset",
@@ -246,18 +244,9 @@ def demo(cfg: DemoConfig) -> Path:
         str(cfg.batch_size),
         "--seed",
         str(cfg.seed),
-        "--time-budget",
-        str(cfg.train_minutes),
     ]
-    state_file = run / "checkpoints" / "last" / "training_state" / "training_state.json"
-    if any((run / "checkpoints" / d / "pretrained_model").is_dir() for d in ("last", ".old-last")):
-        state = read_json(state_file).get("training_state", {}) if state_file.exists() else {}
-        # An interrupted demo continues with what is left of its time budget; a spent budget is done.
-        left = cfg.train_minutes - float(state.get("train_seconds", 0.0)) / 60
-        if not state.get("finished") and left > 0.25:
-            _cli([*train[:-1], f"{left:.2f}", "--resume"])
-    else:
-        _cli(train)
+    # An interrupted demo continues with what is left of its time budget; a spent budget is done.
+    train_within_budget(train, run, cfg.train_minutes, _cli)
     _cli(["eval", "--run", str(run)])
 
     metrics = read_json(run / "metrics.json")
