@@ -25,6 +25,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "predict": ("dirigent.inference.cli", "Predict joint values for images."),
     "imitate": ("dirigent.inference.imitate_cli", "Imitate a video, camera or frame folder: safe commands."),
     "demo": ("dirigent.demo", "The end-to-end demo: record, train, evaluate, report."),
+    "study": ("dirigent.study", "The paper's Table 1: every row trained, evaluated, beside the paper."),
 }
 
 

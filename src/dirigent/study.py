@@ -1,0 +1,302 @@
+"""`dirigent study`: the paper's Table 1 on a dataset, one command: every row trained, evaluated, tabulated.
+
+    dirigent study --data outputs/demo/data --out outputs/study --minutes 10
+
+Rows (`--rows`, comma-separated keys, default all that the dataset allows), each a `dirigent train` run in
+OUT/runs/<key> (or a re-evaluation of another row's run) with the paper's metrics on its held-out frames:
+
+- random: DIRI random 90:10 (split random)
+- fold: DIRI fold 10 (split fold=K, the last participant by default)
+- horopose: HoRoPose DIRI fold 10 (--model-kind baseline)
+- pose2d, pose3d: DIRI fold 10 Pose 2D / 3D (--model.condition; the dataset needs keypoints)
+- no_cartesian_loss, no_joint_loss: DIRI fold 10 - Cartesian loss / - Joint loss (w_cartesian / w_joint = 0)
+- consistency, direct_cartesian: + Cartesian consistency / + Direct Cartesian generation
+- no_noisy_input: - noisy input for training (--model.noisy-input false)
+- steps50: + 50 iterative denoising steps (the `fold` run, evaluated with 50 DDIM steps)
+- past_frames: + overlayed past frame (--model.past-frames 10)
+- all_folds: DIRI average from all folds (every fold=k trained; only when named in --rows)
+
+Every trained row gets the same budget (`--minutes` of training, or `--max-steps`), seed and flags. The study
+resumes: a finished row's numbers are read back (OUT/rows/<key>.json), an interrupted one continues with what
+is left of its budget. It writes
+OUT/study.json, OUT/study.md and OUT/study.html: our numbers beside the paper's, per row.
+EMIL rows are not reproduced (no EMIL data).
+"""
+
+from __future__ import annotations
+
+import argparse
+import html
+import shlex
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from dirigent.training.budget import train_within_budget
+from dirigent.utils.config import add_dataclass_arguments, dataclass_from_args, to_dict
+from dirigent.utils.io import read_json, write_json_atomic, write_text_atomic
+
+
+@dataclass(frozen=True)
+class StudyRow:
+    key: str
+    paper: str
+    """Name of the Table 1 row (`dirigent.evaluation.paper_numbers.ROWS`)."""
+    split: str = "fold"
+    """random or fold."""
+    train: tuple[str, ...] = ()
+    """Extra `dirigent train` flags."""
+    baseline: bool = False
+    eval_steps: int | None = None
+    reuse: str | None = None
+    """Evaluate this other row's run instead of training one."""
+    needs: tuple[str, ...] = ()
+    """Dataset features the row needs."""
+
+
+KP, KP_DEPTH = "observation.human_keypoints", "observation.human_keypoints_depth"
+ROWS: tuple[StudyRow, ...] = (
+    StudyRow("random", "DIRI random 90:10", split="random"),
+    StudyRow("fold", "DIRI fold 10"),
+    StudyRow("horopose", "HoRoPose DIRI fold 10", baseline=True),
+    StudyRow("pose2d", "DIRI fold 10 Pose 2D", train=("--model.condition", "pose2d"), needs=(KP,)),
+    StudyRow("pose3d", "DIRI fold 10 Pose 3D", train=("--model.condition", "pose3d"), needs=(KP, KP_DEPTH)),
+    StudyRow("no_cartesian_loss", "DIRI fold 10 - Cartesian loss", train=("--model.w-cartesian", "0")),
+    StudyRow("no_joint_loss", "DIRI fold 10 - Joint loss", train=("--model.w-joint", "0")),
+    StudyRow(
+        "consistency",
+        "DIRI fold 10 + Cartesian consistency",
+        train=("--model.cartesian-in-diffusion", "true", "--model.cartesian-consistency", "true"),
+    ),
+    StudyRow(
+        "direct_cartesian",
+        "DIRI fold 10 + Direct Cartesian generation",
+        train=("--model.cartesian-in-diffusion", "true"),
+    ),
+    StudyRow(
+        "no_noisy_input", "DIRI fold 10 - noisy input for training", train=("--model.noisy-input", "false")
+    ),
+    StudyRow("steps50", "DIRI fold 10 + 50 iterative denoising steps", eval_steps=50, reuse="fold"),
+    StudyRow("past_frames", "DIRI fold 10 + overlayed past frame", train=("--model.past-frames", "10")),
+)
+ALL_FOLDS = StudyRow("all_folds", "DIRI average from all folds")
+KEYS = [r.key for r in ROWS] + [ALL_FOLDS.key]
+METRICS = ("joint_mse", "cartesian_mse")
+
+
+@dataclass
+class StudyConfig:
+    data: Path = Path("outputs/demo/data")
+    """Dataset folder (`dirigent sim record` or `dirigent data import` output)."""
+    out: Path = Path("outputs/study")
+    """Study folder: runs/<row>/ and study.{json,md,html}."""
+    rows: str = "all"
+    """Comma-separated row keys (listed below), or all (every row but all_folds)."""
+    fold: int = -1
+    """Participant fold of the 'fold 10' rows: an index into the participants, -1 = the last one."""
+    minutes: float = 10.0
+    """Training time budget per trained row (minutes); 0 = none (then --max-steps or the epochs end it)."""
+    max_steps: int | None = None
+    """Optimizer steps per trained row (stops earlier than the budget if reached)."""
+    epochs: int = 20
+    """Upper bound on epochs per row (the paper: 20)."""
+    preset: str = "paper"
+    """Model preset of the DIRIGENt rows."""
+    batch_size: int = 6
+    """Training batch size (the paper: 6)."""
+    seed: int = 0
+    """Seed of every split, training and evaluation."""
+    max_eval_frames: int | None = None
+    """Evaluate on at most this many held-out frames per row (evenly spaced); default all."""
+    train_args: str = ""
+    """More `dirigent train` flags for the DIRIGENt rows, as one shell-quoted string."""
+    baseline_args: str = ""
+    """More `dirigent train` flags for the HoRoPose row."""
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    add_dataclass_arguments(parser, StudyConfig)
+    parser.epilog = "rows: " + ", ".join(KEYS)
+
+
+def _cli(argv: list[str]) -> None:
+    from dirigent.cli import main
+
+    print("\n$ dirigent " + " ".join(argv), flush=True)
+    code = main(argv)
+    if code:
+        raise SystemExit(f"dirigent study: `dirigent {' '.join(argv)}` failed with exit code {code}")
+
+
+def select_rows(spec: str, features: set[str]) -> tuple[list[StudyRow], list[tuple[str, str]]]:
+    """(rows to run, [(key, why skipped)]) for a --rows spec and the dataset's features."""
+    keys = [k.strip() for k in spec.split(",") if k.strip()]
+    if keys == ["all"]:
+        keys = [r.key for r in ROWS]
+    unknown = [k for k in keys if k not in KEYS]
+    if unknown:
+        raise ValueError(f"unknown study rows {unknown}; choose from {KEYS}")
+    by_key = {r.key: r for r in (*ROWS, ALL_FOLDS)}
+    rows, skipped = [], []
+    for key in keys:
+        row = by_key[key]
+        missing = [f for f in row.needs if f not in features]
+        if missing:
+            skipped.append((key, f"the dataset has no {', '.join(missing)}"))
+            continue
+        if row.reuse and row.reuse not in keys:
+            rows.append(by_key[row.reuse])  # trained first, and listed in the table too
+            keys.append(row.reuse)
+        rows.append(row)
+    order = {k: i for i, k in enumerate(KEYS)}
+    return sorted({r.key: r for r in rows}.values(), key=lambda r: order[r.key]), skipped
+
+
+def _train_argv(cfg: StudyConfig, row: StudyRow, split: str) -> list[str]:
+    argv = ["--data", str(cfg.data), "--split", split, "--epochs", str(cfg.epochs)]
+    argv += ["--batch-size", str(cfg.batch_size), "--seed", str(cfg.seed)]
+    if cfg.max_steps is not None:
+        argv += ["--max-steps", str(cfg.max_steps)]
+    if row.baseline:
+        return ["--model-kind", "baseline", *argv, *shlex.split(cfg.baseline_args)]
+    return [*argv, "--preset", cfg.preset, *row.train, *shlex.split(cfg.train_args)]
+
+
+def _summary(metrics: dict[str, Any]) -> dict[str, Any]:
+    out = {k: metrics[k] for k in METRICS}
+    out["axis_error_m"] = {a: metrics["axis_error_m"][a] for a in "xyz"}
+    out["n_frames"] = metrics.get("n_frames")
+    return out
+
+
+def _mean(results: list[dict[str, Any]]) -> dict[str, Any]:
+    n = len(results)
+    out: dict[str, Any] = {k: sum(r[k] for r in results) / n for k in METRICS}
+    out["axis_error_m"] = {a: sum(r["axis_error_m"][a] for r in results) / n for a in "xyz"}
+    out["n_frames"] = sum(r["n_frames"] or 0 for r in results)
+    return out
+
+
+def run_row(cfg: StudyConfig, row: StudyRow, fold_spec: str, folds: list[str]) -> dict[str, Any]:
+    from dirigent.evaluation.evaluate import evaluate
+
+    minutes = cfg.minutes if cfg.minutes > 0 else None
+    runs = cfg.out / "runs"
+
+    def trained(key: str, split: str, spec_row: StudyRow) -> Path:
+        run = runs / key
+        train_within_budget(_train_argv(cfg, spec_row, split), run, minutes, _cli)
+        return run
+
+    def evaluated(run: Path, steps: int | None) -> dict[str, Any]:
+        print(f"\n[study] evaluating {run}" + (f" with {steps} steps" if steps else ""), flush=True)
+        m = evaluate(run, steps=steps, max_frames=cfg.max_eval_frames, seed=cfg.seed)
+        return _summary(m)
+
+    if row.key == ALL_FOLDS.key:
+        fold_row = next(r for r in ROWS if r.key == "fold")
+        per_fold = []
+        for spec in folds:
+            key = "fold" if spec == fold_spec else f"fold-{spec.split('=')[1]}"
+            per_fold.append(evaluated(trained(key, spec, fold_row), None))
+        return {**_mean(per_fold), "folds": folds}
+    if row.reuse:
+        return evaluated(runs / row.reuse, row.eval_steps)
+    split = "random" if row.split == "random" else fold_spec
+    return {**evaluated(trained(row.key, split, row), row.eval_steps), "split": split}
+
+
+def _table(results: dict[str, dict[str, Any]], rows: list[StudyRow]) -> list[list[str]]:
+    from dirigent.evaluation.paper_numbers import ROWS as PAPER
+
+    def fmt(v: float) -> str:
+        return f"{v:.4f}"
+
+    out = []
+    for row in rows:
+        r, p = results[row.key], PAPER[row.paper]
+        ours = [fmt(r["joint_mse"]), fmt(r["cartesian_mse"]), *(fmt(r["axis_error_m"][a]) for a in "xyz")]
+        paper = [f"{p.joint_loss:g}", f"{p.cartesian_loss:g}", f"{p.x:g}", f"{p.y:g}", f"{p.z:g}"]
+        out.append([row.key, row.paper, *ours, *paper])
+    return out
+
+
+HEADER = ["row", "Table 1", "joint", "cart.", "x (m)", "y (m)", "z (m)"]
+HEADER += ["paper joint", "paper cart.", "paper x", "paper y", "paper z"]
+
+
+def write_outputs(cfg: StudyConfig, rows: list[StudyRow], results: dict, info: dict[str, Any]) -> None:
+    table = _table(results, rows)
+    md = ["| " + " | ".join(HEADER) + " |", "|" + " --- |" * len(HEADER)]
+    md += ["| " + " | ".join(cells) + " |" for cells in table]
+    note = (
+        f"{info['dataset']}; fold rows hold out {info['fold_participant']}; budget per row: "
+        f"{info['budget']}; preset {cfg.preset}, seed {cfg.seed}. Ours: joint MSE of normalised actions, "
+        "Cartesian MSE in m², mean absolute end-effector distance per axis in m. Paper: Table 1 as printed."
+    )
+    skipped = "".join(f"\n- {k}: skipped ({why})" for k, why in info["skipped"])
+    write_text_atomic(cfg.out / "study.md", "\n".join(md) + f"\n\n{note}\n{skipped}\n")
+    write_json_atomic(cfg.out / "study.json", {"rows": results, "info": info, "config": to_dict(cfg)})
+    cells = "".join(
+        "<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in row) + "</tr>" for row in table
+    )
+    head = "".join(f"<th>{html.escape(h)}</th>" for h in HEADER)
+    page = (
+        "<!doctype html><meta charset='utf-8'><title>DIRIGENt study</title>"
+        "<style>body{font-family:sans-serif;margin:2em}td,th{border:1px solid #ccc;padding:4px 8px;"
+        "text-align:right}td:nth-child(-n+2){text-align:left}table{border-collapse:collapse}</style>"
+        f"<h1>DIRIGENt study: Table 1</h1><table><tr>{head}</tr>{cells}</table>"
+        f"<p>{html.escape(note)}</p>"
+        + "".join(f"<p>{html.escape(k)}: skipped ({html.escape(w)})</p>" for k, w in info["skipped"])
+    )
+    write_text_atomic(cfg.out / "study.html", page)
+
+
+def study(cfg: StudyConfig) -> dict[str, dict[str, Any]]:
+    """Run (or resume) the study; returns {row key: metrics}."""
+    from dirigent.data import all_folds, load_meta
+
+    t0 = time.time()
+    meta = load_meta(cfg.data)
+    rows, skipped = select_rows(cfg.rows, set(meta.info["features"]))
+    people = meta.participants
+    if not -len(people) <= cfg.fold < len(people):
+        raise ValueError(f"--fold {cfg.fold}: {cfg.data} has {len(people)} participants")
+    k = cfg.fold % len(people)
+    fold_spec = f"fold={k}"
+    folds = all_folds(meta)
+    results: dict[str, dict[str, Any]] = {}
+    for i, row in enumerate(rows, 1):
+        done = cfg.out / "rows" / f"{row.key}.json"
+        if done.exists():
+            results[row.key] = read_json(done)
+            print(f"[study] row {i}/{len(rows)}: {row.key}: done earlier ({done})", flush=True)
+            continue
+        print(f"\n[study] row {i}/{len(rows)}: {row.key} ({row.paper})", flush=True)
+        results[row.key] = run_row(cfg, row, fold_spec, folds)
+        write_json_atomic(done, results[row.key])
+    budget = f"{cfg.minutes:g} min" if cfg.minutes > 0 else "no time budget"
+    if cfg.max_steps is not None:
+        budget += f", at most {cfg.max_steps} steps"
+    info = {
+        "dataset": f"{meta.n_frames} frames of {len(people)} people in {cfg.data}",
+        "fold_participant": people[k],
+        "budget": budget,
+        "skipped": skipped,
+        "minutes": round((time.time() - t0) / 60, 2),
+    }
+    write_outputs(cfg, rows, results, info)
+    print("\n" + (cfg.out / "study.md").read_text())
+    print(f"study: {(cfg.out / 'study.html').resolve()}")
+    return results
+
+
+def run(args: argparse.Namespace) -> int:
+    try:
+        study(dataclass_from_args(StudyConfig, args))
+    except (ValueError, FileNotFoundError) as e:
+        print(f"dirigent study: {e}", file=sys.stderr)
+        return 2
+    return 0

@@ -1,0 +1,63 @@
+"""`dirigent study` at a tiny budget: rows trained, evaluated, tabulated beside Table 1, resumed."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import shlex
+from pathlib import Path
+
+import pytest
+
+from dirigent.cli import main
+from dirigent.study import KEYS, select_rows
+
+_spec = importlib.util.spec_from_file_location(
+    "tinyrun_for_study", Path(__file__).resolve().parent / "training" / "tinyrun.py"
+)
+tinyrun = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(tinyrun)
+
+
+def test_row_selection():
+    rows, skipped = select_rows("steps50,pose2d", {"action"})
+    assert [r.key for r in rows] == ["fold", "steps50"]  # steps50 re-evaluates the fold row's run
+    assert skipped == [("pose2d", "the dataset has no observation.human_keypoints")]
+    rows, _ = select_rows("all", {"observation.human_keypoints", "observation.human_keypoints_depth"})
+    assert [r.key for r in rows] == KEYS[:-1]
+    with pytest.raises(ValueError, match="unknown study rows"):
+        select_rows("fold,nope", set())
+
+
+def test_study_trains_evaluates_tabulates_and_resumes(tmp_path, capsys):
+    data = tinyrun.write_learnable_dataset(tmp_path / "ds")
+    out = tmp_path / "study"
+    baseline = [a for a in tinyrun.BASELINE_TINY if a not in ("--model-kind", "baseline")]
+    argv = [
+        "study", "--data", str(data), "--out", str(out), "--minutes", "0", "--max-steps", "2",
+        "--rows", "random,no_cartesian_loss,steps50,horopose,pose2d", "--max-eval-frames", "8",
+        "--train-args", shlex.join(tinyrun.TINY), "--baseline-args", shlex.join(baseline),
+    ]  # fmt: skip
+    assert main(argv) == 0
+    result = json.loads((out / "study.json").read_text())
+    assert sorted(result["rows"]) == ["fold", "horopose", "no_cartesian_loss", "random", "steps50"]
+    assert result["info"]["skipped"] == [["pose2d", "the dataset has no observation.human_keypoints"]]
+    assert result["info"]["fold_participant"] == "p2"
+    for row in result["rows"].values():
+        assert row["joint_mse"] > 0 and set(row["axis_error_m"]) == {"x", "y", "z"}
+    assert result["rows"]["random"]["split"] == "random" and result["rows"]["fold"]["split"] == "fold=1"
+    # The 50-step row evaluates the fold run again: same frames, other numbers.
+    assert result["rows"]["steps50"]["n_frames"] == result["rows"]["fold"]["n_frames"]
+    assert result["rows"]["steps50"]["joint_mse"] != result["rows"]["fold"]["joint_mse"]
+    runs = sorted(p.name for p in (out / "runs").iterdir())
+    assert runs == ["fold", "horopose", "no_cartesian_loss", "random"]
+    cfg = json.loads((out / "runs" / "no_cartesian_loss" / "train_config.json").read_text())
+    assert cfg["model"]["w_cartesian"] == 0.0
+    md = (out / "study.md").read_text()
+    assert "| steps50 | DIRI fold 10 + 50 iterative denoising steps |" in md and "0.009" in md
+    assert "<table>" in (out / "study.html").read_text()
+    # A second call trains nothing and reads the rows back.
+    capsys.readouterr()
+    assert main(argv) == 0
+    assert "$ dirigent train" not in capsys.readouterr().out
+    assert json.loads((out / "study.json").read_text())["rows"] == result["rows"]
