@@ -16,6 +16,7 @@ should be the command period: 1 / the video's frame rate, or the camera's (`--fp
 
 from __future__ import annotations
 
+import abc
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -41,18 +42,18 @@ class Frame:
     """uint8 [H, W, 3]."""
 
 
-class FrameSource:
+class FrameSource(abc.ABC):
     """Base class: iterate for `Frame`s; `fps` is the nominal frame rate; `live` sources drop stale frames."""
 
     fps: float = 15.0
     live: bool = False
     name: str = ""
 
-    def __iter__(self) -> Iterator[Frame]:
-        raise NotImplementedError
+    @abc.abstractmethod
+    def __iter__(self) -> Iterator[Frame]: ...
 
-    def close(self) -> None:
-        pass
+    def close(self) -> None:  # noqa: B027 (nothing to release unless a source holds a device)
+        return None
 
     def __enter__(self) -> FrameSource:
         return self
