@@ -16,6 +16,7 @@ import sys
 from pathlib import Path
 
 import cv2
+import numpy as np
 
 from dirigent.cli import main as dirigent_main
 from dirigent.data import load_meta
@@ -23,10 +24,10 @@ from dirigent.data import load_meta
 
 def write_episode_video(data: Path, episode: int, path: Path, max_frames: int | None = None) -> int:
     meta = load_meta(data)
-    rows = [i for i in range(meta.n_frames) if int(meta.frame_episode[i]) == episode]
-    if not rows:
+    rows = np.flatnonzero(meta.frame_episode == episode)
+    if not len(rows):
         raise SystemExit(f"{data}: no frames of episode {episode}")
-    rows = sorted(rows, key=lambda i: int(meta.frame_index[i]))[:max_frames]
+    rows = rows[np.argsort(meta.frame_index[rows], kind="stable")][:max_frames]
     paths = meta.read_column(meta.image_key)
     writer = None
     for i in rows:

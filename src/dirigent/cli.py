@@ -55,6 +55,14 @@ def build_parser(argv: list[str]) -> argparse.ArgumentParser:
     return parser
 
 
+def run_or_exit(argv: list[str], caller: str) -> None:
+    """Run one `dirigent` command inside a pipeline (`caller`): echo it; a failure stops the pipeline."""
+    print("\n$ dirigent " + " ".join(argv), flush=True)
+    code = main(argv)
+    if code:
+        raise SystemExit(f"dirigent {caller}: `dirigent {' '.join(argv)}` failed with exit code {code}")
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     parser = build_parser(argv)

@@ -58,12 +58,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def _cli(argv: list[str]) -> None:
-    from dirigent.cli import main
+    from dirigent.cli import run_or_exit
 
-    print("\n$ dirigent " + " ".join(argv), flush=True)
-    code = main(argv)
-    if code:
-        raise SystemExit(f"dirigent demo: `dirigent {' '.join(argv)}` failed with exit code {code}")
+    run_or_exit(argv, "demo")
 
 
 def _aggregate(per_participant: dict[str, Any], people: list[str]) -> dict[str, Any] | None:

@@ -34,6 +34,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from dirigent.data.keypoints import KEYPOINTS_DEPTH_KEY, KEYPOINTS_KEY
 from dirigent.training.budget import train_within_budget
 from dirigent.utils.config import add_dataclass_arguments, dataclass_from_args, to_dict
 from dirigent.utils.io import read_json, write_json_atomic, write_text_atomic
@@ -56,13 +57,17 @@ class StudyRow:
     """Dataset features the row needs."""
 
 
-KP, KP_DEPTH = "observation.human_keypoints", "observation.human_keypoints_depth"
 ROWS: tuple[StudyRow, ...] = (
     StudyRow("random", "DIRI random 90:10", split="random"),
     StudyRow("fold", "DIRI fold 10"),
     StudyRow("horopose", "HoRoPose DIRI fold 10", baseline=True),
-    StudyRow("pose2d", "DIRI fold 10 Pose 2D", train=("--model.condition", "pose2d"), needs=(KP,)),
-    StudyRow("pose3d", "DIRI fold 10 Pose 3D", train=("--model.condition", "pose3d"), needs=(KP, KP_DEPTH)),
+    StudyRow("pose2d", "DIRI fold 10 Pose 2D", train=("--model.condition", "pose2d"), needs=(KEYPOINTS_KEY,)),
+    StudyRow(
+        "pose3d",
+        "DIRI fold 10 Pose 3D",
+        train=("--model.condition", "pose3d"),
+        needs=(KEYPOINTS_KEY, KEYPOINTS_DEPTH_KEY),
+    ),
     StudyRow("no_cartesian_loss", "DIRI fold 10 - Cartesian loss", train=("--model.w-cartesian", "0")),
     StudyRow("no_joint_loss", "DIRI fold 10 - Joint loss", train=("--model.w-joint", "0")),
     StudyRow(
@@ -122,12 +127,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def _cli(argv: list[str]) -> None:
-    from dirigent.cli import main
+    from dirigent.cli import run_or_exit
 
-    print("\n$ dirigent " + " ".join(argv), flush=True)
-    code = main(argv)
-    if code:
-        raise SystemExit(f"dirigent study: `dirigent {' '.join(argv)}` failed with exit code {code}")
+    run_or_exit(argv, "study")
 
 
 def select_rows(spec: str, features: set[str]) -> tuple[list[StudyRow], list[tuple[str, str]]]:
@@ -139,19 +141,18 @@ def select_rows(spec: str, features: set[str]) -> tuple[list[StudyRow], list[tup
     if unknown:
         raise ValueError(f"unknown study rows {unknown}; choose from {KEYS}")
     by_key = {r.key: r for r in (*ROWS, ALL_FOLDS)}
-    rows, skipped = [], []
+    rows, skipped = {}, []
     for key in keys:
         row = by_key[key]
         missing = [f for f in row.needs if f not in features]
         if missing:
             skipped.append((key, f"the dataset has no {', '.join(missing)}"))
             continue
-        if row.reuse and row.reuse not in keys:
-            rows.append(by_key[row.reuse])  # trained first, and listed in the table too
-            keys.append(row.reuse)
-        rows.append(row)
+        if row.reuse:  # the run it re-evaluates is trained, and listed, too
+            rows[row.reuse] = by_key[row.reuse]
+        rows[key] = row
     order = {k: i for i, k in enumerate(KEYS)}
-    return sorted({r.key: r for r in rows}.values(), key=lambda r: order[r.key]), skipped
+    return sorted(rows.values(), key=lambda r: order[r.key]), skipped
 
 
 def _train_argv(cfg: StudyConfig, row: StudyRow, split: str) -> list[str]:

@@ -94,13 +94,16 @@ def _panels(robot: Any, names: list[str]) -> list[tuple[str, list[str]]]:
     return [(title, group) for title, group in panels if group]
 
 
-def plot_trajectory(records: list[dict[str, Any]], names: list[str], path: Path, robot: Any = None) -> None:
-    """Raw prediction (thin) and safe command (thick) of each action over time, a panel per arm and hand."""
+def plot_trajectory(jsonl: Path, names: list[str], path: Path, robot: Any = None) -> None:
+    """Raw prediction (thin) and safe command (thick) of each action in `commands.jsonl` over time, a panel
+    per arm and hand."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    with open(jsonl) as fh:
+        records = [json.loads(line) for line in fh if line.strip()]
     t = np.array([r["time_s"] for r in records])
     panels = _panels(robot, names)
     cols = 2 if len(panels) % 2 == 0 and len(panels) > 1 else 1
@@ -162,7 +165,6 @@ def run(args: argparse.Namespace) -> int:
         initial=initial,
     )
     stats = StreamStats()
-    records: list[dict[str, Any]] = []
     stop = {"now": False}
 
     def on_sigint(signum: int, frame: Any) -> None:
@@ -173,7 +175,7 @@ def run(args: argparse.Namespace) -> int:
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
         jsonl = open(args.out / "commands.jsonl", "w")  # noqa: SIM115 (closed in finally)
-    total = args.max_frames or getattr(source, "frame_count", 0) or None
+    total = args.max_frames or source.frame_count or None
     bar = progress(total=total, unit="frame", desc="imitate", file=sys.stderr)
     try:
         for rec in imitate(imitator, source, safe, max_frames=args.max_frames, stats=stats):
@@ -185,7 +187,6 @@ def run(args: argparse.Namespace) -> int:
                 "command": {n: float(v) for n, v in zip(names, rec.command, strict=True)},
                 "raw": {n: float(v) for n, v in zip(names, rec.raw, strict=True)},
             }
-            records.append(row)
             line = json.dumps(row)
             if jsonl is not None:
                 jsonl.write(line + "\n")
@@ -218,8 +219,9 @@ def run(args: argparse.Namespace) -> int:
     }
     if args.out is not None:
         write_json_atomic(args.out / "summary.json", summary)
-        if records:
-            plot_trajectory(records, names, args.out / "trajectory.png", imitator.policy.robot)
+        if stats.frames:
+            robot = imitator.policy.robot
+            plot_trajectory(args.out / "commands.jsonl", names, args.out / "trajectory.png", robot)
     s = summary
     print(
         f"imitate: {s['frames']} frames from {s['source']} ({s['dropped']} dropped), model latency median "

@@ -48,6 +48,8 @@ class FrameSource(abc.ABC):
     fps: float = 15.0
     live: bool = False
     name: str = ""
+    frame_count: int = 0
+    """Frames in a file or folder (0: unknown, e.g. a camera)."""
 
     @abc.abstractmethod
     def __iter__(self) -> Iterator[Frame]: ...

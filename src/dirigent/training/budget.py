@@ -9,19 +9,18 @@ from __future__ import annotations
 from collections.abc import Callable
 from pathlib import Path
 
+from dirigent.training.checkpoint import STATE, STATE_FILE, resolve_checkpoint
 from dirigent.utils.io import read_json
 
-STATE = Path("checkpoints") / "last" / "training_state" / "training_state.json"
 
-
-def training_state(run: Path) -> dict:
-    """The run's saved training state ({} before its first checkpoint)."""
-    path = run / STATE
+def training_state(run: Path) -> dict | None:
+    """The training state of the run's last checkpoint, or None before its first checkpoint."""
+    try:
+        ckpt = resolve_checkpoint(run, "last")
+    except FileNotFoundError:
+        return None
+    path = ckpt / STATE / STATE_FILE
     return read_json(path).get("training_state", {}) if path.exists() else {}
-
-
-def has_checkpoint(run: Path) -> bool:
-    return any((run / "checkpoints" / d / "pretrained_model").is_dir() for d in ("last", ".old-last"))
 
 
 def train_within_budget(
@@ -33,10 +32,10 @@ def train_within_budget(
     unfinished run all the same).
     """
     base = ["train", *argv, "--out", str(run)]
-    if not has_checkpoint(run):
+    state = training_state(run)
+    if state is None:
         cli(base + ([] if minutes is None else ["--time-budget", f"{minutes:g}"]))
         return
-    state = training_state(run)
     if state.get("finished"):
         return
     if minutes is None:
