@@ -19,6 +19,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "data check": ("dirigent.data.check_cli", "Validate a dataset and print a summary."),
     "sim record": ("dirigent.sim.record_cli", "Record simulated DIRI-style demonstrations."),
     "sim preview": ("dirigent.sim.preview_cli", "Contact sheet: simulated people beside the robot pose."),
+    "sim difficulty": (
+        "dirigent.sim.difficulty_cli",
+        "How hard a simulated dataset is: mean-pose and pose-oracle floors.",
+    ),
     "sim build-participants": ("dirigent.sim.participants_cli", "Build new simulated people (needs extra)."),
     "train": ("dirigent.training.cli", "Train a DIRIGENt model."),
     "eval": ("dirigent.evaluation.cli", "Evaluate a trained run with the paper's metrics."),

@@ -1,7 +1,9 @@
 import numpy as np
 import pytest
+import torch
 
 from dirigent.sim.demonstration import (
+    arm_ik,
     bounce,
     end_effector_positions,
     joint_values,
@@ -64,27 +66,50 @@ def test_end_effectors_stay_inside_their_boxes(robot, demos):
             assert (ee[:, i] >= lo - 0.01).all() and (ee[:, i] <= hi + 0.01).all(), arm
 
 
-def test_same_position_reached_with_different_configurations(robot):
-    # Same path, different restart seeds: the redundant arm ends up in different joint configurations.
-    a = make_plan(robot, 5, 6, None)
-    b = make_plan(robot, 5, 6, None)
-    b.seed = 99
-    da, db = solve_demonstrations(robot, [a, b])
-    idx = robot.arm_joint_indices("right")
-    np.testing.assert_allclose(da.targets["right"], db.targets["right"])
-    ea = end_effector_positions(robot, da.q_targets)[:, 0]
-    eb = end_effector_positions(robot, db.q_targets)[:, 0]
-    assert np.abs(ea - eb).max() < 0.01
-    assert np.abs(da.q_targets[:, idx] - db.q_targets[:, idx]).max() > 0.2
+def test_same_target_gives_configurations_within_the_documented_spread(robot):
+    """CycleIK-like: one smooth posture per target, varied a little between recordings (PostureSpread)."""
+    ik = arm_ik(robot, "right")
+    goal = np.array([[0.45, -0.45, 1.12], [0.3, -0.25, 1.0], [0.6, -0.65, 1.25]])
+    sols = []
+    for seed in range(40):
+        plan = make_plan(robot, 1000 + seed, 10, None)
+        rest, rot = ik.recording_posture(plan.posture["right"], plan.tilt["right"])
+        q, err = ik.solve(goal, rest, rot)
+        assert err.max() < 1e-3
+        sols.append(q)
+    sols = np.array(sols)  # [recordings, targets, dof]
+    dev = np.abs(sols - sols.mean(axis=0))
+    # Documented in docs/simulator.md: per-joint sd 1-4 degrees, every joint within 12 degrees of the mean.
+    assert np.degrees(dev.max()) < 12.0
+    assert 0.5 < np.degrees(sols.std(axis=0)).max() < 5.0, "recordings differ, but only by a few degrees"
+    # The same recording solves the same target the same way, wherever it appears in the path.
+    plan = make_plan(robot, 7, 10, None)
+    rest, rot = ik.recording_posture(plan.posture["right"], plan.tilt["right"])
+    one, _ = ik.solve(goal[:1], rest, rot)
+    many, _ = ik.solve(np.concatenate([goal[1:], goal[:1]]), rest, rot)
+    np.testing.assert_allclose(one[0], many[-1], atol=1e-9)
 
 
-def test_hand_motors_vary_slowly_within_limits(robot, demos):
+def test_hand_orientation_is_held(robot, demos):
+    """The hand keeps the recording's orientation (within a few degrees) across the whole box."""
+    from pytorch_kinematics.transforms import matrix_to_axis_angle
+
+    ik = arm_ik(robot, "left")
+    d = demos[0]
+    _, rot = ik.recording_posture(d.plan.posture["left"], d.plan.tilt["left"])
+    m = ik.chain.forward_kinematics(torch.as_tensor(d.q_targets[:, ik.idx])).get_matrix()[:, :3, :3]
+    angle = matrix_to_axis_angle(rot @ m.transpose(1, 2)).norm(dim=1)
+    assert np.degrees(float(angle.max())) < 15.0
+
+
+def test_hand_motors_hold_a_relaxed_posture(robot, demos):
     low, high = (x.numpy() for x in robot.limits)
     idx = [i for a in robot.arms for i in robot.hand_motor_indices(a)]
-    q = joint_values(robot, demos[0], np.arange(0, demos[0].duration, 0.02))[:, idx]
-    assert (q >= low[idx]).all() and (q <= high[idx]).all()
-    assert np.abs(np.diff(q, axis=0)).max() < 0.05
-    assert q.std(axis=0).min() > 0.0
+    for d in demos:
+        q = joint_values(robot, d, np.arange(0, d.duration, 0.02))[:, idx]
+        assert (q >= low[idx]).all() and (q <= high[idx]).all()
+        np.testing.assert_array_equal(q, np.broadcast_to(q[0], q.shape))  # held: nothing invisible moves
+        assert np.abs(q[0] - robot_setup(robot).hand_rest).max() < 0.3
 
 
 def test_too_short_recordings_are_refused(robot):

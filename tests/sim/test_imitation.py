@@ -9,9 +9,17 @@ from dirigent.sim.recorder import robot_reference
 from dirigent.sim.scene import person_transform
 
 
-def quiet(person, lag=0.4):
+def quiet(person, lag=0.4, anticipation=0.0):
     t = dataclasses.replace(
-        person.traits, perception_noise=0.0, motor_noise=0.0, tremor=0.0, lag=lag, lag_jitter=1e-9
+        person.traits,
+        perception_noise=0.0,
+        motor_noise=0.0,
+        tremor=0.0,
+        lag=lag,
+        lag_jitter=1e-9,
+        anticipation=anticipation,
+        arm_noise=0.0,
+        swivel_offset=0.0,
     )
     return dataclasses.replace(person, traits=t)
 
@@ -90,3 +98,66 @@ def test_imitation_is_smooth_and_accurate(robot, people):
             err = np.linalg.norm(arms.fk(im.q[s], s)[0][:, 3] - im.targets[s], axis=1)
             assert np.percentile(err, 99) < 0.01
             assert ((im.q[s] >= LOW - 1e-9) & (im.q[s] <= HIGH + 1e-9)).all()
+
+
+def _palm_track(robot, person, y_path, t, frames):
+    ref = robot_reference(robot)
+    right = np.stack([np.full_like(t, 0.45), y_path, np.full_like(t, 1.1)], 1)
+    left = np.tile([0.45, 0.45, 1.1], (len(t), 1))
+    im = imitate(person, ref, t, {"right": right, "left": left}, frames, np.random.default_rng(0))
+    return palms_world(person, im.q)["l"][:, 1]
+
+
+def test_anticipation_shortens_the_lag_away_from_reversals(robot, people):
+    """A person who extrapolates the slow motion follows with ~lag - anticipation, and overshoots a
+    reversal; without anticipation the whole delay shows."""
+    t = np.arange(0, 16, 0.02)
+    # The robot's right hand goes outward (-y) at 3 cm/s for 8 s, then comes back.
+    y = -0.3 - 0.03 * np.where(t < 8, t, 16 - t)
+    frames = np.arange(1.0, 15.0, 1 / 30)
+    plain = _palm_track(robot, quiet(people[0], lag=0.35), y, t, frames)
+    sharp = _palm_track(robot, quiet(people[0], lag=0.35, anticipation=0.25), y, t, frames)
+
+    # On the straight part the anticipating person is ahead of the plain one by the anticipation.
+    sel = (frames > 2.5) & (frames < 6.5)
+    v_plain = np.gradient(plain, frames)[sel].mean()
+    offset = (sharp[sel] - plain[sel]).mean() / v_plain  # seconds the sharp track is ahead
+    assert 0.2 < offset < 0.3, f"anticipation of 0.25 s makes the imitation {offset:.3f} s earlier"
+    # At the reversal the anticipating person overshoots (goes further outward than the plain one) ...
+    around = (frames > 7.5) & (frames < 9.5)
+    assert sharp[around].min() < plain[around].min() - 0.003
+    # ... and is back on the robot's path afterwards.
+    late = (frames > 12) & (frames < 14)
+    assert np.abs(sharp[late] - plain[late]).max() < 0.02
+
+
+def _agreement(person, q, side, robot_swivel):
+    """Per frame the cosine between the person's swivel direction and the robot's (mirrored)."""
+    from dirigent.sim.imitation import swivel_direction
+
+    p = ArmModel(person).fk(q, side)[0]
+    return (robot_swivel * swivel_direction(p[:, 0], p[:, 1], p[:, 2])).sum(1)
+
+
+def test_the_elbow_follows_the_robot_elbow(robot, people):
+    """The person copies where the robot's elbow points (mirrored), not a fixed habit of their own."""
+    from dirigent.sim.demonstration import arm_points, joint_values, make_plan, solve_demonstrations
+    from dirigent.sim.imitation import mirror, swivel_direction
+
+    ref = robot_reference(robot)
+    person = quiet(people[1], lag=0.05)
+    plan = make_plan(robot, 3, None, 40.0)
+    demo = solve_demonstrations(robot, [plan])[0]
+    t = np.arange(0, demo.duration, 0.02)
+    pts = arm_points(robot, joint_values(robot, demo, t))
+    frames = np.arange(1.0, demo.duration - 1.0, 1 / 15)
+    guided = imitate(person, ref, t, pts, frames, np.random.default_rng(0))
+    habit = imitate(person, ref, t, {a: v[:, -1] for a, v in pts.items()}, frames, np.random.default_rng(0))
+    for arm, side in ref.mirror.items():
+        r = pts[arm][np.searchsorted(t, frames)]
+        robot_swivel = mirror(swivel_direction(r[:, 0], r[:, 1], r[:, 2]), r[0, 0, 1], side)
+
+        follow, own = (_agreement(person, im.q[side], side, robot_swivel) for im in (guided, habit))
+        assert np.median(follow) > 0.8, f"{side}: the elbow points where the robot's does"
+        assert np.median(follow) > np.median(own) + 0.15, f"{side}: better than the person's own habit"
+        assert (follow > own).mean() > 0.7

@@ -1,9 +1,11 @@
+import dataclasses
+
 import numpy as np
 import pytest
 
 from dirigent.data.keypoints import COCO17, COCO17_ARMS
 from dirigent.sim.participants import TORSO_KEYPOINTS
-from dirigent.sim.scene import SceneRenderer, random_style
+from dirigent.sim.scene import SceneRenderer, lab_style, random_style, scene_style
 
 POSE = {"l": np.array([1.0, 0.4, 0.0, 0.8, 0.1, 0.0]), "r": np.array([0.6, 0.9, 0.2, 0.5, 0.1, 0.0])}
 
@@ -11,7 +13,9 @@ POSE = {"l": np.array([1.0, 0.4, 0.0, 0.8, 0.1, 0.0]), "r": np.array([0.6, 0.9, 
 @pytest.fixture(scope="module")
 def renderers(robot, people):
     cam = robot.camera_pose().double().numpy()
-    out = [SceneRenderer(p, random_style(np.random.default_rng(i)), cam, 96) for i, p in enumerate(people)]
+    # Without sensor noise, so that the person's pixels are exactly those that change.
+    styles = [dataclasses.replace(random_style(np.random.default_rng(i)), sensor_noise=0.0) for i in range(2)]
+    out = [SceneRenderer(p, s, cam, 96) for p, s in zip(people, styles, strict=True)]
     yield out
     for r in out:
         r.close()
@@ -79,3 +83,28 @@ def test_keypoint_depth_back_projects_to_the_body(renderers):
             want = np.linalg.norm(torso[a] - torso[b])
             got = np.linalg.norm(rel[COCO17.index(a)] - rel[COCO17.index(b)])
             assert abs(got - want) < 1e-6, (r.person.name, a, b, got, want)
+
+
+def test_sensor_noise_is_present_and_reproducible(robot, people):
+    cam = robot.camera_pose().double().numpy()
+    style = random_style(np.random.default_rng(5))
+    assert style.sensor_noise > 0
+    a, b = (SceneRenderer(people[0], style, cam, 64) for _ in range(2))
+    clean = SceneRenderer(people[0], dataclasses.replace(style, sensor_noise=0.0), cam, 64)
+    try:
+        fa, fb, fc = a.render(POSE), b.render(POSE), clean.render(POSE)
+        np.testing.assert_array_equal(fa, fb)  # same seed, same noise
+        diff = fa.astype(float) - fc
+        assert 0.5 * style.sensor_noise < diff.std() < 1.5 * style.sensor_noise
+        assert not np.array_equal(a.render(POSE), fa), "every frame gets new noise"
+    finally:
+        for r in (a, b, clean):
+            r.close()
+
+
+def test_lab_scene_is_one_room():
+    a, b = lab_style(np.random.default_rng(0)), lab_style(np.random.default_rng(1))
+    assert dataclasses.replace(a, noise_seed=0) == dataclasses.replace(b, noise_seed=0)
+    assert scene_style("random", np.random.default_rng(0)) != scene_style("random", np.random.default_rng(1))
+    with pytest.raises(ValueError, match="unknown scene"):
+        scene_style("garden", np.random.default_rng(0))

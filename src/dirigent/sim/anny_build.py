@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from .participants import GROUPS, MATERIALS, SIDES, TORSO_KEYPOINTS, ImitationTraits, Participant
+from .participants import GROUPS, MATERIALS, SIDES, TORSO_KEYPOINTS, ImitationTraits, Participant, draw_traits
 
 SKIN_TONES = [
     (0.96, 0.80, 0.69),
@@ -102,21 +102,7 @@ def random_specs(count: int, seed: int = 0, prefix: str = "participant") -> list
             if phen["age"] < 0.7
             else HAIR_COLORS[int(rng.integers(len(HAIR_COLORS)))]
         )
-        scale = tuple(float(x) for x in rng.uniform(0.85, 1.15, 3))
-        traits = ImitationTraits(
-            perception_noise=float(u(0.01, 0.03)),
-            depth_noise_factor=float(u(1.3, 2.2)),
-            lag=float(u(0.22, 0.55)),
-            lag_jitter=float(u(0.04, 0.12)),
-            scale=scale,  # type: ignore[arg-type]
-            offset_l=tuple(float(x) for x in rng.normal(0, 0.025, 3)),  # type: ignore[arg-type]
-            offset_r=tuple(float(x) for x in rng.normal(0, 0.025, 3)),  # type: ignore[arg-type]
-            elbow_abduction=float(u(0.05, 0.6)),
-            humeral_rotation=float(u(-0.5, 0.5)),
-            wrist=(float(u(-0.2, 0.4)), float(u(-0.15, 0.15))),
-            motor_noise=float(u(0.005, 0.02)),
-            tremor=float(u(0.0005, 0.003)),
-        )
+        traits = draw_traits(rng)
         specs.append(
             ParticipantSpec(
                 name=f"{prefix}-{i:02d}" if prefix else f"{i:02d}",

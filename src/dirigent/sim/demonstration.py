@@ -2,19 +2,23 @@
 
 Per recording the end effectors start at random points of their boxes and move along x, y and z at random
 speeds, turning only at the box limits (the DIRI protocol). The path is sampled at `n_targets` target
-positions; each is solved with pytorch-kinematics' damped least squares (`pk.PseudoInverseIK`, position
-only), warm-started from the current configuration and drifting towards a posture that occasional random
-restarts re-draw, so the same hand position is reached with different joint configurations. The joint log
-interpolates the IK solutions (PCHIP, no overshoot, so it stays inside the limits).
+positions. Like CycleIK (a learned, smooth IK) every target is reached with a consistent posture: a batched
+Levenberg-Marquardt solve of position, a soft hand orientation and a pull towards a rest posture, then a
+position-only refinement that keeps the null-space choice. The rest posture and the hand orientation are the
+arm's nominal ones (reached at the centre of the box) plus a small per-recording offset (`PostureSpread`),
+so one position is reached with slightly different configurations across recordings, never with arbitrary
+redundancy. The hands hold one relaxed posture per recording. The joint log interpolates the IK solutions
+(PCHIP, no overshoot, so it stays inside the limits).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import numpy as np
-import pytorch_kinematics as pk
 import torch
+from pytorch_kinematics.transforms import axis_angle_to_quaternion, matrix_to_axis_angle, quaternion_to_matrix
 from scipy.interpolate import PchipInterpolator
 
 
@@ -28,6 +32,10 @@ class RobotSetup:
     """arm -> link whose origin (at joint zero) is the shoulder reference for the person's mapping."""
     mirror: dict[str, str]
     """robot arm -> the person's arm that imitates it (facing each other, as in a mirror)."""
+    arm_points: dict[str, tuple[str, str, str, str]]
+    """arm -> links the person sees as its shoulder, elbow, wrist and hand tip."""
+    hand_rest: float
+    """Hand motor value of the relaxed hand (all motors)."""
 
 
 # Boxes of 40 x 50 x 30 cm (the paper's range) inside CycleIK's workspace; every corner was checked reachable.
@@ -39,8 +47,35 @@ SETUPS = {
         },
         shoulder_link={"right": "r_link2", "left": "l_link2"},
         mirror={"right": "l", "left": "r"},
+        arm_points={
+            "right": ("r_link2", "r_link4", "r_forearm", "r_laser"),
+            "left": ("l_link2", "l_link4", "l_forearm", "l_laser"),
+        },
+        # NIAS motor range [-pi, pi]; -2.0 bends each finger joint by (pi - 2) / 6 = 0.19 rad: a relaxed hand.
+        hand_rest=-2.0,
     ),
 }
+
+
+@dataclasses.dataclass(frozen=True)
+class PostureSpread:
+    """How much the robot's posture varies between recordings (CycleIK's non-determinism).
+
+    A few degrees: enough that the same position is reached with different joint values in different
+    recordings (the elbow swivel moves by up to ~10 degrees), small enough that the configuration stays a
+    smooth function of what a person sees, as in the paper's data, where a learned IK gave "a variety of
+    joint configurations" around one smooth solution.
+    """
+
+    joint_sd: float = float(np.radians(3.0))
+    """Std (rad) of the per-recording offset of each arm joint's rest posture."""
+    orientation_sd: float = float(np.radians(4.0))
+    """Std (rad) of the per-recording tilt of the hand orientation, per axis."""
+    hand_sd: float = 0.05
+    """Std (rad, motor units) of the per-recording hand posture around the relaxed hand."""
+
+
+SPREAD = PostureSpread()
 
 
 def robot_setup(robot) -> RobotSetup:
@@ -60,10 +95,12 @@ class DemoPlan:
     """arm -> [3] start position."""
     velocity: dict[str, np.ndarray]
     """arm -> [3] signed speed (m/s) per axis."""
-    hand_params: np.ndarray
-    """[n_motors, 3, 3] per motor three (amplitude, period, phase) sinusoids."""
-    hand_centre: np.ndarray
-    """[n_motors] centre of each hand motor's slow motion."""
+    posture: dict[str, np.ndarray]
+    """arm -> [dof] offset (rad) of this recording's rest posture from the nominal one."""
+    tilt: dict[str, np.ndarray]
+    """arm -> [3] axis-angle tilt (rad) of this recording's hand orientation from the nominal one."""
+    hand: np.ndarray
+    """[n_motors] the hand motor values held through the recording."""
 
 
 @dataclasses.dataclass
@@ -74,10 +111,9 @@ class Demonstration:
     targets: dict[str, np.ndarray]
     """arm -> [T, 3] commanded end-effector positions."""
     q_targets: np.ndarray
-    """[T, n_actions] IK solutions (hand motor columns zero; they come from `hand_motors`)."""
+    """[T, n_actions] IK solutions, hand motors included."""
     ik_error: dict[str, np.ndarray]
     """arm -> [T] position error (m) of the IK solution."""
-    restarts: int
 
     @property
     def duration(self) -> float:
@@ -91,8 +127,9 @@ def make_plan(
     seconds: float | None,
     interval_range: tuple[float, float] = (0.3, 0.5),
     speed_range: tuple[float, float] = (0.02, 0.07),
+    spread: PostureSpread = SPREAD,
 ) -> DemoPlan:
-    """Draw one recording's start points, speeds and target pacing (600 targets take 3 to 5 minutes)."""
+    """Draw one recording's start points, speeds, posture and target pacing (600 targets take 3 to 5 min)."""
     setup = robot_setup(robot)
     rng = np.random.default_rng(seed)
     interval = float(rng.uniform(*interval_range))
@@ -105,28 +142,24 @@ def make_plan(
         raise ValueError(
             f"{n_targets} targets at {interval:.2f} s each last under a second; use more targets or seconds"
         )
-    start, vel = {}, {}
+    start, vel, posture, tilt = {}, {}, {}, {}
     for arm in robot.arms:
         lo, hi = (np.array(c) for c in setup.boxes[arm])
         start[arm] = rng.uniform(lo, hi)
         vel[arm] = rng.uniform(*speed_range, size=3) * rng.choice([-1.0, 1.0], size=3)
+        posture[arm] = rng.normal(0.0, spread.joint_sd, len(robot.arm_joint_indices(arm)))
+        tilt[arm] = rng.normal(0.0, spread.orientation_sd, 3)
     n_motors = sum(len(robot.hand_motor_indices(a)) for a in robot.arms)
-    hp = np.stack(
-        [
-            rng.uniform(0.05, 0.18, (n_motors, 3)),
-            rng.uniform(8.0, 40.0, (n_motors, 3)),
-            rng.uniform(0, 2 * np.pi, (n_motors, 3)),
-        ],
-        axis=2,
-    )
+    hand = setup.hand_rest + rng.normal(0.0, spread.hand_sd, n_motors)
     return DemoPlan(
         seed=seed,
         n_targets=n_targets,
         target_interval=interval,
         start=start,
         velocity=vel,
-        hand_params=hp,
-        hand_centre=rng.uniform(-1.0, 1.0, n_motors),
+        posture=posture,
+        tilt=tilt,
+        hand=hand,
     )
 
 
@@ -140,172 +173,125 @@ def bounce(
 
 
 def hand_motors(robot, plan: DemoPlan, t: np.ndarray) -> np.ndarray:
-    """[N, n_motors] slow hand motor values (sum of sinusoids) inside the motor limits."""
+    """[N, n_motors] the recording's hand posture, held, inside the motor limits."""
     low, high = (x.numpy().astype(np.float64) for x in robot.limits)
     idx = [i for a in robot.arms for i in robot.hand_motor_indices(a)]
-    a, p, ph = plan.hand_params[..., 0], plan.hand_params[..., 1], plan.hand_params[..., 2]
-    half = (high[idx] - low[idx]) / 2
-    v = plan.hand_centre + (a[None] * np.sin(2 * np.pi * t[:, None, None] / p[None] + ph[None])).sum(2) * half
+    v = np.broadcast_to(plan.hand, (len(t), len(idx)))
     return np.clip(v, low[idx] + 1e-3, high[idx] - 1e-3)
 
 
-class ArmIK:
-    """Damped-least-squares IK (pk.PseudoInverseIK) for one arm, batched over recordings."""
+class PostureIK:
+    """Batched IK for one arm: position, a soft hand orientation and a rest posture (float64, CPU)."""
 
-    def __init__(self, robot, arm: str, iterations: int = 12, retries: int = 12):
+    def __init__(
+        self,
+        robot,
+        arm: str,
+        orientation_weight: float = 0.1,
+        posture_weight: float = 5e-4,
+        iterations: int = 40,
+        refine_iterations: int = 8,
+    ):
         self.robot = robot
-        self.chain = robot.arm_chain(arm)
+        self.chain = robot.arm_chain(arm).to(dtype=torch.float64)
         self.idx = robot.arm_joint_indices(arm)
         low, high = robot.limits
         self.low, self.high = low[self.idx].double(), high[self.idx].double()
-        self.limits = torch.stack([low[self.idx], high[self.idx]], dim=1)
-        self.retries = retries
         self.dof = len(self.idx)
-        kw = dict(
-            joint_limits=self.limits,
-            orientation_weight=0.0,
-            enforce_joint_limits=False,
-            clamp_to_limits=True,
-            pos_tolerance=5e-4,
-            rot_tolerance=1e3,  # position only: a solution counts as converged on its position error
+        self.orientation_weight = orientation_weight
+        self.posture_weight = posture_weight
+        self.iterations = iterations
+        self.refine_iterations = refine_iterations
+        box = robot_setup(robot).boxes[arm]
+        self.centre = (np.array(box[0]) + np.array(box[1])) / 2
+        # Nominal posture: the box centre reached from the middle of the joint ranges, orientation free.
+        mid = ((self.low + self.high) / 2)[None]
+        goal = torch.as_tensor(self.centre, dtype=torch.float64)[None]
+        rest = self._lm(goal, torch.eye(3, dtype=torch.float64)[None], mid, mid.clone(), 200, 0.0, 1e-4)
+        self.rest = rest[0]
+        self.orientation = self._pose(rest)[1][0]
+
+    def _pose(self, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        m = self.chain.forward_kinematics(q).get_matrix()
+        return m[:, :3, 3], m[:, :3, :3]
+
+    def _lm(self, goal, rot, rest, q, iterations: int, w_o: float, w_q: float) -> torch.Tensor:
+        eye = torch.eye(self.dof, dtype=torch.float64)
+        for _ in range(iterations):
+            J, m = self.chain.jacobian(q, ret_eef_pose=True)
+            e = torch.cat(
+                [goal - m[:, :3, 3], w_o * matrix_to_axis_angle(rot @ m[:, :3, :3].transpose(1, 2))], 1
+            )
+            Jw = torch.cat([J[:, :3], w_o * J[:, 3:]], 1)
+            A = Jw.transpose(1, 2) @ Jw + (w_q + 1e-4) * eye
+            g = (Jw.transpose(1, 2) @ e[..., None])[..., 0] + w_q * (rest - q)
+            q = torch.clamp(q + torch.linalg.solve(A, g), self.low, self.high)
+        return q
+
+    def recording_posture(self, posture: np.ndarray, tilt: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
+        """(rest posture [dof], hand orientation [3, 3]) of a recording with these offsets."""
+        rest = torch.clamp(self.rest + torch.as_tensor(posture, dtype=torch.float64), self.low, self.high)
+        rot = quaternion_to_matrix(axis_angle_to_quaternion(torch.as_tensor(tilt, dtype=torch.float64)))
+        rot = rot @ self.orientation
+        return rest, rot
+
+    def solve(self, goal: np.ndarray, rest: torch.Tensor, rot: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
+        """Joint values [M, dof] reaching goal [M, 3] (m) and their position error [M] (m).
+
+        Every row starts from the rest posture, so a solution depends only on its own target and posture."""
+        g = torch.as_tensor(goal, dtype=torch.float64).reshape(-1, 3)
+        m = len(g)
+        r = rest.expand(m, self.dof)
+        q = self._lm(
+            g,
+            rot.expand(m, 3, 3),
+            r,
+            r.clone(),
+            self.iterations,
+            self.orientation_weight,
+            self.posture_weight,
         )
-        self.warm = pk.PseudoInverseIK(
-            self.chain, retry_configs=torch.zeros(1, self.dof), max_iterations=iterations, **kw
-        )
-        self.cold = pk.PseudoInverseIK(
-            self.chain,
-            retry_configs=torch.zeros(retries, self.dof),
-            max_iterations=30,
-            **kw,
-        )
-
-    def _solve(self, ik, init: torch.Tensor, goal: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
-        ik.initial_config = init.float()
-        sol = ik.solve(pk.Transform3d(pos=torch.as_tensor(goal, dtype=torch.float32)))
-        return sol.solutions.double(), sol.err_pos.double()
-
-    def solve_warm(self, q: torch.Tensor, goal: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
-        """One solution per row from the warm start q [M, dof]; returns (q [M, dof], error [M])."""
-        s, e = self._solve(self.warm, q.reshape(len(q), 1, self.dof), goal)
-        return torch.clamp(s[:, 0], self.low, self.high), e[:, 0]
-
-    def solve_random(
-        self, goal: np.ndarray, gen: torch.Generator, near: torch.Tensor | None = None
-    ) -> tuple[torch.Tensor, torch.Tensor]:
-        """Restarts from random configurations in the middle of the joint ranges (or around `near` [M, dof]);
-        per row a random one of the accurate solutions, preferring those far from the joint limits."""
-        m = len(goal)
-        u = torch.rand(m, self.retries, self.dof, generator=gen, dtype=torch.float64)
-        span = self.high - self.low
-        if near is None:
-            init = self.low + (0.15 + 0.7 * u) * span
-        else:
-            init = torch.clamp(near[:, None] + (u - 0.5) * 0.6 * span, self.low, self.high)
-        s, e = self._solve(self.cold, init, goal)
-        good = e <= torch.minimum(e.min(1, keepdim=True).values + 1e-3, torch.full_like(e[:, :1], 2e-3))
-        margin = torch.minimum(s - self.low, self.high - s).div(span).min(dim=2).values  # [M, R]
-        if near is None:
-            weight = good.double() * (margin.clamp(min=0) + 1e-3) ** 2 + 1e-12
-        else:  # a fallback: stay close to where the arm is
-            dist = (s - near[:, None]).abs().max(dim=2).values
-            weight = good.double() * torch.exp(-dist / 0.1) + 1e-12
-        pick = torch.multinomial(weight, 1, generator=gen)[:, 0]
-        rows = torch.arange(m)
-        return torch.clamp(s[rows, pick], self.low, self.high), e[rows, pick]
+        # Position only, pulled towards the first solution: the posture choice stays, the error goes.
+        q = self._lm(g, rot.expand(m, 3, 3), q, q.clone(), self.refine_iterations, 0.0, 1e-5)
+        err = (g - self._pose(q)[0]).norm(dim=1)
+        return q.numpy(), err.numpy()
 
 
-_IK_CACHE: dict[tuple[int, str], ArmIK] = {}
+@functools.lru_cache(maxsize=8)
+def _posture_ik(robot, arm: str) -> PostureIK:
+    return PostureIK(robot, arm)
 
 
-def arm_ik(robot, arm: str) -> ArmIK:
-    """One ArmIK per (robot object, arm): building the chain copies the whole URDF tree."""
-    key = (id(robot), arm)
-    if key not in _IK_CACHE or _IK_CACHE[key].robot is not robot:
-        _IK_CACHE[key] = ArmIK(robot, arm)
-    return _IK_CACHE[key]
+def arm_ik(robot, arm: str) -> PostureIK:
+    """One PostureIK per (robot object, arm): building the chain copies the whole URDF tree."""
+    return _posture_ik(robot, arm)
 
 
-def solve_demonstrations(
-    robot,
-    plans: list[DemoPlan],
-    restart_probability: float = 0.01,
-    drift: float = 0.08,
-    fail_tolerance: float = 3e-3,
-) -> list[Demonstration]:
-    """Targets and IK solutions for several recordings, solved together (one batched IK call per target).
-
-    Shorter plans are padded by continuing their path; a recording's solutions depend only on its own plan
-    and on which recordings share the batch (keep that fixed for reproducible output)."""
+def solve_demonstrations(robot, plans: list[DemoPlan]) -> list[Demonstration]:
+    """Targets and IK solutions of several recordings; each recording's result depends only on its plan."""
     threads = torch.get_num_threads()
     # The matrices are tiny: extra threads only add synchronisation, which stalls badly on a busy machine.
     torch.set_num_threads(1)
     try:
-        return _solve(robot, plans, restart_probability, drift, fail_tolerance)
+        return [_solve(robot, p) for p in plans]
     finally:
         torch.set_num_threads(threads)
 
 
-def _solve(
-    robot, plans: list[DemoPlan], restart_probability: float, drift: float, fail_tolerance: float
-) -> list[Demonstration]:
+def _solve(robot, plan: DemoPlan) -> Demonstration:
     setup = robot_setup(robot)
-    m, n = len(plans), max(p.n_targets for p in plans)
-    times = [np.arange(n) * p.target_interval for p in plans]
-    targets = {
-        arm: np.stack(
-            [
-                bounce(p.start[arm], p.velocity[arm], *(np.array(c) for c in setup.boxes[arm]), t)
-                for p, t in zip(plans, times, strict=True)
-            ]
-        )
-        for arm in robot.arms
-    }
-    q_all = np.zeros((m, n, robot.n_actions))
-    err = {arm: np.zeros((m, n)) for arm in robot.arms}
-    restarts = np.zeros(m, dtype=np.int64)
-    # One generator per recording: its random choices do not depend on its batch companions.
-    gens = [torch.Generator().manual_seed(int(p.seed) + 7919) for p in plans]
-    rngs = [np.random.default_rng(int(p.seed) + 104729) for p in plans]
+    times = np.arange(plan.n_targets) * plan.target_interval
+    q = np.zeros((plan.n_targets, robot.n_actions))
+    targets, err = {}, {}
     for arm in robot.arms:
         ik = arm_ik(robot, arm)
-        goal = targets[arm]
-        first = [ik.solve_random(goal[i, :1], gens[i]) for i in range(m)]
-        q = torch.cat([f[0] for f in first])
-        pref = q.clone()
-        q_all[:, 0, ik.idx] = q.numpy()
-        err[arm][:, 0] = torch.cat([f[1] for f in first]).numpy()
-        for k in range(1, n):
-            for i in range(m):
-                if rngs[i].uniform() < restart_probability and k < plans[i].n_targets:
-                    pref[i] = ik.solve_random(goal[i, k : k + 1], gens[i])[0][0]
-                    restarts[i] += 1
-            init = q + drift * (pref - q)
-            q_new, e = ik.solve_warm(init, goal[:, k])
-            for i in np.flatnonzero(e.numpy() > fail_tolerance):
-                if k >= plans[i].n_targets:
-                    continue
-                # Stuck (usually at a joint limit): restart around the current configuration.
-                qi, ei = ik.solve_random(goal[i, k : k + 1], gens[i], near=q[i : i + 1])
-                if ei[0] < e[i]:
-                    q_new[i], e[i] = qi[0], ei[0]
-                    pref[i] = qi[0]
-            q = q_new
-            q_all[:, k, ik.idx] = q.numpy()
-            err[arm][:, k] = e.numpy()
-    out = []
-    for i, p in enumerate(plans):
-        k = p.n_targets
-        out.append(
-            Demonstration(
-                plan=p,
-                target_times=times[i][:k],
-                targets={a: targets[a][i, :k] for a in robot.arms},
-                q_targets=q_all[i, :k],
-                ik_error={a: err[a][i, :k] for a in robot.arms},
-                restarts=int(restarts[i]),
-            )
+        targets[arm] = bounce(
+            plan.start[arm], plan.velocity[arm], *(np.array(c) for c in setup.boxes[arm]), times
         )
-    return out
+        rest, rot = ik.recording_posture(plan.posture[arm], plan.tilt[arm])
+        q[:, ik.idx], err[arm] = ik.solve(targets[arm], rest, rot)
+    q[:, [i for a in robot.arms for i in robot.hand_motor_indices(a)]] = hand_motors(robot, plan, times)
+    return Demonstration(plan=plan, target_times=times, targets=targets, q_targets=q, ik_error=err)
 
 
 def joint_values(robot, demo: Demonstration, t: np.ndarray) -> np.ndarray:
@@ -339,3 +325,16 @@ def link_origins(robot, links: list[str], q: np.ndarray | None = None) -> dict[s
     with torch.no_grad():
         poses = robot.link_poses(qq, links)
     return {k: v[0, :3, 3].double().numpy() for k, v in poses.items()}
+
+
+def arm_points(robot, q: np.ndarray, chunk: int = 4096) -> dict[str, np.ndarray]:
+    """arm -> [N, 4, 3] what a person sees of the arm (shoulder, elbow, wrist, hand tip) at q [N, A]."""
+    setup = robot_setup(robot)
+    links = [name for arm in robot.arms for name in setup.arm_points[arm]]
+    parts: dict[str, list[np.ndarray]] = {arm: [] for arm in robot.arms}
+    with torch.no_grad():
+        for s in range(0, len(q), chunk):
+            poses = robot.link_poses(torch.as_tensor(q[s : s + chunk], dtype=torch.float64), links)
+            for arm in robot.arms:
+                parts[arm].append(np.stack([poses[n][:, :3, 3].numpy() for n in setup.arm_points[arm]], 1))
+    return {arm: np.concatenate(p).astype(np.float64) for arm, p in parts.items()}

@@ -7,14 +7,45 @@ left, -y = forward, z up); the MuJoCo scene (scene.py) uses the same axes and co
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from .participants import SIDES, Participant
 
 N_ARM = 6
+
+
+@dataclasses.dataclass
+class Guides:
+    """Where the person wants their elbow and wrist, besides the palm (rows match the palm targets)."""
+
+    elbow: np.ndarray
+    """[N, 3] elbow guide points (person frame)."""
+    wrist: np.ndarray
+    """[N, 3] wrist guide points (person frame)."""
+    elbow_weight: float = 0.3
+    wrist_weight: float = 0.3
+
+    def rows(self, sel) -> Guides:
+        return dataclasses.replace(
+            self, elbow=self.elbow[sel].reshape(-1, 3), wrist=self.wrist[sel].reshape(-1, 3)
+        )
+
+
 # Limits (rad) relative to the hanging arm.
 LOW = np.array([-0.6, -0.35, -1.3, 0.0, -0.9, -0.35])
 HIGH = np.array([2.9, 2.5, 1.3, 2.45, 0.9, 0.35])
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross product of [..., 3] arrays (np.cross's axis handling dominates these small solves)."""
+    a, b = np.broadcast_arrays(a, b)
+    out = np.empty(a.shape)
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return out
 
 
 def side_sign(side: str) -> float:
@@ -49,7 +80,7 @@ class ArmModel:
         return self.person.reach(side)
 
     def fk(self, q: np.ndarray, side: str) -> tuple[np.ndarray, list[np.ndarray]]:
-        """Joint positions [N, 4, 3] (shoulder, elbow, wrist, palm) for q [N, 6]; also the hinge axes."""
+        """Joint positions [N, 4, 3] (shoulder, elbow, wrist, palm) for q [N, 6]; also the 6 world axes."""
         q = np.asarray(q, dtype=np.float64).reshape(-1, N_ARM)
         S, E0, W0, P0 = self.rest[side]
         ax = self.axes[side]
@@ -64,7 +95,14 @@ class ArmModel:
         P = W + Rh @ (P0 - W0)
         n = len(q)
         pts = np.stack([np.broadcast_to(S, (n, 3)), E, W, P], axis=1)
-        world_axes = [np.broadcast_to(ax[0], (n, 3)), Ra @ ax[1], Rb @ ax[2], Ru @ ax[3]]
+        world_axes = [
+            np.broadcast_to(ax[0], (n, 3)),
+            Ra @ ax[1],
+            Rb @ ax[2],
+            Ru @ ax[3],
+            Rf @ ax[4],
+            Rf @ R[4] @ ax[5],
+        ]
         return pts, world_axes
 
     def ik(
@@ -76,28 +114,48 @@ class ArmModel:
         reg: float = 3e-4,
         damping: float = 1e-4,
         q_init: np.ndarray | None = None,
+        guides: Guides | None = None,
     ) -> np.ndarray:
         """Joint values [N, 6] putting the palm centre at targets [N, 3].
 
-        The four proximal joints are solved by damped Gauss-Newton with a pull towards the personal
-        posture q_pref [N, 6] (which resolves the elbow redundancy); the wrist keeps q_pref's values.
-        The search starts at q_init (default: q_pref).
+        Damped Gauss-Newton with a pull towards the personal posture q_pref [N, 6]. Without `guides` the four
+        proximal joints are solved (the pull resolves the elbow redundancy) and the wrist keeps q_pref's
+        values; with guides the elbow and wrist are also pulled towards their guide points and all six joints
+        are solved. The search starts at q_init (default: q_pref).
         """
         t = np.asarray(targets, dtype=np.float64).reshape(-1, 3)
         pref = np.broadcast_to(np.asarray(q_pref, dtype=np.float64), (len(t), N_ARM)).copy()
         q = pref.copy() if q_init is None else np.array(q_init, dtype=np.float64).reshape(len(t), N_ARM)
-        q[:, 4:] = pref[:, 4:]
-        w = np.array([0.3, 1.0, 1.0, 0.2]) * reg
+        k = 4 if guides is None else N_ARM
+        if guides is None:
+            q[:, 4:] = pref[:, 4:]
+        w = (np.array([0.3, 1.0, 1.0, 0.2, 0.5, 0.5]) * reg)[:k]
         for _ in range(iterations):
             pts, axes = self.fk(q, side)
-            P = pts[:, 3]
-            pivots = [pts[:, 0], pts[:, 0], pts[:, 0], pts[:, 1]]
-            J = np.stack([np.cross(a, P - p) for a, p in zip(axes, pivots, strict=True)], axis=2)  # [N, 3, 4]
+            S, E, W, P = (pts[:, i] for i in range(4))
+            pivots = [S, S, S, E, W, W]
+            J = np.stack([_cross(a, P - p) for a, p in zip(axes[:k], pivots[:k], strict=True)], axis=2)
             e = t - P
             A = np.einsum("nki,nkj->nij", J, J) + np.diag(w + damping)
-            g = np.einsum("nki,nk->ni", J, e) - w * (q[:, :4] - pref[:, :4])
+            g = np.einsum("nki,nk->ni", J, e) - w * (q[:, :k] - pref[:, :k])
+            if guides is not None:
+                for point, goal, weight, n_joints in (
+                    (E, guides.elbow, guides.elbow_weight, 3),
+                    (W, guides.wrist, guides.wrist_weight, 4),
+                ):
+                    Jp = np.zeros((len(t), 3, k))
+                    for i in range(n_joints):
+                        Jp[:, :, i] = _cross(axes[i], point - pivots[i])
+                    ww = weight**2
+                    A = A + ww * np.einsum("nki,nkj->nij", Jp, Jp)
+                    g = g + ww * np.einsum("nki,nk->ni", Jp, goal - point)
             dq = np.linalg.solve(A, g[..., None])[..., 0]
-            q[:, :4] = np.clip(q[:, :4] + dq, LOW[:4], HIGH[:4])
+            q[:, :k] = np.clip(q[:, :k] + dq, LOW[:k], HIGH[:k])
+        if guides is not None:
+            # The palm comes first: refine it with the wrist held, pulled towards the guided posture.
+            q = self.ik(
+                t, side, q, iterations=max(4, iterations // 3), reg=reg * 0.1, damping=damping, q_init=q
+            )
         return q
 
     def track(
@@ -108,8 +166,9 @@ class ArmModel:
         stride: int = 4,
         max_jump: float = 0.3,
         tolerance: float = 5e-3,
+        guides: Guides | None = None,
     ) -> np.ndarray:
-        """`ik` for a time series that stays on one branch of the redundant arm.
+        """`ik` for a time series that stays on one branch of the redundant arm (guides: see `ik`).
 
         Every `stride`-th frame is solved warm-started from the previous one; all frames then start from
         the interpolation of those. Frames that still miss their target or jump away from their
@@ -119,18 +178,19 @@ class ArmModel:
         n = len(t)
         pref = np.broadcast_to(np.asarray(q_pref, dtype=np.float64), (n, N_ARM))
         keys = np.unique(np.append(np.arange(0, n, max(1, stride)), n - 1))
-        prev = self.ik(t[:1], side, pref[:1], iterations=40)
+        g = (lambda sel: None) if guides is None else guides.rows
+        prev = self.ik(t[:1], side, pref[:1], iterations=40, guides=g(slice(0, 1)))
         qk = np.zeros((len(keys), N_ARM))
         for j, k in enumerate(keys):
-            prev, _ = self._best(t[k], side, pref[k], prev[0], iterations=5, tolerance=tolerance)
+            prev, _ = self._best(t[k], side, pref[k], prev[0], 5, tolerance, g(k))
             qk[j] = prev[0]
         init = np.stack([np.interp(np.arange(n), keys, qk[:, i]) for i in range(N_ARM)], axis=1)
-        q = self.ik(t, side, pref, iterations=6, q_init=init)
+        q = self.ik(t, side, pref, iterations=6, q_init=init, guides=guides)
         err = np.linalg.norm(self.fk(q, side)[0][:, 3] - t, axis=1)
         for k in range(1, n):
             if err[k] <= tolerance and np.abs(q[k, :4] - q[k - 1, :4]).max() <= max_jump:
                 continue
-            cand, cand_err = self._best(t[k], side, pref[k], q[k - 1], iterations=12, tolerance=tolerance)
+            cand, cand_err = self._best(t[k], side, pref[k], q[k - 1], 12, tolerance, g(k))
             if cand_err <= max(err[k], tolerance):
                 q[k], err[k] = cand[0], cand_err
         return q
@@ -143,10 +203,11 @@ class ArmModel:
         prev: np.ndarray,
         iterations: int,
         tolerance: float,
+        guides: Guides | None = None,
     ) -> tuple[np.ndarray, float]:
         """Solve one frame from the previous posture; if that gets stuck (e.g. at a joint limit), restart from
         a spread of postures and keep the accurate solution nearest the previous posture."""
-        q = self.ik(target[None], side, pref[None], iterations=iterations, q_init=prev[None])
+        q = self.ik(target[None], side, pref[None], iterations=iterations, q_init=prev[None], guides=guides)
         e = float(np.linalg.norm(self.fk(q, side)[0][0, 3] - target))
         if e <= tolerance:
             return q, e
@@ -158,6 +219,7 @@ class ArmModel:
             np.tile(pref, (len(inits), 1)),
             iterations=30,
             q_init=inits,
+            guides=None if guides is None else guides.rows(np.zeros(len(inits), dtype=int)),
         )
         errs = np.linalg.norm(self.fk(many, side)[0][:, 3] - target, axis=1)
         ok = errs <= max(errs.min() + 1e-3, tolerance)

@@ -28,32 +28,67 @@ TORSO_KEYPOINTS = COCO17_TORSO
 
 @dataclasses.dataclass
 class ImitationTraits:
-    """How one person imitates (the paper's P_P, P_M, P_A), fixed per person."""
+    """How one person imitates (the paper's P_P, P_M, P_A), fixed per person (see `draw_traits`)."""
 
     perception_noise: float = 0.02
     """Std (m) of the slowly varying error in the perceived robot hand position."""
     depth_noise_factor: float = 1.8
     """Extra factor on the perception noise along the viewing axis (depth is hard to judge)."""
-    lag: float = 0.35
-    """Mean reaction lag (s)."""
-    lag_jitter: float = 0.08
-    """Std (s) of the slow variation of the lag."""
+    lag: float = 0.3
+    """Mean perception delay (s): what the person sees is this old."""
+    lag_jitter: float = 0.04
+    """Std (s) of the slow variation of the delay."""
+    anticipation: float = 0.2
+    """How far ahead (s) the person extrapolates the robot's motion; the effective lag is lag - this."""
+    velocity_smoothing: float = 0.35
+    """Time constant (s) of the person's velocity estimate (sets the overshoot at the robot's reversals)."""
     scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
-    """Personal factor on the robot-to-body scaling per axis (forward, lateral, up)."""
+    """Personal factor on the hand's displacement from the box centre per axis (forward, lateral, up)."""
     offset_l: tuple[float, float, float] = (0.0, 0.0, 0.0)
     """Personal offset (m) of the left hand target (forward, lateral-outward, up)."""
     offset_r: tuple[float, float, float] = (0.0, 0.0, 0.0)
     """Personal offset (m) of the right hand target (forward, lateral-outward, up)."""
     elbow_abduction: float = 0.25
-    """Preferred shoulder abduction (rad): elbows held out or close to the body."""
+    """Preferred shoulder abduction (rad), the posture the arm IK is pulled towards."""
     humeral_rotation: float = 0.0
-    """Preferred humeral rotation (rad): the personal elbow habit."""
+    """Preferred humeral rotation (rad)."""
     wrist: tuple[float, float] = (0.1, 0.0)
     """Habitual wrist flexion and deviation (rad)."""
+    swivel_offset: float = 0.0
+    """Personal offset (rad) of the elbow swivel copied from the robot (elbows held out or in)."""
+    arm_noise: float = 0.08
+    """Std (rad) of the slow error in the copied elbow swivel and hand direction."""
     motor_noise: float = 0.01
     """Std (m) of the slowly varying motor error of the hand."""
     tremor: float = 0.002
     """Std (m) of frame-to-frame hand tremor."""
+
+
+TRAITS_VERSION = 2
+
+
+def draw_traits(rng: np.random.Generator) -> ImitationTraits:
+    """A random person's imitation traits (simulator v2 ranges; see docs/simulator.md)."""
+    u = rng.uniform
+    lag = float(u(0.25, 0.4))
+    return ImitationTraits(
+        perception_noise=float(u(0.01, 0.025)),
+        depth_noise_factor=float(u(1.3, 2.0)),
+        lag=lag,
+        lag_jitter=float(u(0.02, 0.06)),
+        anticipation=lag - float(u(0.05, 0.15)),
+        velocity_smoothing=float(u(0.25, 0.45)),
+        scale=tuple(float(x) for x in u(0.92, 1.08, 3)),  # type: ignore[arg-type]
+        offset_l=tuple(float(x) for x in rng.normal(0, 0.015, 3)),  # type: ignore[arg-type]
+        offset_r=tuple(float(x) for x in rng.normal(0, 0.015, 3)),  # type: ignore[arg-type]
+        elbow_abduction=float(u(0.05, 0.6)),
+        humeral_rotation=float(u(-0.5, 0.5)),
+        wrist=(float(u(-0.2, 0.4)), float(u(-0.15, 0.15))),
+        swivel_offset=float(rng.normal(0, 0.12)),
+        arm_noise=float(u(0.04, 0.1)),
+        motor_noise=float(u(0.004, 0.012)),
+        tremor=float(u(0.0005, 0.003)),
+    )
 
 
 @dataclasses.dataclass
@@ -238,3 +273,19 @@ def load_participants(source: str | Path | None = None, count: int | None = None
             )
         out.append(dataclasses.replace(base, name=f"{base.name}-copy{i}", stance=stance, colors=colors))
     return out
+
+
+def redraw_traits(path: str | Path, seed: int) -> Participant:
+    """Give the participant file at `path` new `draw_traits` traits (seeded), keeping its body; rewrites it.
+
+    How the shipped participants got the simulator-v2 traits: `python -m dirigent.sim.participants`."""
+    p = load_participant(path)
+    p = dataclasses.replace(p, traits=draw_traits(np.random.default_rng([TRAITS_VERSION, seed])))
+    save_participant(p, path)
+    return p
+
+
+if __name__ == "__main__":
+    for i, path in enumerate(default_participant_paths()):
+        redraw_traits(path, i)
+        print(f"{path}: traits v{TRAITS_VERSION}")

@@ -6,6 +6,7 @@ import argparse
 import dataclasses
 import sys
 from pathlib import Path
+from typing import Literal
 
 from dirigent.utils.config import add_dataclass_arguments, dataclass_from_args
 
@@ -36,6 +37,8 @@ class RecordConfig:
     """Render shadows (a 512 px shadow map; on a CPU this triples the render time)."""
     task: str = "imitate the robot"
     """Task text stored with every episode."""
+    scene: Literal["random", "lab"] = "random"
+    """Rooms: a random room, light and camera offset per recording, or one fixed lab room."""
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -58,6 +61,7 @@ def settings_from(cfg: RecordConfig):
         resolution=cfg.resolution,
         participants_dir=cfg.participants_dir,
         task=cfg.task,
+        scene=cfg.scene,
         shadows=cfg.shadows,
         streams=StreamConfig(camera_fps=cfg.camera_fps, joint_rate=cfg.joint_rate),
     )

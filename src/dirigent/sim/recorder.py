@@ -20,7 +20,7 @@ from dirigent.data.keypoints import KEYPOINTS_DEPTH_KEY, KEYPOINTS_KEY
 
 from .demonstration import (
     Demonstration,
-    end_effector_positions,
+    arm_points,
     joint_values,
     link_origins,
     make_plan,
@@ -29,7 +29,10 @@ from .demonstration import (
 )
 from .imitation import Imitation, RobotReference, imitate
 from .participants import Participant, load_participants
-from .scene import SceneRenderer, SceneStyle, random_style
+from .scene import SceneRenderer, SceneStyle, scene_style
+
+# 2: CycleIK-like robot posture, held hands, whole-arm imitation with anticipation, sensor noise.
+SIMULATOR_VERSION = 2
 
 
 @dataclasses.dataclass
@@ -89,7 +92,17 @@ def robot_reference(robot) -> RobotReference:
             [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
         )
         reach[a] = float(np.linalg.norm(corners - shoulder[a], axis=1).max() / 0.9)
-    return RobotReference(shoulder=shoulder, reach=reach, mirror=dict(setup.mirror))
+    centre = {a: (np.array(setup.boxes[a][0]) + np.array(setup.boxes[a][1])) / 2 for a in robot.arms}
+    return RobotReference(shoulder=shoulder, reach=reach, mirror=dict(setup.mirror), centre=centre)
+
+
+def recording_stance(person: Participant, rng: np.random.Generator) -> Participant:
+    """The person stands a little differently in every recording (distance, side step, turn)."""
+    st = dict(person.stance)
+    st["distance"] = float(st["distance"] + rng.uniform(-0.08, 0.08))
+    st["lateral"] = float(st.get("lateral", 0.0) + rng.uniform(-0.06, 0.06))
+    st["yaw"] = float(st.get("yaw", 0.0) + rng.uniform(-0.06, 0.06))
+    return dataclasses.replace(person, stance=st)
 
 
 @dataclasses.dataclass
@@ -140,6 +153,7 @@ def simulate(
     resolution: int,
     timer: StageTimer,
     shadow_size: int = 0,
+    scene: str = "random",
 ) -> tuple[SimRecording, SceneRenderer]:
     """Streams, imitation and the scene of one recording (no rendering yet)."""
     rng = np.random.default_rng(seed)
@@ -152,12 +166,12 @@ def simulate(
         t_sample = np.clip(t_true + jitter, 0.0, duration)
         t_sample = np.maximum.accumulate(t_sample + np.arange(n_joint) * 1e-9)
         q = joint_values(robot, demo, t_sample)
-        ee_pos = end_effector_positions(robot, q)
-        ee = {a: ee_pos[:, i] for i, a in enumerate(robot.arms)}
+        seen = arm_points(robot, q)
         frames_true, lost = camera_times(rng, duration, cfg)
         offset = float(rng.uniform(-cfg.clock_offset, cfg.clock_offset))
-        im = imitate(person, ref, t_sample, ee, frames_true, rng)
-    style = random_style(rng)
+        person = recording_stance(person, rng)
+        im = imitate(person, ref, t_sample, seen, frames_true, rng)
+    style = scene_style(scene, rng)
     with timer("render"):
         renderer = SceneRenderer(person, style, camera_pose, resolution, shadow_size=shadow_size)
     kp, kp_depth = renderer.keypoints_with_depth(im.q)
@@ -207,6 +221,9 @@ class RecordSettings:
     resolution: int = 256
     participants_dir: Path | None = None
     task: str = "imitate the robot"
+    scene: str = "random"
+    simulator: int = SIMULATOR_VERSION
+    """Datasets of another simulator version are not resumed (their recordings would differ)."""
     shadows: bool = False
     shadow_size: int = 512
     streams: StreamConfig = dataclasses.field(default_factory=StreamConfig)
@@ -248,6 +265,7 @@ def simulate_recording(
         settings.resolution,
         timer or StageTimer(),
         settings.shadow_size if settings.shadows else 0,
+        settings.scene,
     )
 
 
@@ -347,7 +365,6 @@ def record(
                         "frames_lost": rec.frames_lost,
                         "dropped_by_sync": rep.frames_no_joint_sample,
                         "clock_offset": rec.clock_offset,
-                        "ik_restarts": rec.demo.restarts,
                         "ik_error_max": float(max(e.max() for e in rec.demo.ik_error.values())),
                     }
                 )

@@ -66,6 +66,42 @@ class SceneStyle:
     """Small extra rotation (rad) of the camera about its x, y, z axes."""
     fovy: float = 54.0
     """Vertical field of view in degrees."""
+    sensor_noise: float = 0.0
+    """Std of the camera's per-pixel noise, in 8-bit levels (0 = none)."""
+    noise_seed: int = 0
+    """Seed of the sensor noise (frames are noisy in the order they are rendered)."""
+
+
+SCENES = ("random", "lab")
+
+
+def lab_style(rng: np.random.Generator) -> SceneStyle:
+    """The one fixed recording room of `--scene lab` (as a real lab would be); only the noise differs."""
+    return SceneStyle(
+        wall_rgb=(0.74, 0.73, 0.70),
+        wall_rgb2=(0.66, 0.65, 0.62),
+        wall_texture="flat",
+        wall_distance=1.3,
+        floor_rgb=(0.42, 0.40, 0.38),
+        floor_rgb2=(0.36, 0.34, 0.32),
+        light_dir=(-0.3, 0.2, -1.0),
+        light_diffuse=0.6,
+        ambient=0.35,
+        headlight=0.25,
+        look_height=0.74,
+        fovy=54.0,
+        sensor_noise=2.0,
+        noise_seed=int(rng.integers(2**31)),
+    )
+
+
+def scene_style(scene: str, rng: np.random.Generator) -> SceneStyle:
+    """The style of one recording for a scene kind ("random" rooms or the fixed "lab")."""
+    if scene == "random":
+        return random_style(rng)
+    if scene == "lab":
+        return lab_style(rng)
+    raise ValueError(f"unknown scene {scene!r}; known: {list(SCENES)}")
 
 
 def random_style(rng: np.random.Generator) -> SceneStyle:
@@ -90,6 +126,8 @@ def random_style(rng: np.random.Generator) -> SceneStyle:
         cam_jitter_pos=tuple(float(x) for x in rng.normal(0, 0.01, 3)),
         cam_jitter_rot=tuple(float(x) for x in rng.normal(0, 0.015, 3)),
         fovy=float(u(52.0, 56.0)),
+        sensor_noise=float(u(1.0, 4.0)),
+        noise_seed=int(rng.integers(2**31)),
     )
 
 
@@ -283,6 +321,7 @@ class SceneRenderer:
             ]
             for side in SIDES
         }
+        self._noise = np.random.default_rng(style.noise_seed)
         self._hidden = mujoco.MjvOption()
         self._hidden.skingroup[SKIN_GROUP] = 0
 
@@ -299,7 +338,11 @@ class SceneRenderer:
             self.renderer.update_scene(self.data, camera="eye")
         else:
             self.renderer.update_scene(self.data, camera="eye", scene_option=self._hidden)
-        return self.renderer.render()
+        img = self.renderer.render()
+        if self.style.sensor_noise > 0:
+            noise = self._noise.normal(0.0, self.style.sensor_noise, img.shape).astype(np.float32)
+            img = np.clip(img + noise, 0, 255).astype(np.uint8)
+        return img
 
     def keypoints(self, q: dict[str, np.ndarray]) -> np.ndarray:
         """[N, 17, 3] COCO-17 (u, v in [0, 1], visibility 2 in view / 0 outside) for q = {side: [N, 6]}."""
