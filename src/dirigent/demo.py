@@ -102,6 +102,25 @@ def _mean_pose_groups(meta: Any, run: Path, unseen: str) -> dict[str, dict[str, 
     return out
 
 
+def _oracle_groups(data: Path, meta: Any, run: Path, unseen: str) -> dict[str, dict[str, Any]]:
+    """The pose-oracle floor rows (`dirigent sim difficulty`): what perfect perception of the person's
+    exact keypoints reaches on the same split. Absent for data without the simulator's keypoints."""
+    from dirigent.data.keypoints import KEYPOINTS_DEPTH_KEY, KEYPOINTS_KEY
+    from dirigent.sim.difficulty import floor_rows, load_labels
+    from dirigent.training.loop import SPLIT_FILE
+
+    if not {KEYPOINTS_KEY, KEYPOINTS_DEPTH_KEY} <= set(meta.info["features"]):
+        return {}
+    labels = load_labels(data)
+    test = np.asarray(read_json(run / SPLIT_FILE)["test_indices"], dtype=np.int64)
+    train = np.setdiff1d(np.arange(meta.n_frames), test)
+    is_unseen = meta.frame_participant[test] == unseen
+    rows = floor_rows(
+        labels, train, {"seen people": test[~is_unseen], f"unseen person ({unseen})": test[is_unseen]}
+    )
+    return {f"reference, pose-oracle floor ({r['oracle']}): {name}": r for name, r in rows.items()}
+
+
 def _metrics_table(groups: dict[str, dict[str, Any] | None]) -> str:
     from dirigent.evaluation.paper_numbers import TABLE1
 
@@ -175,9 +194,7 @@ def _index_html(report: Path, table_md: str, info: dict[str, Any]) -> None:
     rows = [r for r in table_md.strip().splitlines() if not r.startswith("| ---")]
     cells = [[c.strip() for c in r.strip("|").split("|")] for r in rows]
     head = "".join(f"<th>{html.escape(c)}</th>" for c in cells[0])
-    body = "".join(
-        "<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>" for r in cells[1:]
-    )
+    body = "".join("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>" for r in cells[1:])
     figures = "".join(
         f'<h2>{html.escape(title)}</h2><img src="{html.escape(name)}" style="max-width:100%">'
         for title, name in info["figures"]
@@ -193,7 +210,9 @@ Cartesian MSE: mean squared end-effector position error in m². x, y, z: mean ab
 distance per axis in metres, averaged over both arms. The paper's rows are from its Table 1 (real DIRI
 data, 20 epochs on a GPU); ours come from a small simulated dataset and a short CPU training, so they
 show the pipeline, not the paper's scale. The reference rows answer the training frames' mean pose for
-every image: a model that learned from the images must beat them.</p>
+every image: a model that learned from the images must beat them. The pose-oracle floor rows are what a
+small model on the simulator's exact keypoints of the person reaches on the same split (`dirigent sim
+difficulty`): perfect perception, the human imitation error left in.</p>
 {figures}
 </body></html>
 """
@@ -253,6 +272,7 @@ def demo(cfg: DemoConfig) -> Path:
         f"ours: unseen person ({unseen})": _aggregate(metrics["per_participant"], [unseen]),
     }
     groups.update(_mean_pose_groups(meta, run, unseen))
+    groups.update(_oracle_groups(data, meta, run, unseen))
     table = _metrics_table(groups)
     report.mkdir(parents=True, exist_ok=True)
     write_text_atomic(report / "metrics.md", table)

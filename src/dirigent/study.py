@@ -34,6 +34,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from dirigent.data.keypoints import KEYPOINTS_DEPTH_KEY, KEYPOINTS_KEY
 from dirigent.training.budget import train_within_budget
 from dirigent.utils.config import add_dataclass_arguments, dataclass_from_args, to_dict
@@ -238,21 +240,84 @@ def write_outputs(cfg: StudyConfig, rows: list[StudyRow], results: dict, info: d
         "Cartesian MSE in m², mean absolute end-effector distance per axis in m. Paper: Table 1 as printed."
     )
     skipped = "".join(f"\n- {k}: skipped ({why})" for k, why in info["skipped"])
-    write_text_atomic(cfg.out / "study.md", "\n".join(md) + f"\n\n{note}\n{skipped}\n")
+    refs = info.get("references") or {}
+    ref_rows = [
+        [
+            name,
+            f"{r['joint_mse']:.4f}",
+            f"{r['cartesian_mse']:.4f}",
+            *(f"{r['axis_error_m'][a]:.4f}" for a in "xyz"),
+        ]
+        for name, r in refs.items()
+    ]
+    ref_head = [
+        "reference (no images: labels and exact keypoints)",
+        "joint",
+        "cart.",
+        "x (m)",
+        "y (m)",
+        "z (m)",
+    ]
+    ref_md = ""
+    if ref_rows:
+        ref_md = "\n".join(
+            ["", "| " + " | ".join(ref_head) + " |", "|" + " --- |" * len(ref_head)]
+            + ["| " + " | ".join(c) + " |" for c in ref_rows]
+        )
+        ref_md += (
+            "\n\nThe floor: what perfect perception of the person reaches (`dirigent sim difficulty`).\n"
+        )
+    write_text_atomic(cfg.out / "study.md", "\n".join(md) + f"\n{ref_md}\n{note}\n{skipped}\n")
     write_json_atomic(cfg.out / "study.json", {"rows": results, "info": info, "config": to_dict(cfg)})
-    cells = "".join(
-        "<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in row) + "</tr>" for row in table
-    )
+    cells = "".join("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in row) + "</tr>" for row in table)
     head = "".join(f"<th>{html.escape(h)}</th>" for h in HEADER)
     page = (
         "<!doctype html><meta charset='utf-8'><title>DIRIGENt study</title>"
         "<style>body{font-family:sans-serif;margin:2em}td,th{border:1px solid #ccc;padding:4px 8px;"
         "text-align:right}td:nth-child(-n+2){text-align:left}table{border-collapse:collapse}</style>"
         f"<h1>DIRIGENt study: Table 1</h1><table><tr>{head}</tr>{cells}</table>"
-        f"<p>{html.escape(note)}</p>"
+        + (
+            "<h2>References</h2><table><tr>"
+            + "".join(f"<th>{html.escape(h)}</th>" for h in ref_head)
+            + "</tr>"
+            + "".join("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>" for r in ref_rows)
+            + "</table>"
+            if ref_rows
+            else ""
+        )
+        + f"<p>{html.escape(note)}</p>"
         + "".join(f"<p>{html.escape(k)}: skipped ({html.escape(w)})</p>" for k, w in info["skipped"])
     )
     write_text_atomic(cfg.out / "study.html", page)
+
+
+def reference_rows(cfg: StudyConfig, meta: Any, fold_participant: str) -> dict[str, dict[str, Any]]:
+    """Mean pose and pose-oracle floor (`dirigent sim difficulty`) on the study's fold and random splits:
+    every row is read against them. Empty for data without the simulator's exact keypoints."""
+    from dirigent.data import make_split
+    from dirigent.sim.difficulty import floor_rows, load_labels
+
+    if not {KEYPOINTS_KEY, KEYPOINTS_DEPTH_KEY} <= set(meta.info["features"]):
+        return {}
+    labels = load_labels(cfg.data)
+    out: dict[str, dict[str, Any]] = {}
+    splits = {
+        f"fold ({fold_participant} unseen)": np.flatnonzero(meta.frame_participant == fold_participant),
+        "random 90:10": make_split(meta, "random", cfg.seed)[1],
+    }
+    for name, test in splits.items():
+        train = np.setdiff1d(np.arange(meta.n_frames), test)
+        q_mean = labels.joints[train].mean(0)
+        err = labels.ee[test] - labels.ee[train].mean(0)
+        out[f"mean pose, {name}"] = {
+            "n_frames": int(len(test)),
+            "joint_mse": float(((labels.joints[test] - q_mean) ** 2).mean()),
+            "cartesian_mse": float((err**2).mean()),
+            "axis_error_m": dict(zip("xyz", np.abs(err).reshape(-1, 3).mean(0).tolist(), strict=True)),
+        }
+        for key, r in floor_rows(labels, train, {name: test}).items():
+            out[f"pose-oracle floor ({r['oracle']}), {key}"] = r
+    return out
 
 
 def study(cfg: StudyConfig) -> dict[str, dict[str, Any]]:
@@ -281,7 +346,11 @@ def study(cfg: StudyConfig) -> dict[str, dict[str, Any]]:
     budget = f"{cfg.minutes:g} min" if cfg.minutes > 0 else "no time budget"
     if cfg.max_steps is not None:
         budget += f", at most {cfg.max_steps} steps"
+    refs = cfg.out / "rows" / "_references.json"
+    if not refs.exists():
+        write_json_atomic(refs, reference_rows(cfg, meta, people[k]))
     info = {
+        "references": read_json(refs),
         "dataset": f"{meta.n_frames} frames of {len(people)} people in {cfg.data}",
         "fold_participant": people[k],
         "budget": budget,

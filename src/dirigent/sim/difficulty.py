@@ -183,7 +183,7 @@ def load_labels(root: str | Path, robot=None) -> Labels:
                 f"{meta.root}: no {key!r} feature; the pose oracle needs the simulator's exact keypoints "
                 "(datasets written by `dirigent sim record`)"
             )
-    q = torch.as_tensor(meta.read_column("action"), dtype=torch.float64)
+    q = torch.as_tensor(np.array(meta.read_column("action"), dtype=np.float64))
     with torch.no_grad():
         ee = torch.cat([robot.forward_kinematics(c).position for c in q.split(8192)]).numpy()
         joints = robot.normalize(q).numpy()
@@ -302,3 +302,45 @@ def table(result: dict[str, Any]) -> str:
         f"{p['z_mm']:.0f} | {p['joint_mse']} (all 26) | |"
     )
     return "\n".join(lines) + "\n"
+
+
+def floor_rows(
+    labels: Labels, train: np.ndarray, groups: dict[str, np.ndarray], cfg: OracleConfig | None = None
+) -> dict[str, dict[str, Any]]:
+    """Per group of test rows the pose-oracle floor (the better of the MLP and the 3-NN, 2D + depth),
+    trained once on `train`, in the evaluation's metric format (joint MSE over all actions, m, m²)."""
+    cfg = cfg or OracleConfig()
+    test = np.concatenate(list(groups.values())) if groups else np.zeros(0, dtype=np.int64)
+    if len(test) == 0:
+        return {}
+    x, xt = features(labels, train, True), features(labels, test, True)
+    preds = {
+        "MLP": (
+            fit_predict(x, labels.ee[train].reshape(len(train), -1), xt, cfg).reshape(len(test), -1, 3),
+            fit_predict(x, labels.joints[train], xt, cfg),
+        ),
+        "3-NN": (
+            neighbours_predict(x, labels.ee[train], xt, cfg.neighbours),
+            neighbours_predict(x, labels.joints[train], xt, cfg.neighbours),
+        ),
+    }
+    out, start = {}, 0
+    for name, rows in groups.items():
+        sel = slice(start, start + len(rows))
+        start += len(rows)
+        if len(rows) == 0:
+            continue
+        best = None
+        for kind, (ee, jp) in preds.items():
+            err = ee[sel] - labels.ee[rows]
+            r = {
+                "n_frames": int(len(rows)),
+                "joint_mse": float(((jp[sel] - labels.joints[rows]) ** 2).mean()),
+                "cartesian_mse": float((err**2).mean()),
+                "axis_error_m": dict(zip("xyz", np.abs(err).reshape(-1, 3).mean(0).tolist(), strict=True)),
+                "oracle": kind,
+            }
+            if best is None or sum(r["axis_error_m"].values()) < sum(best["axis_error_m"].values()):
+                best = r
+        out[name] = best
+    return out

@@ -187,8 +187,19 @@ class ArmModel:
         init = np.stack([np.interp(np.arange(n), keys, qk[:, i]) for i in range(N_ARM)], axis=1)
         q = self.ik(t, side, pref, iterations=6, q_init=init, guides=guides)
         err = np.linalg.norm(self.fk(q, side)[0][:, 3] - t, axis=1)
+        moving = slice(0, 4) if guides is None else slice(0, N_ARM)
         for k in range(1, n):
-            if err[k] <= tolerance and np.abs(q[k, :4] - q[k - 1, :4]).max() <= max_jump:
+            jump = np.abs(q[k, moving] - q[k - 1, moving]).max()
+            if err[k] <= tolerance and jump <= max_jump:
+                continue
+            # First the nearest solution: from the previous frame, pulled towards it (near the shoulder's
+            # gimbal, at 90 degrees of abduction, flexion and humeral rotation trade off freely).
+            cand = self.ik(t[k : k + 1], side, q[k - 1 : k], 10, reg=1e-2, q_init=q[k - 1 : k], guides=g(k))
+            cand_err = float(np.linalg.norm(self.fk(cand, side)[0][0, 3] - t[k]))
+            cand_jump = np.abs(cand[0, moving] - q[k - 1, moving]).max()
+            # A person does not flip their arm over to get a centimetre closer.
+            if cand_jump <= max_jump and cand_err <= max(err[k], tolerance) + 1e-2:
+                q[k], err[k] = cand[0], cand_err
                 continue
             cand, cand_err = self._best(t[k], side, pref[k], q[k - 1], 12, tolerance, g(k))
             if cand_err <= max(err[k], tolerance):

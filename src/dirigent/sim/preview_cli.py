@@ -120,7 +120,7 @@ def contact_sheet(rows: list[Row], robot, out: Path, keypoints: bool = True) -> 
     from dirigent.robots.draw import draw_robot
     from dirigent.utils.io import atomic_path
 
-    from .demonstration import robot_setup
+    from .demonstration import arm_points, robot_setup
 
     setup = robot_setup(robot)
     lo = np.min([b[0] for b in setup.boxes.values()], axis=0)
@@ -135,11 +135,21 @@ def contact_sheet(rows: list[Row], robot, out: Path, keypoints: bool = True) -> 
                 pts = kp[ci]
                 vis = pts[:, 2] > 0
                 ax.scatter(pts[vis, 0] * img.shape[1], pts[vis, 1] * img.shape[0], s=4, c="yellow")
+                for chain, colour in (((5, 7, 9), "tab:orange"), ((6, 8, 10), "tab:cyan")):  # the arms
+                    if vis[list(chain)].all():
+                        xy = pts[list(chain), :2] * [img.shape[1], img.shape[0]]
+                        ax.plot(xy[:, 0], xy[:, 1], color=colour, lw=1.0)
             ax.set_axis_off()
             if ci == 0:
                 ax.set_title(label, fontsize=7, loc="left")
             ax3 = fig.add_subplot(len(rows), 2 * k, ri * 2 * k + 2 * ci + 2, projection="3d")
             draw_robot(ax3, robot, actions[ci])
+            # What the person copies: each arm's shoulder - elbow - wrist - hand tip, coloured like the
+            # person's arm that mirrors it (the robot's right arm is copied by the person's left).
+            seen = arm_points(robot, actions[ci][None].astype(np.float64))
+            for arm, colour in (("right", "tab:orange"), ("left", "tab:cyan")):
+                if arm in seen:
+                    ax3.plot(*seen[arm][0].T, color=colour, lw=2.0)
             for box_lo, box_hi in setup.boxes.values():
                 _draw_box(ax3, np.array(box_lo), np.array(box_hi))
             ax3.set_xlim(-0.2, hi[0] + 0.1)
