@@ -2,7 +2,7 @@ import dataclasses
 
 import numpy as np
 
-from dirigent.sim.human import HIGH, LOW, ArmModel
+from dirigent.sim.human import HIGH, LOW, ArmModel, sway_rotations
 from dirigent.sim.imitation import imitate
 from dirigent.sim.participants import SIDES
 from dirigent.sim.recorder import robot_reference
@@ -20,6 +20,7 @@ def quiet(person, lag=0.4, anticipation=0.0):
         anticipation=anticipation,
         arm_noise=0.0,
         swivel_offset=0.0,
+        sway=0.0,
     )
     return dataclasses.replace(person, traits=t)
 
@@ -89,13 +90,16 @@ def test_imitation_is_smooth_and_accurate(robot, people):
     }
     frames = np.arange(0.2, 39.8, 1 / 15)
     for person in people:
+        # No lean (tested on its own below): what remains is the arm IK's own error.
+        person = dataclasses.replace(person, traits=dataclasses.replace(person.traits, sway=0.0))
         im = imitate(person, ref, t, ee, frames, np.random.default_rng(1))
         arms = ArmModel(person)
         for s in SIDES:
             step = np.abs(np.diff(im.q[s][:, :4], axis=0)).max(axis=1)
             assert np.median(step) < 0.05, "a slow robot is followed by slow arm motion"
             assert (step > 0.3).mean() < 0.01, "no jitter between branches of the redundant arm"
-            err = np.linalg.norm(arms.fk(im.q[s], s)[0][:, 3] - im.targets[s], axis=1)
+            palm = np.einsum("nij,nj->ni", sway_rotations(im.sway), arms.fk(im.q[s], s)[0][:, 3])
+            err = np.linalg.norm(palm - im.targets[s], axis=1)  # where the leaning body puts the palm
             assert np.percentile(err, 99) < 0.01
             assert ((im.q[s] >= LOW - 1e-9) & (im.q[s] <= HIGH + 1e-9)).all()
 
@@ -161,3 +165,26 @@ def test_the_elbow_follows_the_robot_elbow(robot, people):
         assert np.median(follow) > 0.8, f"{side}: the elbow points where the robot's does"
         assert np.median(follow) > np.median(own) + 0.15, f"{side}: better than the person's own habit"
         assert (follow > own).mean() > 0.7
+
+
+def test_the_body_sways_and_the_hands_compensate(robot, people):
+    from dirigent.sim.human import sway_rotations
+
+    ref = robot_reference(robot)
+    t = np.arange(0, 20, 0.02)
+    ee = {"right": np.tile([0.45, -0.45, 1.1], (len(t), 1)), "left": np.tile([0.45, 0.45, 1.1], (len(t), 1))}
+    frames = np.arange(1, 19, 1 / 15)
+    base = quiet(people[0])
+    swaying = dataclasses.replace(
+        base, traits=dataclasses.replace(base.traits, sway=0.02, sway_compensation=1.0)
+    )
+    im = imitate(swaying, ref, t, ee, frames, np.random.default_rng(2))
+    assert im.sway.shape == (len(frames), 2) and np.abs(im.sway).max() > 0.01
+    assert np.abs(np.diff(im.sway, axis=0)).max() < 0.002, "a slow lean, not a shake"
+    arms = ArmModel(swaying)
+    R = sway_rotations(im.sway)
+    for s in SIDES:
+        palm = np.einsum("nij,nj->ni", R, arms.fk(im.q[s], s)[0][:, 3])  # where the leaning body puts it
+        assert np.percentile(np.linalg.norm(palm - im.targets[s], axis=1), 95) < 0.01
+        shoulder = np.einsum("nij,j->ni", R, arms.rest[s][0])
+        assert np.ptp(shoulder, axis=0).max() > 0.02, "the shoulders move with the lean"

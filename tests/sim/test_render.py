@@ -108,3 +108,15 @@ def test_lab_scene_is_one_room():
     assert scene_style("random", np.random.default_rng(0)) != scene_style("random", np.random.default_rng(1))
     with pytest.raises(ValueError, match="unknown scene"):
         scene_style("garden", np.random.default_rng(0))
+
+
+def test_sway_moves_the_rendered_body_and_its_keypoints_together(renderers):
+    r = renderers[0]
+    lean = dict(POSE, sway=np.array([0.0, 0.08]))  # sideways: the image shows it best
+    a, b = foreground(r, POSE), foreground(r, lean)
+    shift_px = np.nonzero(b)[1].mean() - np.nonzero(a)[1].mean()
+    kp_a = r.keypoints({k: v[None] for k, v in POSE.items()})[0]
+    kp_b = r.keypoints({k: v[None] for k, v in lean.items()})[0]
+    head = [COCO17.index(n) for n in ("nose", "left_shoulder", "right_shoulder")]
+    kp_shift = (kp_b[head, 0] - kp_a[head, 0]).mean() * a.shape[1]
+    assert abs(kp_shift) > 1.0 and np.sign(kp_shift) == np.sign(shift_px)

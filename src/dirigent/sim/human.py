@@ -68,6 +68,13 @@ def rotations(angles: np.ndarray, axis: np.ndarray) -> np.ndarray:
     return np.eye(3) + s * k + (1 - c) * (k @ k)
 
 
+def sway_rotations(sway: np.ndarray) -> np.ndarray:
+    """[N, 3, 3] the body's lean about the feet for sway [N, 2] (forward about x, sideways about y), in the
+    person frame, composed as the scene's two sway hinges are."""
+    sway = np.asarray(sway, dtype=np.float64).reshape(-1, 2)
+    return rotations(sway[:, 0], np.array([1.0, 0, 0])) @ rotations(sway[:, 1], np.array([0, 1.0, 0]))
+
+
 class ArmModel:
     """Both arms of one participant, in the person frame."""
 

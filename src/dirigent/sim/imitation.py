@@ -21,7 +21,7 @@ import dataclasses
 import numpy as np
 from scipy.signal import lfilter
 
-from .human import N_ARM, ArmModel, Guides, reachable, side_sign
+from .human import N_ARM, ArmModel, Guides, reachable, side_sign, sway_rotations
 from .participants import SIDES, Participant
 
 
@@ -64,6 +64,22 @@ class Imitation:
     """person side -> [F, 3] palm targets in the person frame (after the reach clamp)."""
     lag: np.ndarray
     """[F] perception delay (s) at each frame (before anticipation)."""
+    sway: np.ndarray | None = None
+    """[F, 2] the body's lean about the feet (rad; forward, sideways) at each frame."""
+
+    def pose(self, k: int) -> dict[str, np.ndarray]:
+        """What the renderer needs for frame k: both arms' joint values and the sway."""
+        out = {s: v[k] for s, v in self.q.items()}
+        if self.sway is not None:
+            out["sway"] = self.sway[k]
+        return out
+
+    def poses(self) -> dict[str, np.ndarray]:
+        """All frames at once (for the keypoints)."""
+        out = dict(self.q)
+        if self.sway is not None:
+            out["sway"] = self.sway
+        return out
 
 
 def mirror(v: np.ndarray, robot_shoulder_y: float, side: str) -> np.ndarray:
@@ -121,6 +137,15 @@ def imitate(
     lag_grid = np.clip(tr.lag + smooth_noise(rng, g, dt, 3.0, tr.lag_jitter)[:, 0], 0.05, 1.2)
     lag = np.interp(frame_times, t_grid, lag_grid)
     seen_t = np.clip(frame_times - lag, t_grid[0], t_grid[-1])
+    # The body sways slowly about the feet; the arm IK works in the leaning torso's frame, and the person
+    # compensates most of the lean, so the hand stays nearly where they mean it to be.
+    sway_grid = smooth_noise(rng, g, dt, 5.0, tr.sway, 2)
+    sway = np.stack([np.interp(frame_times, t_grid, sway_grid[:, k]) for k in range(2)], axis=1)
+    R_sway = sway_rotations(sway)
+
+    def to_torso(x: np.ndarray) -> np.ndarray:
+        return x + tr.sway_compensation * (np.einsum("nji,nj->ni", R_sway, x) - x)
+
     out_q, out_t = {}, {}
     for arm, side in ref.mirror.items():
         pts = np.asarray(arms[arm], dtype=np.float64)
@@ -156,9 +181,11 @@ def imitate(
         guides = None
         if pts.shape[1] == 4:
             guides = arm_guides(model, side, target, seen_pts, shoulder_r[1], tr, rng, t_grid, frame_times)
-        out_q[side] = model.track(target, side, pref, guides=guides)
+            guides = Guides(elbow=to_torso(guides.elbow), wrist=to_torso(guides.wrist))
+        aim = reachable(to_torso(target), shoulder, person.reach(side))  # in the leaning torso's frame
+        out_q[side] = model.track(aim, side, pref, guides=guides)
         out_t[side] = target
-    return Imitation(q=out_q, targets=out_t, lag=lag)
+    return Imitation(q=out_q, targets=out_t, lag=lag, sway=sway)
 
 
 def _offset_base(off: np.ndarray, shoulder_y: float) -> np.ndarray:

@@ -58,6 +58,10 @@ class ImitationTraits:
     """Personal offset (rad) of the elbow swivel copied from the robot (elbows held out or in)."""
     arm_noise: float = 0.08
     """Std (rad) of the slow error in the copied elbow swivel and hand direction."""
+    sway: float = 0.008
+    """Std (rad) of the body's slow lean about the feet (forward and sideways)."""
+    sway_compensation: float = 0.8
+    """How much of the lean the person corrects in the hand position (1 = all)."""
     motor_noise: float = 0.01
     """Std (m) of the slowly varying motor error of the hand."""
     tremor: float = 0.002
@@ -88,6 +92,8 @@ def draw_traits(rng: np.random.Generator) -> ImitationTraits:
         arm_noise=float(u(0.04, 0.1)),
         motor_noise=float(u(0.004, 0.012)),
         tremor=float(u(0.0005, 0.003)),
+        sway=float(u(0.004, 0.012)),
+        sway_compensation=float(u(0.7, 0.9)),
     )
 
 

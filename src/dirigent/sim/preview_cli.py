@@ -100,7 +100,7 @@ def rows_from_simulation(cfg: PreviewConfig, robot) -> list[Row]:
         pick = (
             np.linspace(len(rec.frame_times) * 0.1, len(rec.frame_times) - 1, cfg.frames).round().astype(int)
         )
-        images = [renderer.render({s: v[k] for s, v in rec.imitation.q.items()}) for k in pick]
+        images = [renderer.render(rec.imitation.pose(k)) for k in pick]
         renderer.close()
         actions = np.stack(
             [rec.joint_values[np.argmin(np.abs(rec.joint_times - rec.frame_times[k]))] for k in pick]

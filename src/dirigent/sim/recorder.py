@@ -174,7 +174,7 @@ def simulate(
     style = scene_style(scene, rng)
     with timer("render"):
         renderer = SceneRenderer(person, style, camera_pose, resolution, shadow_size=shadow_size)
-    kp, kp_depth = renderer.keypoints_with_depth(im.q)
+    kp, kp_depth = renderer.keypoints_with_depth(im.poses())
     rec = SimRecording(
         name=name,
         person=person,
@@ -200,7 +200,7 @@ def render_frames(
     try:
         for i in range(len(rec.frame_times)):
             t0 = time.perf_counter()
-            img = renderer.render({s: v[i] for s, v in rec.imitation.q.items()})
+            img = renderer.render(rec.imitation.pose(i))
             timer.add("render", time.perf_counter() - t0)
             if bar is not None:
                 bar.update(1)

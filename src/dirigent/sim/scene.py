@@ -13,7 +13,7 @@ import numpy as np
 from dirigent.data.keypoints import COCO17
 
 from . import choose_gl_backend
-from .human import N_ARM, ArmModel, joint_axes
+from .human import N_ARM, ArmModel, joint_axes, sway_rotations
 from .participants import GROUPS, MATERIALS, SIDES, TORSO_KEYPOINTS, Participant
 
 choose_gl_backend()
@@ -235,7 +235,10 @@ def scene_xml(
 <geom name="floor" type="plane" size="8 8 0.1" material="floor"/>
 <geom name="wall" type="plane" size="4 3 0.1" pos="{wall_x:.4f} 0 3" zaxis="-1 0 0" material="wall"/>
 <camera name="eye" pos="{_fmt(cam[:3, 3])}" xyaxes="{_fmt(cx)} {_fmt(cy)}" fovy="{style.fovy:.3f}"/>
-<body name="torso" pos="{_fmt(t)}" quat="{_fmt(root_quat)}">""")
+<body name="torso" pos="{_fmt(t)}" quat="{_fmt(root_quat)}">
+<inertial pos="0 0 1" mass="60" diaginertia="5 5 1"/>
+<joint name="sway_fwd" type="hinge" axis="1 0 0" limited="false"/>
+<joint name="sway_side" type="hinge" axis="0 1 0" limited="false"/>""")
     for side in SIDES:
         ax = joint_axes(side)
         S, E0, W0, _ = j[side]
@@ -321,6 +324,7 @@ class SceneRenderer:
             ]
             for side in SIDES
         }
+        self._sway = [self.model.joint(n).qposadr[0] for n in ("sway_fwd", "sway_side")]
         self._noise = np.random.default_rng(style.noise_seed)
         self._hidden = mujoco.MjvOption()
         self._hidden.skingroup[SKIN_GROUP] = 0
@@ -328,11 +332,12 @@ class SceneRenderer:
     def set_pose(self, q: dict[str, np.ndarray]) -> None:
         for side in SIDES:
             self.data.qpos[self._qadr[side]] = q[side]
+        self.data.qpos[self._sway] = q.get("sway", (0.0, 0.0))
         mujoco.mj_kinematics(self.model, self.data)
         mujoco.mj_camlight(self.model, self.data)
 
     def render(self, q: dict[str, np.ndarray], person_visible: bool = True) -> np.ndarray:
-        """HxWx3 uint8 frame for arm joint values q = {"l": [6], "r": [6]}."""
+        """HxWx3 uint8 frame for arm joint values q = {"l": [6], "r": [6]} (and optionally "sway": [2])."""
         self.set_pose(q)
         if person_visible:
             self.renderer.update_scene(self.data, camera="eye")
@@ -354,7 +359,7 @@ class SceneRenderer:
         return project(world, self.cam, self.style.fovy), camera_depth(world, self.cam)
 
     def _keypoints_world(self, q: dict[str, np.ndarray]) -> np.ndarray:
-        """[N, 17, 3] COCO-17 keypoints in world coordinates for q = {side: [N, 6]}."""
+        """[N, 17, 3] COCO-17 keypoints in world coordinates for q = {side: [N, 6], "sway": [N, 2]}."""
         n = len(np.atleast_2d(q["l"]))
         pts = np.zeros((n, len(COCO17), 3))
         for k, name in enumerate(TORSO_KEYPOINTS):
@@ -363,6 +368,8 @@ class SceneRenderer:
             joints, _ = self.arms.fk(np.atleast_2d(q[side]), side)
             for k, part in enumerate(("shoulder", "elbow", "wrist")):
                 pts[:, COCO17.index(f"{word}_{part}")] = joints[:, k]
+        if "sway" in q:
+            pts = np.einsum("nij,nkj->nki", sway_rotations(np.atleast_2d(q["sway"])), pts)
         return pts @ self.R.T + self.t
 
     def close(self) -> None:
