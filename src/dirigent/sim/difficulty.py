@@ -32,7 +32,9 @@ class OracleConfig:
     """The pose oracles: a small MLP (it generalises to a new body) and k nearest neighbours (they recall
     near-identical frames of a person already seen, as on a random split)."""
 
-    hidden: int = 64
+    hidden: int = 32
+    """Width of the MLP's 3 hidden layers: narrow, because nine bodies are few (wider nets memorise them:
+    64 gave 37-41 / 42-45 / 32-37 mm on two unseen-person datasets, 128 gave 37-46 / 47-52 / 35-40)."""
     layers: int = 3
     steps: int = 2000
     batch: int = 512

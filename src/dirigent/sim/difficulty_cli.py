@@ -20,8 +20,8 @@ class DifficultyConfig:
     """Folder for difficulty.json and difficulty.md (default: DATA/difficulty)."""
     per_participant: bool = True
     """Also leave every other participant out in turn (one oracle fit each)."""
-    steps: int = 3000
-    """Training steps of each oracle MLP."""
+    steps: int = 2000
+    """Training steps of each oracle MLP (more overfit the training people)."""
     seed: int = 0
     """Seed of the oracle's initialisation and batches."""
 
