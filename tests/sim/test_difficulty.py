@@ -55,7 +55,9 @@ def test_oracles_learn_a_learnable_task_and_the_mean_pose_does_not():
     for k in ("x_mm", "y_mm", "z_mm"):
         assert oracle[k] < 0.35 * mean[k], (k, oracle[k], mean[k])
     assert oracle["arm_joint_mse"] < 0.3 * mean["arm_joint_mse"]
-    assert r["floor"]["reference"] in ("oracle_2d_depth", "knn_2d_depth")
+    assert (
+        r["floor"]["reference"] == "oracle_2d_depth"
+    )  # chosen by the split (a new person), not by its error
 
 
 def test_measure_reports_every_split():
@@ -64,6 +66,10 @@ def test_measure_reports_every_split():
     assert res["holdout"] == "p1"
     assert {"mean_pose", "oracle_2d_depth", "oracle_2d", "knn_2d_depth", "floor"} <= set(res["unseen_person"])
     assert res["random"]["knn_2d_depth"]["x_mm"] < 0.1 * res["random"]["mean_pose"]["x_mm"]  # frames repeat
+    assert res["random"]["floor"]["reference"] == "knn_2d_depth"
+    one = Labels(**{**lab.__dict__, "participant": np.full(len(lab.participant), "p0")})
+    with pytest.raises(ValueError, match="two or more"):
+        measure(one, cfg=OracleConfig(steps=5), progress_bar=False)
     assert set(res["per_participant"]) == {"p0", "p1", "p2"}
     with pytest.raises(ValueError, match="not a participant"):
         measure(lab, holdout="nobody", cfg=OracleConfig(steps=5), progress_bar=False)

@@ -55,3 +55,14 @@ def test_more_participants_than_files_get_new_names_and_stances():
     people = load_participants(None, 12)
     assert len({p.name for p in people}) == 12
     assert people[10].stance != people[0].stance
+
+
+def test_participants_with_v1_traits_are_refused(tmp_path, people):
+    from dirigent.sim.participants import check_traits, load_participant, save_participant
+
+    path = save_participant(dataclasses.replace(people[0], traits_version=1), tmp_path / "old.npz")
+    old = load_participant(path)
+    assert old.traits_version == 1
+    with pytest.raises(ValueError, match="simulator v1"):
+        check_traits([people[1], old])
+    check_traits(people)  # the shipped ones are current

@@ -166,3 +166,18 @@ def test_resume_refuses_other_settings(tiny_dataset, tiny, tmp_path, robot):
     # More participants extend the dataset.
     more = record(out, RecordSettings(**tiny), robot=robot, progress_bar=False)
     assert more["recordings_written"] == 1 and more["total_episodes"] == 2
+
+
+def test_resume_refuses_a_dataset_of_another_simulator_version(tiny_dataset, tiny, tmp_path, robot):
+    import shutil
+
+    from dirigent.sim.recorder import SETTINGS_FILE
+
+    src, _ = tiny_dataset
+    out = tmp_path / "old"
+    shutil.copytree(src, out)
+    settings = json.loads((out / SETTINGS_FILE).read_text())
+    del settings["simulator"]  # as simulator v1 wrote it
+    (out / SETTINGS_FILE).write_text(json.dumps(settings))
+    with pytest.raises(ValueError, match="simulator v1"):
+        record(out, RecordSettings(**tiny), robot=robot, progress_bar=False)

@@ -5,8 +5,10 @@ Two references, both from the frames' labels and the simulator's exact keypoints
 - pose oracles on the exact COCO-17 arm keypoints (u, v and optionally the depth of shoulders, elbows and
   wrists): a small MLP (one for the end-effector positions, one for the joint values) and a 3-nearest-
   neighbour lookup. They are what a model with perfect perception of the person could reach, so a split
-  where they stay near the mean pose cannot be learned from images either. The floor of a split is the
-  better of the two (the MLP on an unseen person, the lookup on a random split of near-repeating frames).
+  where they stay near the mean pose cannot be learned from images either. The floor of a split is chosen
+  before any test error is seen: the lookup where every test person is in the training frames (a random split
+  of near-repeating frames), the MLP where someone is new. The MLP's width and steps were chosen on the
+  unseen-person results of two datasets (seeds 0 and 1), so on those the floor is slightly optimistic.
 Both are measured on an unseen person, on a random 90:10 split, from 2D keypoints only, and per participant
 (each one left out in turn). Errors are the paper's: mean absolute end-effector error per axis (mm, robot
 base frame, x = depth from the robot's camera); joint MSE in normalised units ([-1, 1] by the joint
@@ -63,7 +65,8 @@ class Labels:
 
 
 def camera_points(keypoints: np.ndarray, depth: np.ndarray, fovy_deg: float = 54.0) -> np.ndarray:
-    """[..., 17, 3] keypoints in the camera frame (m) from u, v and depth (the eye camera's nominal fov)."""
+    """[..., 17, 3] keypoints in the camera frame (m) from u, v and depth, with the eye camera's nominal fov
+    (random scenes vary it by +-2 degrees: about +-4 % of scale, as an uncalibrated camera would)."""
     f = 1.0 / (2.0 * np.tan(np.radians(fovy_deg) / 2.0))
     return np.stack(
         [(keypoints[..., 0] - 0.5) / f * depth, (keypoints[..., 1] - 0.5) / f * depth, depth], axis=-1
@@ -87,8 +90,15 @@ def features(labels: Labels, rows: np.ndarray, depth: bool) -> np.ndarray:
 
 def fit_predict(x: np.ndarray, y: np.ndarray, x_test: np.ndarray, cfg: OracleConfig) -> np.ndarray:
     """Train an MLP x -> y (standardised both ways, Adam, cosine decay) and predict y for x_test."""
+    if len(x) == 0:
+        raise ValueError("the pose oracle has no training frames (the split holds out the whole dataset)")
+    with torch.random.fork_rng():  # the caller's global torch generator stays as it was
+        torch.manual_seed(cfg.seed)
+        return _fit_predict(x, y, x_test, cfg)
+
+
+def _fit_predict(x: np.ndarray, y: np.ndarray, x_test: np.ndarray, cfg: OracleConfig) -> np.ndarray:
     gen = torch.Generator().manual_seed(cfg.seed)
-    torch.manual_seed(cfg.seed)
     xm, xs = x.mean(0), x.std(0) + 1e-6
     ym, ys = y.mean(0), y.std(0) + 1e-6
     X = torch.as_tensor((x - xm) / xs, dtype=torch.float32)
@@ -117,8 +127,10 @@ def neighbours_predict(x: np.ndarray, y: np.ndarray, x_test: np.ndarray, k: int)
     xm, xs = x.mean(0), x.std(0) + 1e-6
     X = torch.as_tensor((x - xm) / xs, dtype=torch.float32)
     T = torch.as_tensor((x_test - xm) / xs, dtype=torch.float32)
+    if len(X) == 0:
+        raise ValueError("the pose oracle has no training frames (the split holds out the whole dataset)")
     out = []
-    for chunk in T.split(1024):
+    for chunk in T.split(max(1, 2**25 // len(X))):  # ~128 MB of distances at a time
         idx = torch.cdist(chunk, X).topk(min(k, len(X)), largest=False).indices.numpy()
         out.append(y[idx].mean(axis=1))
     return np.concatenate(out) if out else np.zeros((0, *y.shape[1:]))
@@ -161,10 +173,16 @@ def references(
         ee = neighbours_predict(x, labels.ee[train], xt, cfg.neighbours)
         jp = neighbours_predict(x, labels.joints[train], xt, cfg.neighbours)
         out[f"knn_{suffix}"] = errors(labels, test, ee, jp)
-    # The floor: the better oracle (by mean axis error) with depth.
-    best = min(("oracle_2d_depth", "knn_2d_depth"), key=lambda k: axis_mean(out[k]))
+    best = "knn_2d_depth" if floor_kind(labels, train, test) == "3-NN" else "oracle_2d_depth"
     out["floor"] = dict(out[best], reference=best)
     return out
+
+
+def floor_kind(labels: Labels, train: np.ndarray, test: np.ndarray) -> str:
+    """Which oracle is a split's floor, decided before looking at any test error: the lookup where every test
+    frame's person is also in the training frames (near-repeating frames), the MLP where someone is new."""
+    seen = set(labels.participant[train].tolist())
+    return "3-NN" if set(labels.participant[test].tolist()) <= seen else "MLP"
 
 
 def axis_mean(r: dict[str, Any]) -> float:
@@ -214,14 +232,14 @@ def measure(
 
     cfg = cfg or OracleConfig()
     people = sorted(set(labels.participant.tolist()), key=natural_key)
+    if len(people) < 2:
+        raise ValueError(f"the dataset has participants {people}; an unseen person needs two or more")
     if holdout is None:
         holdout = people[-1]
     if holdout not in people:
         raise ValueError(
             f"--holdout {holdout!r}: not a participant of the dataset; participants are {people}"
         )
-    if len(people) < 2:
-        raise ValueError(f"the dataset has one participant ({people[0]}); an unseen person needs two or more")
     n = len(labels.participant)
     perm = np.random.default_rng(0).permutation(n)
     n_train = int(round(0.9 * n))
@@ -309,9 +327,12 @@ def table(result: dict[str, Any]) -> str:
 def floor_rows(
     labels: Labels, train: np.ndarray, groups: dict[str, np.ndarray], cfg: OracleConfig | None = None
 ) -> dict[str, dict[str, Any]]:
-    """Per group of test rows the pose-oracle floor (the better of the MLP and the 3-NN, 2D + depth),
-    trained once on `train`, in the evaluation's metric format (joint MSE over all actions, m, m²)."""
+    """Per group of test rows the pose-oracle floor (`floor_kind`: the 3-NN for people in the training
+    frames, the MLP for new ones; 2D + depth), trained once on `train`, in the evaluation's metric format
+    (joint MSE over all actions, m, m²)."""
     cfg = cfg or OracleConfig()
+    if len(train) == 0:
+        return {}
     test = np.concatenate(list(groups.values())) if groups else np.zeros(0, dtype=np.int64)
     if len(test) == 0:
         return {}
@@ -332,17 +353,14 @@ def floor_rows(
         start += len(rows)
         if len(rows) == 0:
             continue
-        best = None
-        for kind, (ee, jp) in preds.items():
-            err = ee[sel] - labels.ee[rows]
-            r = {
-                "n_frames": int(len(rows)),
-                "joint_mse": float(((jp[sel] - labels.joints[rows]) ** 2).mean()),
-                "cartesian_mse": float((err**2).mean()),
-                "axis_error_m": dict(zip("xyz", np.abs(err).reshape(-1, 3).mean(0).tolist(), strict=True)),
-                "oracle": kind,
-            }
-            if best is None or sum(r["axis_error_m"].values()) < sum(best["axis_error_m"].values()):
-                best = r
-        out[name] = best
+        kind = floor_kind(labels, train, rows)
+        ee, jp = preds[kind]
+        err = ee[sel] - labels.ee[rows]
+        out[name] = {
+            "n_frames": int(len(rows)),
+            "joint_mse": float(((jp[sel] - labels.joints[rows]) ** 2).mean()),
+            "cartesian_mse": float((err**2).mean()),
+            "axis_error_m": dict(zip("xyz", np.abs(err).reshape(-1, 3).mean(0).tolist(), strict=True)),
+            "oracle": kind,
+        }
     return out

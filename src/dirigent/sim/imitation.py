@@ -59,9 +59,9 @@ class RobotReference:
 @dataclasses.dataclass
 class Imitation:
     q: dict[str, np.ndarray]
-    """person side -> [F, 6] arm joint angles at the frame times."""
+    """person side -> [F, 6] arm joint angles at the frame times (of the leaning torso: see `sway`)."""
     targets: dict[str, np.ndarray]
-    """person side -> [F, 3] palm targets in the person frame (after the reach clamp)."""
+    """person side -> [F, 3] palm targets in the upright person frame (after the reach clamp)."""
     lag: np.ndarray
     """[F] perception delay (s) at each frame (before anticipation)."""
     sway: np.ndarray | None = None

@@ -127,6 +127,8 @@ class Participant:
     traits: ImitationTraits
     body: dict[str, Any]
     """Description: phenotype sliders, height, sleeve, hair, skin tone (for reports and checks)."""
+    traits_version: int = TRAITS_VERSION
+    """Which simulator's trait ranges `traits` were drawn from (files without it: 1)."""
 
     @property
     def height(self) -> float:
@@ -152,6 +154,7 @@ def save_participant(p: Participant, path: str | Path) -> Path:
         "stance": p.stance,
         "traits": dataclasses.asdict(p.traits),
         "body": p.body,
+        "traits_version": p.traits_version,
     }
     if len(p.vertices) >= 65536:
         raise ValueError(f"{path}: {len(p.vertices)} vertices do not fit the uint16 face format")
@@ -222,6 +225,7 @@ def load_participant(path: str | Path) -> Participant:
             stance={k: float(v) for k, v in meta["stance"].items()},
             traits=ImitationTraits(**traits),
             body=meta["body"],
+            traits_version=int(meta.get("traits_version", 1)),
         )
     checks = [
         ("vertices", p.vertices.shape[1:] == (3,)),
@@ -282,16 +286,31 @@ def load_participants(source: str | Path | None = None, count: int | None = None
 
 
 def redraw_traits(path: str | Path, seed: int) -> Participant:
-    """Give the participant file at `path` new `draw_traits` traits (seeded), keeping its body; rewrites it.
-
-    How the shipped participants got the simulator-v2 traits: `python -m dirigent.sim.participants`."""
+    """Give the participant file at `path` new `draw_traits` traits (seeded), keeping its body."""
     p = load_participant(path)
-    p = dataclasses.replace(p, traits=draw_traits(np.random.default_rng([TRAITS_VERSION, seed])))
+    traits = draw_traits(np.random.default_rng([TRAITS_VERSION, seed]))
+    p = dataclasses.replace(p, traits=traits, traits_version=TRAITS_VERSION)
     save_participant(p, path)
     return p
 
 
+def check_traits(people: list[Participant]) -> None:
+    """Refuse people whose imitation traits come from an older simulator (their error ranges differ)."""
+    old = [p.name for p in people if p.traits_version < TRAITS_VERSION]
+    if old:
+        raise ValueError(
+            f"participant(s) {old} carry imitation traits of simulator v1; give them v{TRAITS_VERSION} "
+            "traits with `python -m dirigent.sim.participants FILE.npz ...` (keeps the bodies), or rebuild"
+        )
+
+
 if __name__ == "__main__":
-    for i, path in enumerate(default_participant_paths()):
+    # python -m dirigent.sim.participants FILE.npz ...: new traits, seeded by the file's position in the list
+    # (how the shipped participant-00..09 got theirs, in that order).
+    import sys
+
+    if len(sys.argv) < 2:
+        raise SystemExit("usage: python -m dirigent.sim.participants FILE.npz [FILE.npz ...]")
+    for i, path in enumerate(sys.argv[1:]):
         redraw_traits(path, i)
         print(f"{path}: traits v{TRAITS_VERSION}")

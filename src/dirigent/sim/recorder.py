@@ -28,7 +28,7 @@ from .demonstration import (
     solve_demonstrations,
 )
 from .imitation import Imitation, RobotReference, imitate
-from .participants import Participant, load_participants
+from .participants import Participant, check_traits, load_participants
 from .scene import SceneRenderer, SceneStyle, scene_style
 
 # 2: CycleIK-like robot posture, held hands, whole-arm imitation with anticipation, sensor noise.
@@ -293,6 +293,7 @@ def record(
     if settings.recordings < 1:
         raise ValueError(f"recordings must be >= 1, got {settings.recordings}")
     people = load_participants(settings.participants_dir, settings.participants)
+    check_traits(people)
     names = [p.name for p in people]
     if len(set(names)) != len(names):
         raise ValueError(f"participant names are not unique: {names}")
@@ -405,6 +406,11 @@ def _check_settings(root: Path, settings: RecordSettings, people: list[str]) -> 
         have = read_json(path)
         # More participants or recordings extend a dataset; anything else would change finished ones.
         keys = [k for k in want if k not in ("participants", "recordings", "people")]
+        if have.get("simulator", 1) != want["simulator"]:
+            raise ValueError(
+                f"{path}: this dataset was recorded by simulator v{have.get('simulator', 1)}; this is "
+                f"v{want['simulator']}, whose recordings differ: record into a new --out"
+            )
         diff = [k for k in keys if have.get(k) != want[k]]
         shared = min(len(have.get("people", [])), len(people))
         if diff or have.get("people", [])[:shared] != people[:shared]:

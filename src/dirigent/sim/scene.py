@@ -346,7 +346,7 @@ class SceneRenderer:
         img = self.renderer.render()
         if self.style.sensor_noise > 0:
             noise = self._noise.normal(0.0, self.style.sensor_noise, img.shape).astype(np.float32)
-            img = np.clip(img + noise, 0, 255).astype(np.uint8)
+            img = np.clip(np.rint(img + noise), 0, 255).astype(np.uint8)
         return img
 
     def keypoints(self, q: dict[str, np.ndarray]) -> np.ndarray:
