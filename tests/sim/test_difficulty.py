@@ -84,6 +84,7 @@ def test_cli_on_a_recorded_dataset(tiny_dataset, tmp_path, capsys):
     assert code == 0
     res = json.loads((out / "difficulty.json").read_text())
     assert res["unseen_person"]["mean_pose"]["frames"] > 0
+    assert (out / "difficulty.png").stat().st_size > 1000
     text = (out / "difficulty.md").read_text()
     assert "pose oracle, MLP (2D + depth)" in text and "paper, DIRI fold 10" in text
     assert main(["sim", "difficulty", str(root), "--holdout", "nobody", "--out", str(out)]) == 2

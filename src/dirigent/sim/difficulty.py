@@ -364,3 +364,47 @@ def floor_rows(
             "oracle": kind,
         }
     return out
+
+
+def figure(result: dict[str, Any], path: str | Path) -> Path:
+    """PNG: per-axis errors of the unseen person (references beside the paper) and of each person left out."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from dirigent.utils.io import atomic_path
+
+    bars = {
+        "mean pose": result["unseen_person"]["mean_pose"],
+        "oracle MLP (2D + depth)": result["unseen_person"]["oracle_2d_depth"],
+        "oracle MLP (2D)": result["unseen_person"]["oracle_2d"],
+        "paper DIRIGENt, fold 10": PAPER_FOLD10,
+    }
+    per = result.get("per_participant", {})
+    fig, axes = plt.subplots(1, 2 if per else 1, figsize=(11 if per else 5.5, 3.4), squeeze=False)
+    ax = axes[0, 0]
+    width = 0.8 / len(bars)
+    for i, (name, r) in enumerate(bars.items()):
+        ax.bar(
+            np.arange(3) + (i - len(bars) / 2 + 0.5) * width, [r[f"{a}_mm"] for a in "xyz"], width, label=name
+        )
+    ax.set_xticks(range(3), ["x (depth)", "y", "z"])
+    ax.set_ylabel("mean abs. end-effector error (mm)")
+    ax.set_title(f"unseen person: {result['holdout']}", fontsize=9)
+    ax.legend(fontsize=7)
+    if per:
+        ax = axes[0, 1]
+        names = list(per)
+        for a in "xyz":
+            ax.plot(range(len(names)), [per[p]["oracle_2d_depth"][f"{a}_mm"] for p in names], "o-", label=a)
+        ax.set_xticks(range(len(names)), [n.split("-")[-1] for n in names], fontsize=7)
+        ax.set_xlabel("participant left out")
+        ax.set_title("pose oracle (MLP, 2D + depth) per person left out", fontsize=9)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=100)
+    plt.close(fig)
+    return path

@@ -17,7 +17,7 @@ class DifficultyConfig:
     holdout: str | None = None
     """Participant held out as the unseen person (default: the last one, the paper's fold 10)."""
     out: Path | None = None
-    """Folder for difficulty.json and difficulty.md (default: DATA/difficulty)."""
+    """Folder for difficulty.json, .md and .png (default: DATA/difficulty)."""
     per_participant: bool = True
     """Also leave every other participant out in turn (one oracle fit each)."""
     steps: int = 2000
@@ -36,7 +36,7 @@ def run(args: argparse.Namespace) -> int:
     from dirigent.data.errors import DatasetError
     from dirigent.utils.io import write_json_atomic, write_text_atomic
 
-    from .difficulty import OracleConfig, load_labels, measure, table
+    from .difficulty import OracleConfig, figure, load_labels, measure, table
 
     try:
         labels = load_labels(cfg.data)
@@ -52,6 +52,7 @@ def run(args: argparse.Namespace) -> int:
     write_json_atomic(out / "difficulty.json", result)
     text = table(result)
     write_text_atomic(out / "difficulty.md", f"# Difficulty of {cfg.data}\n\n" + text)
+    figure(result, out / "difficulty.png")
     print(text)
-    print(f"wrote {out / 'difficulty.json'} and {out / 'difficulty.md'}")
+    print(f"wrote {out / 'difficulty.json'}, {out / 'difficulty.md'} and {out / 'difficulty.png'}")
     return 0
