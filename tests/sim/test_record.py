@@ -181,3 +181,11 @@ def test_resume_refuses_a_dataset_of_another_simulator_version(tiny_dataset, tin
     (out / SETTINGS_FILE).write_text(json.dumps(settings))
     with pytest.raises(ValueError, match="simulator v1"):
         record(out, RecordSettings(**tiny), robot=robot, progress_bar=False)
+
+
+def test_cli_records_in_the_lab_scene(tmp_path, capsys):
+    out = tmp_path / "lab"
+    argv = ["sim", "record", "--out", str(out), "--participants", "1", "--recordings", "1"]
+    assert main([*argv, "--seconds", "2", "--resolution", "32", "--scene", "lab"]) == 0
+    assert json.loads((out / "meta" / "sim_record.json").read_text())["scene"] == "lab"
+    assert main(["data", "check", str(out)]) == 0
