@@ -48,7 +48,7 @@ def test_pose3d_model_trains_on_simulated_keypoints(tiny_dataset, tmp_path, one_
     assert main([*args, "--epochs", "1", "--batch-size", "16", *TINY_RUN]) == 0
     history = json.loads((run / "history.json").read_text())
     assert len(history) == 1  # one full epoch: training and the held-out validation both drew pose3d images
-    assert np.isfinite(history[0]["train_loss"]) and np.isfinite(history[0]["val_loss"])
+    assert np.isfinite(history[0]["train_loss"]) and np.isfinite(history[0]["val_joint_mse"])
     assert history[0]["val_frames"] > 0
     imitator = Imitator.from_pretrained(run)
     assert imitator.policy.cfg.condition == "pose3d"

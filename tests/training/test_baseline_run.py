@@ -36,7 +36,7 @@ def test_baseline_trains_resumes_and_evaluates(tiny_data: Path, tmp_path: Path, 
     assert isinstance(policy, BaselinePolicy) and policy.cfg.base_width == 8
     history = json.loads((split / "history.json").read_text())
     assert [row["epoch"] for row in history] == [0, 1]
-    assert all(row["val_frames"] == 8 and row["val_ee_error_m"] > 0 for row in history)
+    assert all(row["val_frames"] == 7 and row["val_ee_error_m"] > 0 for row in history)
     assert history == json.loads((full / "history.json").read_text())
     a, b = load_file(str(full / WEIGHTS)), load_file(str(split / WEIGHTS))
     assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)

@@ -39,15 +39,16 @@ def test_torchrun_two_cpu_processes(tiny_data: Path, tmp_path: Path):
     proc = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=180)
     assert proc.returncode == 0, proc.stderr[-4000:]
     err = proc.stderr
-    # Both ranks ran, each on its half of the 72 training frames (9 batches of 4), effective batch 8.
-    assert "rank 0/2: 36 of 72 training frames, 9 batches of 4" in err
-    assert "rank 1/2: 36 of 72 training frames, 9 batches of 4" in err
+    # Both ranks ran, each on its half of the 65 frames to fit (72 training frames, 7 of them held back for
+    # validation): 9 batches of 4, the last of one frame padded to two; effective batch 8.
+    assert "rank 0/2: 33 of 65 training frames, 9 batches of 4" in err
+    assert "rank 1/2: 33 of 65 training frames, 9 batches of 4" in err
     assert "effective batch 8 = 4 x 2 process(es)" in err
     assert err.count("epoch 1/1: train loss") == 1  # rank 0 alone reports and writes
     assert [p.name for p in (run / "checkpoints").iterdir()] == ["last"]
     state = json.loads((run / "checkpoints/last/training_state/training_state.json").read_text())
     ts = state["training_state"]
-    assert (ts["world_size"], ts["step"], ts["samples_seen"], ts["finished"]) == (2, 9, 72, True)
+    assert (ts["world_size"], ts["step"], ts["samples_seen"], ts["finished"]) == (2, 9, 68, True)
     from safetensors import safe_open
 
     with safe_open(str(run / "checkpoints/last/training_state/rng_state.safetensors"), framework="pt") as f:
@@ -55,6 +56,6 @@ def test_torchrun_two_cpu_processes(tiny_data: Path, tmp_path: Path):
         # the ranks drew from different noise streams
         assert not torch.equal(f.get_tensor("rank0.torch_cpu"), f.get_tensor("rank1.torch_cpu"))
     history = json.loads((run / "history.json").read_text())
-    assert len(history) == 1 and history[0]["val_frames"] == 8  # validation reduced over both ranks
+    assert len(history) == 1 and history[0]["val_frames"] == 7  # validation reduced over both ranks
     policy = DirigentPolicy.from_pretrained(run / "checkpoints/last/pretrained_model")
     assert policy.cfg.image_size == 16

@@ -56,8 +56,8 @@ def test_step_checkpoints_resume_exactly(
     saves: list[tuple[int, int, int]] = []
     save = loop.save_checkpoint
 
-    def recording_save(ckpt_dir, policy, optimizer, state, *rest):
-        out = save(ckpt_dir, policy, optimizer, state, *rest)
+    def recording_save(ckpt_dir, policy, optimizer, state, *rest, **kw):
+        out = save(ckpt_dir, policy, optimizer, state, *rest, **kw)
         saves.append((state.epoch, state.batch_in_epoch, state.step))
         if state.step == 12:  # what a crash (SIGKILL, power loss) after step 12 would leave behind
             shutil.copytree(out, kept / "checkpoints" / "last")

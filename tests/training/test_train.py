@@ -67,7 +67,7 @@ def test_run_folder_has_the_promised_files(full_run: Path, tiny_data: Path):
     assert split["test_indices"] == test.tolist() and split["n_train"] + split["n_test"] == 80
     state, _, _, _ = load_training_state(last)
     assert (state.epoch, state.step, state.batch_in_epoch, state.finished) == (3, 27, 0, True)
-    assert state.best_metric is not None and state.samples_seen == 3 * 72
+    assert state.best_metric is not None and state.samples_seen == 3 * 66  # 65 frames (7 validate) + 1 borrowed
     policy = DirigentPolicy.from_pretrained(last / "pretrained_model")
     assert policy.cfg.widths == (8, 16, 16)
 
@@ -89,7 +89,7 @@ def test_loss_falls_and_tensorboard_has_the_scalars(full_run: Path):
     history = json.loads((full_run / "history.json").read_text())
     assert [h["epoch"] for h in history] == [0, 1, 2]
     assert history[-1]["train_loss"] < 0.75 * history[0]["train_loss"], history
-    assert all(h["val_frames"] == 8 and h["val_ee_error_m"] > 0 for h in history)
+    assert all(h["val_frames"] == 7 and h["val_ee_error_m"] > 0 for h in history)
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
     acc = EventAccumulator(str(full_run / "tb"))
@@ -101,11 +101,11 @@ def test_loss_falls_and_tensorboard_has_the_scalars(full_run: Path):
         "train/cartesian_mse",
         "train/lr",
         "train/samples_per_s",
-        "val/loss",
+        "val/joint_mse",
         "val/ee_error_m",
     ):
         assert tag in tags, tags
-    assert len(acc.Scalars("val/loss")) == 3
+    assert len(acc.Scalars("val/joint_mse")) == 3
 
 
 def test_resume_continues_exactly(full_run: Path, tiny_data: Path, tmp_path: Path, capsys):

@@ -32,7 +32,8 @@ class EvalConfig:
     data: Path | None = None
     """Dataset folder (default: the one the run was trained on)."""
     split: str | None = None
-    """Held-out split (default: the run's own, with exactly its saved held-out frames)."""
+    """Held-out split (default: the run's own, with exactly its saved held-out frames); `all` evaluates
+    every frame (e.g. of another dataset, --data)."""
     steps: int | None = None
     """Denoising steps: 1 (the paper's default) or e.g. 50 (default: the model's inference_steps; the
     baseline ignores it)."""
@@ -83,7 +84,13 @@ def _held_out(
     info: dict[str, Any] = {"spec": split, "seed": run_cfg.seed}
     record_path = run_dir / SPLIT_FILE
     train = None
-    if split == run_cfg.split and record_path.exists():
+    same_data = run_cfg.data is not None and Path(run_cfg.data).resolve() == Path(meta.root).resolve()
+    if split == "all":
+        test = np.arange(meta.n_frames, dtype=np.int64)
+        if same_data:
+            train, _ = make_split(meta, run_cfg.split, run_cfg.seed)
+        info.update(source="all frames", test_sha256=index_hash(test))
+    elif split == run_cfg.split and record_path.exists() and same_data:
         record = read_json(record_path)
         if int(record["dataset"]["n_frames"]) != meta.n_frames:
             raise ValueError(
@@ -96,7 +103,10 @@ def _held_out(
         info.update(source=str(record_path), test_sha256=record["test_sha256"])
     else:
         _, test = make_split(meta, split, run_cfg.seed)
-        train, _ = make_split(meta, run_cfg.split, run_cfg.seed)
+        if same_data:
+            train, _ = make_split(meta, run_cfg.split, run_cfg.seed)
+        else:  # another dataset: the run's split may name people or tasks it lacks
+            info["note"] = "dataset other than the run's: overlap with training not checked"
         info.update(source="make_split", test_sha256=index_hash(test))
     if max_frames:
         test = evenly_spaced(test, max_frames)
@@ -169,7 +179,9 @@ def evaluate(
         ds, batch_size=batch_size, shuffle=False, num_workers=num_workers, pin_memory=dev.type == "cuda"
     )
     gen = torch.Generator(device=dev).manual_seed(seed)
-    collector = EvalCollector(arm_names=list(policy.robot.arms))
+    robot = policy.robot
+    arm_joints = sorted(i for arm in robot.arms for i in robot.arm_joint_indices(arm))
+    collector = EvalCollector(arm_names=list(robot.arms), arm_joint_indices=arm_joints)
     t0 = time.perf_counter()
     with torch.no_grad():
         for batch in progress(
@@ -178,9 +190,9 @@ def evaluate(
             batch = {k: v.to(dev) if isinstance(v, torch.Tensor) else v for k, v in batch.items()}
             pred = policy.predict(batch, steps=steps, generator=gen).float()
             true = batch["action"].float()
-            collector.add(
-                policy.normalize_actions(pred),
-                policy.normalize_actions(true),
+            collector.add(  # joint errors in the robot's limits, whatever the model's normalisation
+                policy.robot.normalize(pred),
+                policy.robot.normalize(true),
                 policy.robot.forward_kinematics(pred).position,
                 policy.robot.forward_kinematics(true).position,
                 batch["participant"],

@@ -1,6 +1,8 @@
 """The paper's metrics: joint loss, Cartesian loss and per-axis end-effector distance.
 
-- ``joint_mse``: MSE of the normalised action vectors (``robot.normalize``), the paper's "Joint Loss".
+- ``joint_mse``: MSE of the normalised action vectors (``robot.normalize``, by the robot's limits whatever
+  normalisation the model used), the paper's "Joint Loss"; ``arm_joint_mse`` and ``hand_mse`` split it
+  into the arm joints and the hand motors (given their indices).
 - ``cartesian_mse``: MSE of the end-effector positions in metres (squared metres), over frames, arms and axes.
 - ``axis_error_m``: mean absolute end-effector distance along x, y and z in metres (the paper's axis columns),
   averaged over arms; ``per_arm`` gives each arm alone, ``per_participant`` the same numbers per demonstrator.
@@ -51,11 +53,13 @@ def compute_metrics(
     true_pos: Any,
     arm_names: Sequence[str],
     participants: Sequence[str] | None = None,
+    arm_joint_indices: Sequence[int] | None = None,
 ) -> dict[str, Any]:
     """All metrics of one evaluation.
 
     pred_norm, true_norm: [N, n_actions] normalised actions; pred_pos, true_pos: [N, n_arms, 3] end-effector
-    positions in metres; participants: N demonstrator ids for the per-participant breakdown.
+    positions in metres; participants: N demonstrator ids for the per-participant breakdown;
+    arm_joint_indices: which actions are arm joints (the others hand motors), for the split joint MSE.
     """
     pn, tn = _as_np(pred_norm), _as_np(true_norm)
     pp, tp = _as_np(pred_pos), _as_np(true_pos)
@@ -70,11 +74,20 @@ def compute_metrics(
     n = pn.shape[0]
     if n == 0:
         raise ValueError("no frames to evaluate")
-    out: dict[str, Any] = {
-        "n_frames": n,
-        "arms": list(arm_names),
-        "joint_mse": float(np.mean((pn - tn) ** 2)),
-    }
+    arm_mask = None
+    if arm_joint_indices is not None:
+        arm_mask = np.zeros(pn.shape[1], dtype=bool)
+        arm_mask[list(arm_joint_indices)] = True
+
+    def joint_errors(m: np.ndarray | slice) -> dict[str, float]:
+        sq = (pn[m] - tn[m]) ** 2
+        out = {"joint_mse": float(np.mean(sq))}
+        if arm_mask is not None:
+            out["arm_joint_mse"] = float(np.mean(sq[:, arm_mask]))
+            out["hand_mse"] = float(np.mean(sq[:, ~arm_mask])) if (~arm_mask).any() else 0.0
+        return out
+
+    out: dict[str, Any] = {"n_frames": n, "arms": list(arm_names), **joint_errors(slice(None))}
     out.update(_position_metrics(pp, tp))
     out["per_arm"] = {arm: _position_metrics(pp[:, i], tp[:, i]) for i, arm in enumerate(arm_names)}
     if participants is not None:
@@ -84,10 +97,7 @@ def compute_metrics(
         per: dict[str, Any] = {}
         for pid in sorted(set(parts.tolist()), key=natural_key):
             m = parts == pid
-            entry: dict[str, Any] = {
-                "n_frames": int(m.sum()),
-                "joint_mse": float(np.mean((pn[m] - tn[m]) ** 2)),
-            }
+            entry: dict[str, Any] = {"n_frames": int(m.sum()), **joint_errors(m)}
             entry.update(_position_metrics(pp[m], tp[m]))
             per[pid] = entry
         out["per_participant"] = per
@@ -104,6 +114,7 @@ class EvalCollector:
     """Collects predictions batch by batch (as numpy), then computes metrics and feeds the figures."""
 
     arm_names: list[str]
+    arm_joint_indices: list[int] | None = None
     pred_norm: list[np.ndarray] = field(default_factory=list)
     true_norm: list[np.ndarray] = field(default_factory=list)
     pred_pos: list[np.ndarray] = field(default_factory=list)
@@ -161,4 +172,5 @@ class EvalCollector:
             a["true_pos"],
             self.arm_names,
             a["participants"].tolist(),
+            self.arm_joint_indices,
         )

@@ -8,6 +8,8 @@ Presets (`DirigentConfig.preset(name)`):
 - ``predecessor``: the block internals of the perspective-taking code the paper builds on (full 1024-token
   attention at 32x32, attention after the first up block, its heavier up blocks; 8.10 M parameters), about
   half as fast on CPU (see the benchmark).
+- ``cpu``: for CPUs without AMX: the noisy vector enters by FiLM instead of its own contracting path,
+  widths 32/64/128, bottleneck 256, no 32x32 attention (see `network.py`; FLOPs and speed in the README).
 - ``tiny``: widths 8/16/16 on 32x32 images, for tests and smoke runs.
 
 The ablations of the paper map to fields: ``condition`` (pose 2D / 3D), ``past_frames`` (overlaid past
@@ -56,6 +58,9 @@ class DirigentConfig:
     """Size of the sinusoidal noise-level embedding."""
     legacy_time_embedding: bool = False
     """Reproduce the predecessor code's embedding bug (frequencies 10000^-k, k = 0, 2, ..), for ablation."""
+    noisy_path: Literal["conv", "film"] = "conv"
+    """How the noisy action vector enters: conv = its own contracting path on the vector lifted to 3xSxS
+    (the paper), film = an MLP embedding that modulates the fusion (FiLM; the cpu preset)."""
     lift: Literal["linear", "repeat"] = "linear"
     """How the noisy action vector becomes a 3xSxS map: a learned linear layer or repeat-and-zero-pad."""
     condition: ConditionKind = "rgb"
@@ -68,6 +73,9 @@ class DirigentConfig:
     """Radius of a drawn keypoint for pose conditions, in model pixels (limbs are half as thick)."""
     noisy_input: bool = True
     """Train on noisy copies of the target (diffusion); False always trains at the highest noise level."""
+    top_noise_fraction: float = 0.0
+    """Training only: this fraction of samples is drawn at the highest noise level (the one one-step
+    inference starts from), the rest uniformly (0: uniform, as in the paper)."""
     cartesian_in_diffusion: bool = False
     """Add each arm's end-effector position + quaternion (7 values) to the diffused vector (direct
     Cartesian generation)."""
@@ -110,6 +118,8 @@ class DirigentConfig:
             errors.append(f"time_embedding_dim must be even, got {self.time_embedding_dim}")
         if self.condition not in ("rgb", "pose2d", "pose3d"):
             errors.append(f"condition must be rgb, pose2d or pose3d, got {self.condition!r}")
+        if self.noisy_path not in ("conv", "film"):
+            errors.append(f"noisy_path must be conv or film, got {self.noisy_path!r}")
         if self.lift not in ("linear", "repeat"):
             errors.append(f"lift must be linear or repeat, got {self.lift!r}")
         if self.up_block not in ("unet", "predecessor"):
@@ -118,6 +128,8 @@ class DirigentConfig:
             errors.append(f"attention_32_kv_pool must be >= 1, got {self.attention_32_kv_pool}")
         if self.precision not in ("auto", "bf16", "fp32"):
             errors.append(f"precision must be auto, bf16 or fp32, got {self.precision!r}")
+        if not 0.0 <= self.top_noise_fraction <= 1.0:
+            errors.append(f"top_noise_fraction must be in [0, 1], got {self.top_noise_fraction}")
         if self.past_frames < 0 or not 0.0 <= self.past_opacity <= 1.0:
             errors.append("past_frames must be >= 0 and past_opacity in [0, 1]")
         if self.cartesian_consistency and not self.cartesian_in_diffusion:
@@ -145,6 +157,12 @@ PRESETS: dict[str, dict[str, Any]] = {
         "attention_32_kv_pool": 1,
         "decoder_attention": True,
         "up_block": "predecessor",
+    },
+    "cpu": {
+        "noisy_path": "film",
+        "widths": (32, 64, 128),
+        "bottleneck_width": 256,
+        "attention_32": False,
     },
     "tiny": {
         "image_size": 32,

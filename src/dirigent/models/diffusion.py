@@ -62,11 +62,17 @@ class ActionDiffusion:
     def sample_timesteps(
         self, batch: int, device: torch.device, generator: torch.Generator | None = None
     ) -> torch.Tensor:
-        """Training noise levels: uniform in 0..T-1, or always T-1 without the noisy input."""
+        """Training noise levels: uniform in 0..T-1 (a `top_noise_fraction` of them set to T-1), or always T-1
+        without the noisy input."""
+        top = self.num_train_timesteps - 1
         if not self.cfg.noisy_input:
-            return torch.full((batch,), self.num_train_timesteps - 1, dtype=torch.long, device=device)
+            return torch.full((batch,), top, dtype=torch.long, device=device)
         gen_device = generator.device if generator is not None else device
         t = torch.randint(0, self.num_train_timesteps, (batch,), generator=generator, device=gen_device)
+        frac = float(getattr(self.cfg, "top_noise_fraction", 0.0))
+        if frac > 0:
+            at_top = torch.rand(batch, generator=generator, device=gen_device) < frac
+            t = torch.where(at_top, torch.full_like(t, top), t)
         return t.to(device)
 
     def add_noise(self, x0: torch.Tensor, noise: torch.Tensor, t: torch.Tensor) -> torch.Tensor:

@@ -35,6 +35,12 @@ rest of the network; it runs at about half the speed on CPU (benchmarks/model_sp
 time-embedding projections, so that it can run once per frame; path A's own skips are not used: the paper
 connects only the condition path to the expanding path at several resolutions.
 
+``noisy_path="film"`` (the ``cpu`` preset) replaces path A: an MLP maps [noisy vector, noise-level embedding]
+to one 256-d embedding that modulates (FiLM: x * (1 + scale) + shift per channel) the condition's 16x16
+features before the bottleneck and both Up blocks. The noisy vector has no spatial structure, so lifting it
+to a 64x64 "image" and convolving it spends most of the paper network's FLOPs on nothing an MLP cannot do;
+with narrower widths (32, 64, 128) the ``cpu`` preset needs a fraction of the FLOPs (benchmarks/model_speed.py).
+
 Noise-level embedding: 256-d sinusoidal [sin(t f_i), cos(t f_i)], f_i = 10000^(-i/128), i = 0..127 (for
 other sizes d: 10000^(-i/(d/2))). ``legacy_time_embedding=True`` reproduces the predecessor's bug,
 f_k = 10000^(-k) for k = 0, 2, .., 254, which leaves the noise level almost invisible.
@@ -156,8 +162,22 @@ class Down(nn.Module):
         return x
 
 
+class FiLM(nn.Module):
+    """x * (1 + scale) + shift, per channel, from an embedding (feature-wise linear modulation)."""
+
+    def __init__(self, emb_dim: int, channels: int):
+        super().__init__()
+        self.proj = nn.Sequential(nn.SiLU(), nn.Linear(emb_dim, 2 * channels))
+        nn.init.zeros_(self.proj[1].weight)  # starts as the identity
+        nn.init.zeros_(self.proj[1].bias)
+
+    def forward(self, x: torch.Tensor, emb: torch.Tensor) -> torch.Tensor:
+        scale, shift = self.proj(emb)[:, :, None, None].to(x.dtype).chunk(2, dim=1)
+        return x * (1 + scale) + shift
+
+
 class Up(nn.Module):
-    def __init__(self, cin: int, cout: int, emb_dim: int, kind: str = "unet"):
+    def __init__(self, cin: int, cout: int, emb_dim: int, kind: str = "unet", film: bool = False):
         super().__init__()
         if kind == "predecessor":
             self.conv = nn.Sequential(
@@ -165,11 +185,14 @@ class Up(nn.Module):
             )
         else:
             self.conv = DoubleConv(cin, cout)
-        self.emb = nn.Sequential(nn.SiLU(), nn.Linear(emb_dim, cout))
+        self.film = FiLM(emb_dim, cout) if film else None
+        self.emb = None if film else nn.Sequential(nn.SiLU(), nn.Linear(emb_dim, cout))
 
     def forward(self, x: torch.Tensor, skip: torch.Tensor, emb: torch.Tensor) -> torch.Tensor:
         x = F.interpolate(x, scale_factor=2, mode="bilinear", align_corners=True)
         x = self.conv(torch.cat([skip, x.to(skip.dtype)], dim=1))
+        if self.film is not None:
+            return self.film(x, emb)
         return x + self.emb(emb)[:, :, None, None].to(x.dtype)
 
 
@@ -206,25 +229,36 @@ class DirigentNetwork(nn.Module):
         s, (w0, w1, w2) = cfg.image_size, cfg.widths
         emb = cfg.time_embedding_dim
         self.map_size = 3 * s * s
-        if cfg.lift == "linear":
+        self.film = cfg.noisy_path == "film"
+        self.lift = None
+        self.encoder_x: Encoder | None = None
+        self.vector_mlp: nn.Module | None = None
+        self.bottleneck_film: FiLM | None = None
+        if self.film:  # the noisy vector and the noise level -> one embedding that modulates the fusion
+            self.vector_mlp = nn.Sequential(
+                nn.Linear(vector_dim + emb, 2 * emb), nn.SiLU(), nn.Linear(2 * emb, emb)
+            )
+            self.bottleneck_film = FiLM(emb, w2)
+        elif cfg.lift == "linear":
             self.lift = nn.Linear(vector_dim, self.map_size)
         else:
-            self.lift = None
             self.repeats = self.map_size // vector_dim
             if self.repeats < 1:
                 raise ValueError(f"repeat lift: {vector_dim} values do not fit a 3x{s}x{s} map")
-        self.encoder_x = Encoder(cfg, emb)
+        if not self.film:
+            self.encoder_x = Encoder(cfg, emb)
         self.encoder_c = Encoder(cfg, None)
         self.bottleneck = nn.Sequential(
-            DoubleConv(2 * w2, cfg.bottleneck_width), DoubleConv(cfg.bottleneck_width, w2)
+            DoubleConv(w2 if self.film else 2 * w2, cfg.bottleneck_width),
+            DoubleConv(cfg.bottleneck_width, w2),
         )
-        self.up1 = Up(w2 + w1, w0, emb, cfg.up_block)
+        self.up1 = Up(w2 + w1, w0, emb, cfg.up_block, film=self.film)
         self.sa_up = (
             SelfAttention(w0, cfg.attention_heads, cfg.attention_32_kv_pool)
             if cfg.decoder_attention
             else nn.Identity()
         )
-        self.up2 = Up(w0 + w0, w0, emb, cfg.up_block)
+        self.up2 = Up(w0 + w0, w0, emb, cfg.up_block, film=self.film)
         self.head_conv = nn.Conv2d(w0, cfg.head_channels, 1)
         self.head = nn.Linear(cfg.head_channels * s * s, vector_dim)
 
@@ -232,7 +266,7 @@ class DirigentNetwork(nn.Module):
         return x.contiguous(memory_format=torch.channels_last) if self.cfg.channels_last else x.contiguous()
 
     def lift_vector(self, x: torch.Tensor) -> torch.Tensor:
-        """[B, D] -> [B, 3, S, S]."""
+        """[B, D] -> [B, 3, S, S] (the conv noisy path only)."""
         s = self.cfg.image_size
         if self.lift is not None:
             flat = self.lift(x)
@@ -254,8 +288,13 @@ class DirigentNetwork(nn.Module):
             raise ValueError(f"noisy input must be [B, {self.vector_dim}], got {list(x_t.shape)}")
         emb = timestep_embedding(t, self.cfg.time_embedding_dim, self.cfg.legacy_time_embedding)
         c1, c2, c3 = cond_feats
-        x3 = self.encoder_x(self.lift_vector(x_t), emb)[2]
-        h = self.bottleneck(torch.cat([x3, c3.to(x3.dtype)], dim=1))
+        if self.vector_mlp is not None and self.bottleneck_film is not None:
+            emb = self.vector_mlp(torch.cat([x_t.to(emb.dtype), emb], dim=1))
+            h = self.bottleneck(self.bottleneck_film(c3, emb))
+        else:
+            assert self.encoder_x is not None
+            x3 = self.encoder_x(self.lift_vector(x_t), emb)[2]
+            h = self.bottleneck(torch.cat([x3, c3.to(x3.dtype)], dim=1))
         h = self.sa_up(self.up1(h, c2, emb))
         h = self.up2(h, c1, emb)
         feats = self.head_conv(h).flatten(1)

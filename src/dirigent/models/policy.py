@@ -124,6 +124,30 @@ class DirigentPolicy(nn.Module):
             norm["position_high"] = (hi + pad).tolist()
         return norm
 
+    @staticmethod
+    def dataset_normalization(robot: Any, cfg: DirigentConfig, actions: torch.Tensor) -> dict[str, Any]:
+        """Normalisation by the training frames' range: each action's [min, max] widened by 5% of the range
+        (at least 0.02) and kept within the robot's limits, so that [-1, 1] spans what the data does. The
+        robot's limits still clamp every prediction."""
+        norm = DirigentPolicy.default_normalization(robot, cfg)
+        low, high = robot.limits
+        a = torch.as_tensor(actions, dtype=torch.float32)
+        if a.ndim != 2 or a.shape[1] != len(low) or a.shape[0] == 0:
+            raise ValueError(f"dataset normalisation needs actions [N, {len(low)}], got {list(a.shape)}")
+        lo, hi = a.amin(0), a.amax(0)
+        pad = (0.05 * (hi - lo)).clamp(min=0.02)
+        norm["action_low"] = torch.maximum(lo - pad, low).tolist()
+        norm["action_high"] = torch.minimum(hi + pad, high).tolist()
+        norm["source"] = "dataset"
+        if cfg.cartesian_in_diffusion:
+            with torch.no_grad():
+                pos = robot.forward_kinematics(a).position.float()
+            plo, phi = pos.amin(0), pos.amax(0)
+            ppad = (0.05 * (phi - plo)).clamp(min=0.01)
+            norm["position_low"] = (plo - ppad).tolist()
+            norm["position_high"] = (phi + ppad).tolist()
+        return norm
+
     def normalize_actions(self, q: torch.Tensor) -> torch.Tensor:
         return 2 * (q - self.action_low) / (self.action_high - self.action_low) - 1
 

@@ -8,6 +8,8 @@ Layout (docs/architecture.md, "Runs")::
         rng_state.safetensors                     torch CPU/CUDA generator states of every rank; numpy and
                                                   python `random` states in the safetensors metadata
         training_state.json                       epoch, step, sampler position, best metric, param groups
+        train_weights.safetensors                 with EMA only: the trained weights (pretrained_model
+                                                  holds the averaged ones, which eval and Imitator load)
 
 A checkpoint is written into a hidden temporary folder and renamed into place, so `last` is always whole.
 """
@@ -33,6 +35,7 @@ PRETRAINED = "pretrained_model"
 STATE = "training_state"
 OPTIMIZER_FILE = "optimizer_state.safetensors"
 RNG_FILE = "rng_state.safetensors"
+RAW_WEIGHTS_FILE = "train_weights.safetensors"  # with EMA: the trained (not averaged) weights
 STATE_FILE = "training_state.json"
 
 
@@ -189,16 +192,25 @@ def save_checkpoint(
     state: TrainingState,
     rng_per_rank: list[dict[str, Any]],
     extra: dict[str, Any] | None = None,
+    ema: Any = None,
 ) -> Path:
-    """Write a whole checkpoint to `ckpt_dir` atomically (temporary folder + rename); returns `ckpt_dir`."""
+    """Write a whole checkpoint to `ckpt_dir` atomically (temporary folder + rename); returns `ckpt_dir`.
+    With `ema` (an `EMA` of policy.network) the policy is saved with the averaged weights and the trained
+    ones go to training_state/train_weights.safetensors."""
     ckpt_dir = Path(ckpt_dir)
     ckpt_dir.parent.mkdir(parents=True, exist_ok=True)
     tmp = ckpt_dir.parent / f".tmp-{ckpt_dir.name}-{os.getpid()}"
     if tmp.exists():
         shutil.rmtree(tmp)
     try:
-        policy.save_pretrained(tmp / PRETRAINED)
         (tmp / STATE).mkdir(parents=True)
+        if ema is None:
+            policy.save_pretrained(tmp / PRETRAINED)
+        else:
+            raw = {k: v.detach().cpu().contiguous() for k, v in policy.network.state_dict().items()}
+            save_file(raw, str(tmp / STATE / RAW_WEIGHTS_FILE))
+            with ema.swapped(policy.network):
+                policy.save_pretrained(tmp / PRETRAINED)
         tensors, opt_meta = optimizer_to_flat(optimizer.state_dict())
         save_file(tensors, str(tmp / STATE / OPTIMIZER_FILE))
         save_rng_file(tmp / STATE / RNG_FILE, rng_per_rank)
@@ -251,5 +263,7 @@ def load_training_state(
         raise ValueError(f"{sdir / STATE_FILE}: bad training_state: {e}") from None
     tensors, _ = _read_safetensors(sdir / OPTIMIZER_FILE)
     opt_state = optimizer_from_flat(tensors, payload.pop("optimizer"))
+    if (sdir / RAW_WEIGHTS_FILE).exists():
+        payload["train_weights"], _ = _read_safetensors(sdir / RAW_WEIGHTS_FILE)
     rng = load_rng_file(sdir / RNG_FILE, rank)
     return state, opt_state, rng, payload

@@ -2,9 +2,10 @@
 under torchrun).
 
 dirigent train --data DIR --out RUN [--split random|person=<id>|task=<name>|fold=<k>] [--epochs 20]
-               [--batch-size 6] [--lr 1e-4] [--seed 0] [--resume] [--max-steps N] [--time-budget MIN]
+               [--recipe paper|cpu] [--batch-size 6] [--lr 1e-4] [--seed 0] [--resume] [--max-steps N]
+               [--time-budget MIN]
                [--save-every-steps 500]
-               [--preset paper|fast|tiny] [--model.<field> VALUE ...]
+               [--preset paper|fast|cpu|tiny] [--model.<field> VALUE ...]
 dirigent train --model-kind baseline --data DIR --out RUN [--preset paper|tiny] [--baseline.<field> VALUE ...]
 torchrun --nproc-per-node=2 -m dirigent.training.cli --data DIR --out RUN ...
 
@@ -20,6 +21,7 @@ import sys
 from pathlib import Path
 
 from dirigent.training.config import CONFIG_FILE, TrainConfig, load_train_config
+from dirigent.training.recipes import apply_recipe
 from dirigent.utils.config import add_dataclass_arguments, dataclass_from_args
 
 # Model fields that may change when a run is resumed (they do not change the weights' meaning).
@@ -67,6 +69,9 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
     else:
         # DirigentConfig.preset names the presets when given an unknown one
         base = TrainConfig(model=DirigentConfig.preset(preset) if preset else DirigentConfig())
+    recipe = getattr(args, "recipe", None)
+    if recipe is not None and not (resume and out is not None and (Path(out) / CONFIG_FILE).exists()):
+        base = apply_recipe(base, recipe)  # the recipe's values, then the flags given
     return dataclass_from_args(TrainConfig, args, base=base)
 
 

@@ -13,6 +13,8 @@ from pathlib import Path
 from dirigent.data.keypoints import KEYPOINTS_DEPTH_KEY, KEYPOINTS_KEY
 from dirigent.models import PRESETS, BaselineConfig, DirigentConfig
 from dirigent.models.config import upgrade_model_dict
+from dirigent.training.augment import AUGMENT_KINDS
+from dirigent.training.recipes import RECIPES
 from dirigent.utils.config import from_dict, to_dict
 from dirigent.utils.io import read_json, write_json_atomic
 
@@ -38,10 +40,31 @@ class TrainConfig:
     """Adam learning rate."""
     weight_decay: float = 0.0
     """Adam weight decay (L2)."""
+    recipe: str = "paper"
+    """Named set of the optimisation defaults below (explicit flags override it): paper (Adam 1e-4
+    constant, batch 6, no augmentation, as in the paper) or cpu (the best measured on CPU budgets:
+    benchmarks/learning_curve.py); see dirigent/training/recipes.py."""
     warmup_steps: int = 0
-    """Linear learning-rate warm-up over this many steps (0: constant lr, as in the paper)."""
+    """Linear learning-rate warm-up over this many steps (0: none, as in the paper)."""
+    lr_schedule: str = "constant"
+    """constant (the paper) or cosine: decay from lr to min_lr_ratio * lr over schedule_steps."""
+    schedule_steps: int | None = None
+    """Horizon of the cosine decay in optimizer steps (default: epochs x steps per epoch)."""
+    min_lr_ratio: float = 0.05
+    """The cosine decay's final learning rate as a fraction of lr."""
     grad_clip: float = 0.0
     """Clip the gradient norm to this value (0: no clipping)."""
+    ema_decay: float = 0.0
+    """Exponential moving average of the weights for evaluation and the saved model (0: off; e.g. 0.999).
+    The checkpoint's pretrained_model then holds the EMA weights (what eval and Imitator load) and
+    training_state the raw ones."""
+    augment: str = "none"
+    """Image augmentation: none, or standard (colour, lighting tint, small shift / scale / rotation)."""
+    mirror: bool = False
+    """Also mirror half the samples: image flipped, arms swapped with FK-checked joint signs."""
+    normalization: str = "limits"
+    """Action normalisation to [-1, 1]: limits (the robot's joint limits) or dataset (the training frames'
+    range widened by 5 percent, within the limits); it travels with the checkpoint."""
     seed: int = 0
     """Seed of the split, the weight init, the sampler and the diffusion noise."""
     resume: bool = False
@@ -50,8 +73,10 @@ class TrainConfig:
     """Stop once the run has made this many optimizer steps in total (this invocation only; not inherited)."""
     time_budget: float | None = None
     """Stop after this many minutes of training in this invocation (writes a checkpoint; not inherited)."""
-    val_frames: int = 1000
-    """Held-out frames used by the per-epoch validation (evenly spaced; 0 = all). `dirigent eval` uses all."""
+    val_frames: int = 500
+    """Frames held back from the training people for the per-epoch validation (evenly spaced over the
+    training split, at most a tenth of it; 0 = none). The held-out test frames are never used in training;
+    `dirigent eval` measures them."""
     val_batch_size: int = 32
     """Batch size of the validation."""
     save_every_epoch: bool = False
@@ -99,6 +124,24 @@ class TrainConfig:
                 errors.append(f"{name} must be >= 0, got {getattr(self, name)}")
         if self.grad_clip < 0 or self.weight_decay < 0:
             errors.append("grad_clip and weight_decay must be >= 0")
+        if self.lr_schedule not in ("constant", "cosine"):
+            errors.append(f"lr_schedule must be constant or cosine, got {self.lr_schedule!r}")
+        if self.schedule_steps is not None and self.schedule_steps < 1:
+            errors.append(f"schedule_steps must be >= 1, got {self.schedule_steps}")
+        if not 0.0 <= self.min_lr_ratio <= 1.0:
+            errors.append(f"min_lr_ratio must be in [0, 1], got {self.min_lr_ratio}")
+        if not 0.0 <= self.ema_decay < 1.0:
+            errors.append(f"ema_decay must be in [0, 1), got {self.ema_decay}")
+        if self.augment not in AUGMENT_KINDS:
+            errors.append(f"augment must be one of {list(AUGMENT_KINDS)}, got {self.augment!r}")
+        elif (self.augment != "none" or self.mirror) and self.model_config().condition != "rgb":
+            errors.append("augment and mirror act on RGB images: they need condition rgb")
+        if self.normalization not in ("limits", "dataset"):
+            errors.append(f"normalization must be limits or dataset, got {self.normalization!r}")
+        elif self.normalization == "dataset" and self.model_kind == "baseline":
+            errors.append("normalization dataset is for the DIRIGENt model (the baseline uses the limits)")
+        if self.recipe not in RECIPES:
+            errors.append(f"recipe must be one of {sorted(RECIPES)}, got {self.recipe!r}")
         if self.max_steps is not None and self.max_steps < 0:
             errors.append(f"max_steps must be >= 0, got {self.max_steps}")
         if self.time_budget is not None and self.time_budget <= 0:

@@ -10,6 +10,7 @@ Interruptions: SIGINT / SIGTERM end the run after the current step with a checkp
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import math
@@ -37,7 +38,9 @@ from dirigent.training.checkpoint import (
     restore_rng,
     save_checkpoint,
 )
+from dirigent.training.augment import Augmenter
 from dirigent.training.config import TrainConfig, save_train_config
+from dirigent.training.ema import EMA
 from dirigent.training.stop import TIME_UP, GracefulStop, agreed_stop, ignore_stop_signals_in_worker
 from dirigent.utils.config import to_dict
 from dirigent.utils.io import read_json, write_json_atomic
@@ -80,6 +83,29 @@ def check_split(record: dict[str, Any], train_idx: np.ndarray, test_idx: np.ndar
             f"{len(train_idx)}/{len(test_idx)} now): "
             "has the dataset changed?"
         )
+
+
+def validation_split(train_idx: np.ndarray, val_frames: int) -> tuple[np.ndarray, np.ndarray]:
+    """(frames to fit, validation frames): `val_frames` evenly spaced frames of the training split (at most
+    10% of it) held back for validation, so that validation never looks at the held-out test frames."""
+    k = min(val_frames, len(train_idx) // 10)
+    if k <= 0:
+        return np.asarray(train_idx), np.zeros(0, dtype=np.int64)
+    val = evenly_spaced(train_idx, k)
+    return np.setdiff1d(train_idx, val), val
+
+
+def learning_rate(cfg: TrainConfig, step: int, horizon: int) -> float:
+    """The learning rate of optimizer step `step` (0-based): linear warm-up, then constant or cosine decay
+    to min_lr_ratio * lr at `horizon` steps."""
+    lr = cfg.lr
+    if cfg.warmup_steps and step < cfg.warmup_steps:
+        return lr * (step + 1) / cfg.warmup_steps
+    if cfg.lr_schedule == "cosine":
+        span = max(horizon - cfg.warmup_steps, 1)
+        progress = min(max(step - cfg.warmup_steps, 0) / span, 1.0)
+        return lr * (cfg.min_lr_ratio + (1 - cfg.min_lr_ratio) * 0.5 * (1 + math.cos(math.pi * progress)))
+    return lr
 
 
 def evenly_spaced(indices: np.ndarray, k: int) -> np.ndarray:
@@ -125,7 +151,10 @@ class EpochBatchSampler:
         total = self.per_rank * self.world_size
         padded = [order[i % self.n] for i in range(total)]
         shard = padded[self.rank : total : self.world_size]
-        return [shard[i : i + self.batch_size] for i in range(0, len(shard), self.batch_size)]
+        batches = [shard[i : i + self.batch_size] for i in range(0, len(shard), self.batch_size)]
+        if len(batches) > 1 and len(batches[-1]) == 1:  # a batch of one breaks batch norm: borrow a frame
+            batches[-1] = batches[-1] + batches[0][:1]
+        return batches
 
     def __iter__(self) -> Iterator[list[int]]:
         yield from self.epoch_batches(self.epoch)[self.start_batch :]
@@ -231,30 +260,29 @@ def _reduced(accum: _Accum, accelerator: Any) -> _Accum:
 # ---------------------------------------------------------------------------------------------- validation
 @torch.no_grad()
 def validate(policy: Any, loader: Any, accelerator: Any, seed: int) -> dict[str, float]:
-    """Held-out loss and mean absolute end-effector error (x, y, z averaged over arms), over all ranks.
-    (The baseline's loss and prediction ignore the generator.)"""
+    """Validation from one prediction per frame (the model's default sampling): joint MSE in the robot's
+    limits, end-effector MSE and mean absolute error (x, y, z averaged over arms), over all ranks.
+    (The baseline's prediction ignores the generator.)"""
     device = accelerator.device
     gen = torch.Generator(device=device).manual_seed(seed)
     was_training = policy.training
     policy.eval()
-    sums = torch.zeros(
-        7, dtype=torch.float64, device=device
-    )  # n, loss, joint, cart, |dx|+|dy|+|dz|, dist, arms
+    robot = policy.robot
+    sums = torch.zeros(6, dtype=torch.float64, device=device)  # n, joint, cart, |dx|+|dy|+|dz|, dist, arms
     for batch in loader:
         batch = to_device(batch, device)
         b = batch["action"].shape[0]
-        loss, info = policy.compute_loss(batch, generator=gen)
-        pred = policy.predict(batch, generator=gen)
+        pred = policy.predict(batch, generator=gen).float()
         target = batch["action"].float()
-        pos_pred = policy.robot.forward_kinematics(pred.float()).position
-        pos_true = policy.robot.forward_kinematics(target).position
+        pos_pred = robot.forward_kinematics(pred).position
+        pos_true = robot.forward_kinematics(target).position
         diff = (pos_pred - pos_true).double()
+        joint = (robot.normalize(pred) - robot.normalize(target)).double().pow(2).mean(1).sum().item()
         sums += torch.tensor(
             [
                 b,
-                info["loss"] * b,
-                info["joint_mse"] * b,
-                info["cartesian_mse"] * b,
+                joint,
+                diff.pow(2).mean((1, 2)).sum().item(),
                 diff.abs().sum().item(),
                 diff.norm(dim=-1).sum().item(),
                 diff.shape[1] * b,
@@ -265,11 +293,10 @@ def validate(policy: Any, loader: Any, accelerator: Any, seed: int) -> dict[str,
     policy.train(was_training)
     if accelerator.num_processes > 1:
         sums = accelerator.reduce(sums, reduction="sum")
-    n, loss, joint, cart, abs_sum, dist, arm_frames = sums.tolist()
+    n, joint, cart, abs_sum, dist, arm_frames = sums.tolist()
     if n == 0:
         return {}
     return {
-        "val_loss": loss / n,
         "val_joint_mse": joint / n,
         "val_cartesian_mse": cart / n,
         "val_ee_error_m": abs_sum / (3 * arm_frames),
@@ -310,6 +337,8 @@ def train(cfg: TrainConfig) -> TrainResult:
     if len(test_idx) == 0:
         raise ValueError(f"split {cfg.split!r} holds out no frames of {cfg.data}")
     record = split_record(cfg.split, cfg.seed, train_idx, test_idx, meta)
+    fit_idx, val_idx = validation_split(train_idx, cfg.val_frames)
+    record["val_indices"] = [int(i) for i in val_idx]
     if cfg.resume and (run_dir / SPLIT_FILE).exists():
         check_split(read_json(run_dir / SPLIT_FILE), train_idx, test_idx, run_dir / SPLIT_FILE)
 
@@ -319,12 +348,25 @@ def train(cfg: TrainConfig) -> TrainResult:
     extra: dict[str, Any] = {}
     policy_cls = BaselinePolicy if cfg.model_kind == "baseline" else DirigentPolicy
     model_cfg = cfg.model_config()
+    ema: EMA | None = None
     if cfg.resume:
         ckpt = resolve_checkpoint(run_dir, "last")
         policy = policy_cls.from_pretrained(ckpt / PRETRAINED, robot=robot, precision=model_cfg.precision)
         state, opt_state, rng, extra = load_training_state(ckpt, rank)
+        raw = extra.pop("train_weights", None)
+        if cfg.ema_decay > 0:  # pretrained_model holds the average; the trained weights are in raw
+            ema = EMA(policy.network, cfg.ema_decay, updates=int(extra.get("ema_updates", 0)))
+            if raw is not None:
+                policy.network.load_state_dict(raw)
+    elif cfg.normalization == "dataset":
+        actions = torch.tensor(np.stack(meta.read_column("action"))[fit_idx], dtype=torch.float32)
+        norm = DirigentPolicy.dataset_normalization(robot, model_cfg, actions)
+        policy = policy_cls(model_cfg, robot, normalization=norm)
     else:
         policy = policy_cls(model_cfg, robot)
+    if ema is None and cfg.ema_decay > 0:
+        ema = EMA(policy.network, cfg.ema_decay)
+    augmenter = Augmenter(cfg.augment, cfg.mirror, robot, cfg.seed + 7919 * rank)
     policy.to(device)
     policy.robot.to(device)
     policy.train()
@@ -354,8 +396,7 @@ def train(cfg: TrainConfig) -> TrainResult:
     ds_kw = cfg.dataset_kwargs()
     # The uint8 cache lives in the dataset folder: one process per node builds it, the others reuse it.
     with accelerator.local_main_process_first():
-        train_ds = DiriDataset(cfg.data, train_idx, meta=meta, **ds_kw)
-        val_idx = evenly_spaced(test_idx, cfg.val_frames)
+        train_ds = DiriDataset(cfg.data, fit_idx, meta=meta, **ds_kw)
         val_ds = DiriDataset(cfg.data, val_idx[rank::world], meta=meta, **ds_kw)
     sampler = EpochBatchSampler(len(train_ds), cfg.batch_size, cfg.seed, rank, world)
     pin = device.type == "cuda"
@@ -379,13 +420,14 @@ def train(cfg: TrainConfig) -> TrainResult:
 
     steps_per_epoch = sampler.batches_per_epoch
     total_steps = cfg.epochs * steps_per_epoch
+    horizon = cfg.schedule_steps or total_steps  # of the cosine decay
     if cfg.max_steps is not None:
         total_steps = min(total_steps, cfg.max_steps)
     effective = cfg.batch_size * world
     n_params = sum(p.numel() for p in policy.parameters())
     say(
-        f"train: {len(train_idx)} frames, held out ({cfg.split}): {len(test_idx)} "
-        f"(validating on {len(val_idx)}); "
+        f"train: {len(fit_idx)} frames (+ {len(val_idx)} of the same people for validation), "
+        f"held out ({cfg.split}): {len(test_idx)}; recipe {cfg.recipe}; "
         f"{cfg.model_kind} model, {n_params / 1e6:.2f} M parameters; device {device}, "
         f"{'bf16 autocast' if policy.bf16_enabled() else 'fp32'}; "
         f"effective batch {effective} = {cfg.batch_size} "
@@ -421,8 +463,12 @@ def train(cfg: TrainConfig) -> TrainResult:
                 "split_spec": cfg.split,
                 "train_config": to_dict(cfg),
             }
+            if ema is not None:
+                payload["ema_updates"] = ema.updates
             for name in names:
-                save_checkpoint(run_dir / "checkpoints" / name, policy, optimizer, state, rngs, payload)
+                save_checkpoint(
+                    run_dir / "checkpoints" / name, policy, optimizer, state, rngs, payload, ema=ema
+                )
             write_json_atomic(run_dir / HISTORY_FILE, history)
         accelerator.wait_for_everyone()
         saved_step = state.step
@@ -461,16 +507,18 @@ def train(cfg: TrainConfig) -> TrainResult:
             sampler.set_epoch(state.epoch, state.batch_in_epoch)
             t_session = time.monotonic()
             for batch in loader:
-                batch = to_device(batch, device)
-                if cfg.warmup_steps:
-                    for g in optimizer.param_groups:
-                        g["lr"] = cfg.lr * min(1.0, (state.step + 1) / cfg.warmup_steps)
+                batch = to_device(augmenter(batch, state.step), device)
+                lr = learning_rate(cfg, state.step, horizon)
+                for g in optimizer.param_groups:
+                    g["lr"] = lr
                 loss, info = model(batch)
                 accelerator.backward(loss)
                 if cfg.grad_clip > 0:
                     accelerator.clip_grad_norm_(policy.parameters(), cfg.grad_clip)
                 optimizer.step()
                 optimizer.zero_grad(set_to_none=True)
+                if ema is not None:
+                    ema.update(policy.network)
                 state.step += 1
                 state.batch_in_epoch += 1
                 state.samples_seen += batch["action"].shape[0] * world
@@ -510,7 +558,8 @@ def train(cfg: TrainConfig) -> TrainResult:
             state.train_seconds += time.monotonic() - t_session
             if state.batch_in_epoch < steps_per_epoch:
                 break  # stopped inside the epoch
-            val = validate(policy, val_loader, accelerator, cfg.seed)
+            with ema.swapped(policy.network) if ema is not None else contextlib.nullcontext():
+                val = validate(policy, val_loader, accelerator, cfg.seed)
             row = {"epoch": state.epoch, "step": state.step, **_reduced(accum, accelerator).means(), **val}
             history.append(row)
             state.epoch += 1
@@ -532,11 +581,7 @@ def train(cfg: TrainConfig) -> TrainResult:
                 writer.add_scalar("train/epoch_loss", row["train_loss"], state.step)
             say(
                 f"epoch {row['epoch'] + 1}/{cfg.epochs}: train loss {row['train_loss']:.4f}"
-                + (
-                    f", val loss {val['val_loss']:.4f}, val end-effector error {1000 * metric:.1f} mm"
-                    if metric is not None
-                    else ""
-                ),
+                + (f", validation end-effector error {1000 * metric:.1f} mm" if metric is not None else ""),
                 file=sys.stderr,
             )
             checkpoint(names)

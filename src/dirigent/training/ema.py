@@ -1,0 +1,45 @@
+"""Exponential moving average of a network's weights, for evaluation and the saved model.
+
+The decay ramps up as min(decay, (1 + n) / (10 + n)) after n updates (as in timm's and diffusers' EMA), so a
+short run is not dominated by its random initial weights. `swapped(module)` puts the averaged weights into
+the module for a `with` block (validation, saving) and restores the trained ones after it.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Iterator
+
+import torch
+from torch import nn
+
+
+class EMA:
+    def __init__(self, module: nn.Module, decay: float, updates: int = 0):
+        if not 0.0 < decay < 1.0:
+            raise ValueError(f"EMA decay must be in (0, 1), got {decay}")
+        self.decay, self.updates = decay, updates
+        self.shadow = [p.detach().clone().float() for p in module.parameters()]
+
+    def current_decay(self) -> float:
+        return min(self.decay, (1 + self.updates) / (10 + self.updates))
+
+    @torch.no_grad()
+    def update(self, module: nn.Module) -> None:
+        params = [p.detach().float() for p in module.parameters()]
+        torch._foreach_lerp_(self.shadow, params, 1.0 - self.current_decay())
+        self.updates += 1
+
+    @contextlib.contextmanager
+    def swapped(self, module: nn.Module) -> Iterator[nn.Module]:
+        params = list(module.parameters())
+        backup = [p.detach().clone() for p in params]
+        with torch.no_grad():
+            for p, s in zip(params, self.shadow, strict=True):
+                p.copy_(s)
+        try:
+            yield module
+        finally:
+            with torch.no_grad():
+                for p, b in zip(params, backup, strict=True):
+                    p.copy_(b)
