@@ -3,18 +3,63 @@
 from __future__ import annotations
 
 import functools
+import os
+import platform
 
 import torch
 
 
 @functools.cache
-def cpu_has_amx_bf16() -> bool:
-    """True on CPUs with AMX-BF16 (Sapphire Rapids and later), where bf16 matmuls are several times faster."""
+def _cpu_flags_and_model() -> tuple[frozenset[str], str]:
+    flags: set[str] = set()
+    model = platform.processor() or platform.machine()
     try:
         with open("/proc/cpuinfo") as fh:
-            return "amx_bf16" in fh.read()
+            for line in fh:
+                key, _, value = line.partition(":")
+                key = key.strip()
+                if key == "flags" and not flags:
+                    flags = set(value.split())
+                elif key == "model name":
+                    model = value.strip()
     except OSError:
+        pass
+    return frozenset(flags), model
+
+
+def _onednn_cap() -> str:
+    """ONEDNN_MAX_CPU_ISA as set by the user (e.g. AVX2 to run an AMX machine as an AVX2 one), upper case."""
+    return os.environ.get("ONEDNN_MAX_CPU_ISA", "").strip().upper()
+
+
+def cpu_has_amx_bf16() -> bool:
+    """True on CPUs with AMX-BF16 (Sapphire Rapids and later), where bf16 matmuls are several times faster,
+    unless ONEDNN_MAX_CPU_ISA caps oneDNN below AMX."""
+    cap = _onednn_cap()
+    if cap and cap not in ("ALL", "DEFAULT") and "AMX" not in cap:
         return False
+    return "amx_bf16" in _cpu_flags_and_model()[0]
+
+
+def cpu_info() -> dict[str, str]:
+    """The CPU model and the instruction set the kernels use: AMX-BF16, AVX-512, AVX2 or older, with a
+    ONEDNN_MAX_CPU_ISA cap applied (recorded with every speed figure)."""
+    flags, model = _cpu_flags_and_model()
+    if "amx_bf16" in flags:
+        isa = "AMX-BF16"
+    elif "avx512f" in flags:
+        isa = "AVX-512"
+    elif "avx2" in flags:
+        isa = "AVX2"
+    else:
+        isa = "older than AVX2"
+    cap = _onednn_cap()
+    if cap and cap not in ("ALL", "DEFAULT"):
+        capped = "AVX2" if cap.startswith("AVX2") else "AVX-512" if cap.startswith("AVX512") else cap
+        order = ["older than AVX2", "AVX2", "AVX-512", "AMX-BF16"]
+        if capped in order and order.index(capped) < order.index(isa):
+            isa = f"{capped} (ONEDNN_MAX_CPU_ISA={cap} on a {isa} CPU)"
+    return {"model": model, "isa": isa, "cores": str(os.cpu_count() or 0), "torch_threads": str(torch.get_num_threads())}
 
 
 def default_device() -> torch.device:
