@@ -81,3 +81,37 @@ def test_other_steps_and_splits_do_not_overwrite(person_run: Path):
 def test_eval_reports_a_missing_checkpoint(person_run: Path, capsys):
     assert main(["eval", "--run", str(person_run), "--checkpoint", "epoch-009"]) == 1
     assert "no such checkpoint" in capsys.readouterr().err
+
+
+def test_split_all_evaluates_a_foreign_dataset(person_run: Path, tmp_path: Path, capsys):
+    """A run trained with `person=p2` on a dataset evaluated on every frame of another one, whose people
+    have other names (the run's own split would fail there)."""
+    from conftest import tinyrun
+
+    from dirigent.data import load_meta
+
+    other = tinyrun.write_learnable_dataset(tmp_path / "other", seed=5, people=("q1", "q2"))
+    meta = load_meta(other)
+    assert main(["eval", "--run", str(person_run), "--data", str(other)]) == 1  # no p2 there
+    assert "unknown participant 'p2'" in capsys.readouterr().err
+    assert main(["eval", "--run", str(person_run), "--data", str(other), "--split", "all"]) == 0
+    m = json.loads((person_run / "metrics_split-all.json").read_text())
+    assert m["n_frames"] == meta.n_frames and m["split"] == "all"
+    assert "overlap with training not checked" in m["split_info"]["note"]
+    assert {"arm_joint_mse", "hand_mse"} <= set(m)
+    assert min(m["arm_joint_mse"], m["joint_mse"]) >= 0
+
+
+def test_joint_mse_splits_into_arm_joints_and_hands():
+    from dirigent.evaluation.metrics import compute_metrics
+
+    n = 4
+    pred = np.zeros((n, 4))
+    true = np.zeros((n, 4))
+    true[:, 0] = 1.0  # an arm joint off by 1
+    true[:, 3] = 0.5  # a hand motor off by 0.5
+    pos = np.zeros((n, 1, 3))
+    m = compute_metrics(pred, true, pos, pos, ["right"], ["p"] * n, arm_joint_indices=[0, 1])
+    assert m["arm_joint_mse"] == pytest.approx(0.5) and m["hand_mse"] == pytest.approx(0.125)
+    assert m["joint_mse"] == pytest.approx((1 + 0.25) / 4)
+    assert m["per_participant"]["p"]["hand_mse"] == pytest.approx(0.125)

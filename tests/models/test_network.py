@@ -78,6 +78,8 @@ VARIANTS = {
     "contiguous": {"channels_last": False},
     "bf16": {"precision": "bf16"},
     "ddim_50": {"inference_steps": 50, "ddim_eta": 0.1},
+    "film_noisy_path": {"noisy_path": "film"},
+    "film_direct_cartesian": {"noisy_path": "film", "cartesian_in_diffusion": True},
 }
 
 
@@ -141,3 +143,25 @@ def test_config_validation():
     with pytest.raises(ValueError, match="unknown model preset"):
         DirigentConfig.preset("huge")
     assert DirigentConfig.preset("fast").attention_32 is False
+
+
+def test_cpu_preset_has_a_third_of_the_flops_and_uses_the_noisy_vector():
+    from torch.utils.flop_counter import FlopCounterMode
+
+    def flops(name: str) -> int:
+        net = DirigentNetwork(DirigentConfig.preset(name, channels_last=False), 26).eval()
+        with FlopCounterMode(display=False) as fc, torch.no_grad():
+            net(torch.randn(1, 26), torch.tensor([999]), torch.rand(1, 3, 64, 64))
+        return fc.get_total_flops()
+
+    paper, cpu = flops("paper"), flops("cpu")
+    assert paper > 3 * cpu, (paper, cpu)  # measured: 6.43 vs 1.51 GFLOP per forward pass
+    net = DirigentNetwork(DirigentConfig.preset("cpu", channels_last=False), 26)
+    assert net.encoder_x is None and net.lift is None and count_parameters(net) == 2_914_752
+    torch.manual_seed(0)
+    for p in net.parameters():  # FiLM starts as the identity; give it weights to see the vector's effect
+        p.data.normal_(0, 0.05)
+    c, t = torch.rand(2, 3, 64, 64), torch.tensor([500, 500])
+    with torch.no_grad():
+        a, b = net(torch.zeros(2, 26), t, c), net(torch.ones(2, 26), t, c)
+    assert not torch.allclose(a, b)

@@ -29,7 +29,7 @@ BASELINE_TINY = [
 ]  # fmt: skip
 
 
-def write_learnable_dataset(root: Path, seed: int = 0) -> Path:
+def write_learnable_dataset(root: Path, seed: int = 0, people: tuple[str, str] = ("p1", "p2")) -> Path:
     """4 episodes x 20 frames, 2 participants, 2 tasks, 32x32 PNGs. Two smooth signals u, v in [0, 1] drive
     the right and left arm joints, and are drawn as the brightness of the image's left and right halves."""
     robot = load_robot("nicol")
@@ -39,6 +39,7 @@ def write_learnable_dataset(root: Path, seed: int = 0) -> Path:
     rng = np.random.default_rng(seed)
     with DatasetWriter(root, robot, fps=10, image_format="png") as w:
         for e, (participant, task) in enumerate(EPISODES):
+            participant = people[["p1", "p2"].index(participant)]
             t = np.arange(LENGTH) / LENGTH
             u = 0.5 + 0.45 * np.sin(2 * np.pi * (t + rng.random()))
             v = 0.5 + 0.45 * np.cos(2 * np.pi * (t + rng.random()))

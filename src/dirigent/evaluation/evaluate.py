@@ -89,6 +89,8 @@ def _held_out(
         test = np.arange(meta.n_frames, dtype=np.int64)
         if same_data:
             train, _ = make_split(meta, run_cfg.split, run_cfg.seed)
+        else:
+            info["note"] = "dataset other than the run's: overlap with training not checked"
         info.update(source="all frames", test_sha256=index_hash(test))
     elif split == run_cfg.split and record_path.exists() and same_data:
         record = read_json(record_path)
