@@ -11,7 +11,7 @@ def test_demo_writes_the_report_and_resumes(tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("DIRIGENT_PROGRESS", "0")
     out = tmp_path / "demo"
     argv = ["demo", "--out", str(out), "--participants", "2", "--seconds", "4", "--resolution", "64",
-            "--preset", "tiny", "--epochs", "1", "--train-minutes", "5", "--report-frames", "2"]
+            "--preset", "tiny", "--epochs", "1", "--train-minutes", "5", "--report-frames", "2", "--steps", "12"]
     assert main(argv) == 0
     report = out / "report"
     for name in ("index.html", "metrics.md", "metrics.json", "frames.png", "trajectory.png"):
@@ -25,6 +25,11 @@ def test_demo_writes_the_report_and_resumes(tmp_path, monkeypatch, capsys):
     page = (report / "index.html").read_text()
     assert "unseen person (participant-01)" in page and "paper: DIRI fold 10" in page
     assert "report:" in capsys.readouterr().out
+    plan = json.loads((out / "plan.json").read_text())
+    assert (plan["preset"], plan["recipe"], plan["steps"]) == ("tiny", "cpu", 12) and plan["cpu"]["isa"]
+    state = json.loads((out / "run/checkpoints/last/training_state/training_state.json").read_text())
+    steps = state["training_state"]["step"]  # one epoch of the few frames, at most the 12 steps asked
+    assert 0 < steps <= 12 and state["ema_updates"] == steps  # the cpu recipe trains with EMA
 
     # A rerun finds the recording and the finished training and only re-evaluates.
     weights = out / "run" / "checkpoints" / "last" / "pretrained_model" / "model.safetensors"

@@ -1,8 +1,10 @@
 """`dirigent demo` (`make demo`): record a small simulated dataset, train, evaluate, write a report.
 
 Stages, each resumable (a rerun reuses what is finished):
-  1. `dirigent sim record`: a few simulated people imitating NICOL, seen by its left-eye camera.
-  2. `dirigent train`: DIRIGENt on every person but one (and 90% of their frames), within a time budget.
+  1. `dirigent sim record`: ten simulated people imitating NICOL, seen by its left-eye camera.
+  2. `dirigent train`: DIRIGENt on every person but one (and 90% of their frames), within a time budget:
+     the preset chosen for this machine (`cpu` on CPUs, `paper` on GPUs) and the `cpu` recipe; the step
+     count (the cosine schedule's horizon) comes from timing a few training steps here first.
   3. `dirigent eval`: the paper's metrics on the held-out frames, split into people seen in training and the
      unseen person.
   4. a report folder: the metrics table beside the paper's numbers, the trajectory figure, and frames
@@ -31,22 +33,27 @@ from dirigent.utils.io import read_json, write_json_atomic, write_text_atomic
 class DemoConfig:
     out: Path = Path("outputs/demo")
     """Demo folder: data/, run/ and report/ are written inside it."""
-    participants: int = 5
+    participants: int = 10
     """Simulated people to record; the last one is never seen in training."""
     recordings: int = 1
     """Recordings per person."""
-    seconds: float = 80.0
-    """Length of each recording (s); at 15 frames/s this gives about 1200 frames per recording."""
+    seconds: float = 40.0
+    """Length of each recording (s); at 15 frames/s this gives about 600 frames per recording."""
     resolution: int = 128
     """Stored frame size (px); the model sees 64x64."""
-    train_minutes: float = 15.0
+    train_minutes: float = 22.0
     """Training time budget (minutes) on this machine."""
     epochs: int = 20
-    """Upper bound on epochs (the time budget usually ends training first)."""
-    preset: str = "paper"
-    """Model preset: paper (the paper's network), fast (no 32x32 attention), predecessor or tiny."""
-    batch_size: int = 6
-    """Training batch size (the paper: 6)."""
+    """Upper bound on epochs (the step count from the calibration usually ends training first)."""
+    preset: str = "auto"
+    """Model preset: auto (cpu on a CPU, paper on a GPU), paper (the paper's network), cpu (FiLM noisy
+    path, a quarter of the FLOPs), fast, predecessor or tiny."""
+    recipe: str = "cpu"
+    """Training recipe (dirigent/training/recipes.py): cpu (the best measured at CPU budgets) or paper."""
+    batch_size: int | None = None
+    """Training batch size (default: the recipe's; the paper: 6)."""
+    steps: int | None = None
+    """Optimizer steps (default: what fits the time budget, from timing a few steps on this machine)."""
     seed: int = 0
     """Seed of the recording, split and training."""
     report_frames: int = 6
@@ -63,6 +70,54 @@ def _cli(argv: list[str]) -> None:
     run_or_exit(argv, "demo")
 
 
+def choose_preset(name: str) -> str:
+    """The preset for this machine: `auto` is paper on a GPU, cpu otherwise (measured per CPU minute in
+    benchmarks/learning_curve.py)."""
+    if name != "auto":
+        return name
+    import torch
+
+    return "paper" if torch.cuda.is_available() else "cpu"
+
+
+def calibrate(preset: str, recipe: str, batch_size: int | None, seconds: float = 20.0) -> dict[str, Any]:
+    """Time training steps of this preset and recipe on random frames; returns samples/s and the batch."""
+    import torch
+
+    from dirigent.models import DirigentConfig, DirigentPolicy
+    from dirigent.robots import load_robot
+    from dirigent.training.augment import Augmenter
+    from dirigent.training.config import TrainConfig
+    from dirigent.training.recipes import apply_recipe
+    from dirigent.utils.device import cpu_info
+
+    cfg = apply_recipe(TrainConfig(model=DirigentConfig.preset(preset)), recipe)
+    batch = batch_size or cfg.batch_size
+    robot = load_robot("nicol")
+    with torch.random.fork_rng():
+        torch.manual_seed(0)
+        policy = DirigentPolicy(cfg.model, robot).train()
+        opt = torch.optim.Adam(policy.parameters(), lr=1e-5, fused=True)
+        aug = Augmenter(cfg.augment, cfg.mirror, robot, 0)
+        s = cfg.model.image_size
+        data = {"image": torch.rand(batch, 3, s, s), "action": robot.sample(batch)}
+
+        def step(k: int) -> None:
+            loss, _ = policy.compute_loss(aug(data, k))
+            loss.backward()
+            opt.step()
+            opt.zero_grad(set_to_none=True)
+
+        for k in range(3):
+            step(k)
+        n, t0 = 0, time.perf_counter()
+        while time.perf_counter() - t0 < seconds or n < 3:
+            step(n)
+            n += 1
+        rate = n * batch / (time.perf_counter() - t0)
+    return {"preset": preset, "recipe": recipe, "batch_size": batch, "samples_per_s": rate, "cpu": cpu_info()}
+
+
 def _aggregate(per_participant: dict[str, Any], people: list[str]) -> dict[str, Any] | None:
     """Frame-weighted mean of per-participant metrics over `people`."""
     rows = [(per_participant[p], per_participant[p]["n_frames"]) for p in people if p in per_participant]
@@ -70,8 +125,9 @@ def _aggregate(per_participant: dict[str, Any], people: list[str]) -> dict[str, 
         return None
     n = sum(w for _, w in rows)
     out: dict[str, Any] = {"n_frames": n}
-    for key in ("joint_mse", "cartesian_mse"):
-        out[key] = sum(r[key] * w for r, w in rows) / n
+    for key in ("joint_mse", "arm_joint_mse", "hand_mse", "cartesian_mse"):
+        if all(key in r for r, _ in rows):
+            out[key] = sum(r[key] * w for r, w in rows) / n
     out["axis_error_m"] = {a: sum(r["axis_error_m"][a] * w for r, w in rows) / n for a in "xyz"}
     return out
 
@@ -247,17 +303,47 @@ def demo(cfg: DemoConfig) -> Path:
     meta = load_meta(data)
     unseen = meta.participants[-1]
     split = f"person={unseen}+random"
+    preset = choose_preset(cfg.preset)
+    plan_path = cfg.out / "plan.json"  # the step count stays fixed when an interrupted demo continues
+    plan = read_json(plan_path) if plan_path.exists() else None
+    if plan is None or (plan["preset"], plan["recipe"]) != (preset, cfg.recipe):
+        if cfg.steps:
+            from dirigent.training.config import TrainConfig
+            from dirigent.training.recipes import apply_recipe
+            from dirigent.utils.device import cpu_info
+
+            batch = cfg.batch_size or apply_recipe(TrainConfig(), cfg.recipe).batch_size
+            plan = {"preset": preset, "recipe": cfg.recipe, "batch_size": batch, "samples_per_s": None}
+            plan.update(cpu=cpu_info(), steps=int(cfg.steps))
+        else:
+            plan = calibrate(preset, cfg.recipe, cfg.batch_size)
+            # 85% of the measured rate: data loading, validation and checkpoints take the rest
+            fit = int(0.85 * plan["samples_per_s"] * 60 * cfg.train_minutes / plan["batch_size"])
+            plan["steps"] = max(fit, 1)
+        write_json_atomic(plan_path, plan)
+    rate = f"{plan['samples_per_s']:.1f} samples/s measured" if plan["samples_per_s"] else "steps given"
+    print(
+        f"demo: preset {preset}, recipe {cfg.recipe}, batch {plan['batch_size']}, {plan['steps']} steps "
+        f"({rate} on {plan['cpu']['model']}, {plan['cpu']['isa']})",
+        file=sys.stderr,
+    )
     train = [
         "--data",
         str(data),
         "--split",
         split,
         "--preset",
-        cfg.preset,
+        preset,
+        "--recipe",
+        cfg.recipe,
         "--epochs",
         str(cfg.epochs),
         "--batch-size",
-        str(cfg.batch_size),
+        str(plan["batch_size"]),
+        "--max-steps",
+        str(plan["steps"]),
+        "--schedule-steps",
+        str(plan["steps"]),
         "--seed",
         str(cfg.seed),
     ]
@@ -277,7 +363,8 @@ def demo(cfg: DemoConfig) -> Path:
     report.mkdir(parents=True, exist_ok=True)
     write_text_atomic(report / "metrics.md", table)
     write_json_atomic(
-        report / "metrics.json", {"groups": groups, "run_metrics": metrics, "demo": to_dict(cfg)}
+        report / "metrics.json",
+        {"groups": groups, "run_metrics": metrics, "demo": to_dict(cfg), "plan": plan},
     )
     figures = []
     for png in sorted((run / "figures").glob("*.png")):
@@ -299,8 +386,10 @@ def demo(cfg: DemoConfig) -> Path:
     minutes = (time.time() - t0) / 60
     summary = (
         f"{meta.n_frames} simulated frames of {len(meta.participants)} people; trained on {len(seen_people)} "
-        f"of them (split {split}, preset {cfg.preset}, budget {cfg.train_minutes:g} min), evaluated with "
-        f"{metrics['steps']} denoising step(s). Whole demo: {minutes:.1f} min."
+        f"of them (split {split}, preset {preset}, recipe {cfg.recipe}, {metrics['checkpoint']['step']} steps "
+        f"of batch {plan['batch_size']}, budget {cfg.train_minutes:g} min), evaluated with "
+        f"{metrics['steps']} denoising step(s). Machine: {plan['cpu']['model']} ({plan['cpu']['isa']}, "
+        f"{plan['cpu']['cores']} cores). Whole demo: {minutes:.1f} min."
     )
     _index_html(report, table, {"summary": summary, "figures": figures})
     print("\n" + table)

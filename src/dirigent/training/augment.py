@@ -2,10 +2,12 @@
 
 `Augmenter(kind, mirror, robot, seed)(batch, step)` changes a training batch in place of the loader:
 
-- ``standard``: per sample, colour (brightness and contrast x U(0.75, 1.25), saturation x U(0.7, 1.3), a
-  lighting tint of x U(0.9, 1.1) per channel) and a small similarity transform (scale U(0.9, 1.1), shift up to
-  6% of the side, rotation up to 5 degrees; border pixels repeat). The action is unchanged: the person moved
-  a little in the frame, the robot did not.
+- ``colour``: per sample, brightness and contrast x U(0.75, 1.25), saturation x U(0.7, 1.3), a lighting tint
+  of x U(0.9, 1.1) per channel.
+- ``shift``: colour, and the frame shifted by up to 6% of its side and rotated by up to 5 degrees (border
+  pixels repeat). The action is unchanged: the person stood a little elsewhere, the robot did not move.
+- ``standard``: shift, and scaled by U(0.9, 1.1). A scale change is also what a step towards the camera looks
+  like, so it blurs the depth cue of the robot's x axis (benchmarks/learning_curve.py measures the cost).
 - ``mirror``: with probability 1/2, the image is flipped left-right and the robot's arms swapped with the sign
   of each arm joint that a reflection about the robot's sagittal plane (y -> -y) flips. The signs are found
   by forward kinematics (`mirror_map`), not written down: the reflected end-effector positions must match to
@@ -26,7 +28,7 @@ from typing import Any
 import torch
 import torch.nn.functional as F
 
-AUGMENT_KINDS = ("none", "standard")
+AUGMENT_KINDS = ("none", "colour", "shift", "standard")
 
 
 def mirror_map(robot: Any, tol: float = 1e-4) -> tuple[torch.Tensor, torch.Tensor]:
@@ -102,10 +104,11 @@ def _colour(img: torch.Tensor, factors: list[torch.Tensor]) -> torch.Tensor:
     return (img * bri * tint).clamp(0.0, 1.0)
 
 
-def _affine(imgs: list[torch.Tensor], gen: torch.Generator) -> list[torch.Tensor]:
-    """The same random similarity transform per sample for every image tensor [B, C, H, W] in `imgs`."""
+def _affine(imgs: list[torch.Tensor], gen: torch.Generator, scale_range: float) -> list[torch.Tensor]:
+    """The same random similarity transform per sample for every image tensor [B, C, H, W] in `imgs`
+    (scale in 1 +- scale_range)."""
     b = imgs[0].shape[0]
-    scale = 0.9 + 0.2 * torch.rand(b, generator=gen)
+    scale = 1 - scale_range + 2 * scale_range * torch.rand(b, generator=gen)
     angle = math.radians(5.0) * (2 * torch.rand(b, generator=gen) - 1)
     shift = 0.12 * (2 * torch.rand(b, 2, generator=gen) - 1)  # normalised coords span 2: 6% of the side
     cos, sin = torch.cos(angle) / scale, torch.sin(angle) / scale
@@ -153,14 +156,17 @@ class Augmenter:
             q = torch.as_tensor(batch["action"])
             mirrored = mirror_actions(q.float().cpu(), self.robot).to(q.dtype)
             out["action"] = torch.where(flip.view(-1, 1), mirrored, q.cpu()).to(q.device)
-        if self.kind == "standard":
+        if self.kind != "none":
             factors = _colour_factors(img.shape[0], gen)
             img = _colour(img, factors)
             if past is not None:
                 past = _colour(past, factors)
-                img, past = _affine([img, past], gen)
+        if self.kind in ("shift", "standard"):
+            scale = 0.1 if self.kind == "standard" else 0.0
+            if past is not None:
+                img, past = _affine([img, past], gen, scale)
             else:
-                (img,) = _affine([img], gen)
+                (img,) = _affine([img], gen, scale)
         out["image"] = img.to(device)
         if past is not None:
             out["past_images"] = past.to(device)

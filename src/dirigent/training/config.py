@@ -59,7 +59,8 @@ class TrainConfig:
     The checkpoint's pretrained_model then holds the EMA weights (what eval and Imitator load) and
     training_state the raw ones."""
     augment: str = "none"
-    """Image augmentation: none, or standard (colour, lighting tint, small shift / scale / rotation)."""
+    """Image augmentation: none, colour (colour and lighting tint), shift (colour + small shift and
+    rotation) or standard (shift + scale); see dirigent/training/augment.py."""
     mirror: bool = False
     """Also mirror half the samples: image flipped, arms swapped with FK-checked joint signs."""
     normalization: str = "limits"
