@@ -112,7 +112,7 @@ def figure(result: dict[str, Any], path: Path) -> None:
                 ys = [np.mean(list(p[group]["axis_mm"].values())) for p in points if p.get(group)]
                 ax.plot(xs, ys, "o-", color=colours[k % len(colours)], label=name, ms=3)
             for name, ref in result["references"].items():
-                if name.endswith(group):
+                if name.split(": ")[-1] == group:
                     style = "--" if name.startswith("mean pose") else ":"
                     ax.axhline(np.mean(list(ref.values())), color="0.4", ls=style, label=name.split(":")[0])
             ax.set_xlabel("training minutes" if xkey == "minutes" else "optimizer steps")
@@ -142,7 +142,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--chunks", type=int, default=6, help="evaluations per variant (evenly spaced in steps)")
     ap.add_argument("--eval-frames", type=int, default=600, help="held-out frames per evaluation")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--replot", action="store_true", help="only redraw OUT/learning_curve.png from its JSON")
     args = ap.parse_args(argv)
+    if args.replot:
+        from dirigent.utils.io import read_json
+
+        figure(read_json(args.out / "learning_curve.json"), args.out / "learning_curve.png")
+        return 0
     budgets: dict[str, int] = {}
     for spec in args.variants:
         name, _, steps = spec.partition(":")

@@ -33,7 +33,7 @@ import torch
 
 from dirigent.models import DirigentConfig, DirigentPolicy
 from dirigent.robots import load_robot
-from dirigent.utils.device import cpu_has_amx_bf16
+from dirigent.utils.device import cpu_has_amx_bf16, cpu_info
 
 
 def _cpu_ticks() -> tuple[int, int]:
@@ -149,15 +149,21 @@ class Variant:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument(
-        "--presets", nargs="+", default=["paper"], help="model presets to time (paper, fast, predecessor)"
+        "--presets",
+        nargs="+",
+        default=["paper"],
+        help="model presets to time (paper, fast, cpu, predecessor)",
     )
     parser.add_argument("--robot", default="nicol")
     parser.add_argument("--batch", type=int, default=6, help="training batch size")
     parser.add_argument("--iters", type=int, default=10, help="timed inference calls (training: half)")
     parser.add_argument("--warmup", type=int, default=3)
     parser.add_argument(
-        "--repeats", type=int, default=3, help="round-robin rounds (timing blocks per variant); the least "
-        "disturbed block of each variant is kept"
+        "--repeats",
+        type=int,
+        default=3,
+        help="round-robin rounds (timing blocks per variant); the least "
+        "disturbed block of each variant is kept",
     )
     parser.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's choice)")
     parser.add_argument("--no-baseline", action="store_true", help="skip the fp32 eager baseline")
@@ -174,6 +180,7 @@ def main(argv: list[str] | None = None) -> int:
         "threads": torch.get_num_threads(),
         "cpu_count": os.cpu_count(),
         "amx_bf16": cpu_has_amx_bf16(),
+        "cpu": cpu_info(),
         "loadavg_at_start": os.getloadavg(),
         "repeats": args.repeats,
     }

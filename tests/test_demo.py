@@ -11,7 +11,8 @@ def test_demo_writes_the_report_and_resumes(tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("DIRIGENT_PROGRESS", "0")
     out = tmp_path / "demo"
     argv = ["demo", "--out", str(out), "--participants", "2", "--seconds", "4", "--resolution", "64",
-            "--preset", "tiny", "--epochs", "1", "--train-minutes", "5", "--report-frames", "2", "--steps", "12"]
+            "--preset", "tiny", "--epochs", "1", "--train-minutes", "5", "--report-frames", "2",
+            "--steps", "12"]
     assert main(argv) == 0
     report = out / "report"
     for name in ("index.html", "metrics.md", "metrics.json", "frames.png", "trajectory.png"):
@@ -36,3 +37,11 @@ def test_demo_writes_the_report_and_resumes(tmp_path, monkeypatch, capsys):
     mtime = weights.stat().st_mtime
     assert main(argv) == 0
     assert weights.stat().st_mtime == mtime
+
+
+def test_calibration_times_the_chosen_preset_and_recipe():
+    from dirigent.demo import calibrate, choose_preset
+
+    plan = calibrate("tiny", "cpu", None, seconds=0.5)
+    assert plan["batch_size"] == 16 and plan["samples_per_s"] > 0 and plan["cpu"]["model"]
+    assert choose_preset("paper") == "paper" and choose_preset("auto") in ("cpu", "paper")

@@ -386,8 +386,9 @@ def demo(cfg: DemoConfig) -> Path:
     minutes = (time.time() - t0) / 60
     summary = (
         f"{meta.n_frames} simulated frames of {len(meta.participants)} people; trained on {len(seen_people)} "
-        f"of them (split {split}, preset {preset}, recipe {cfg.recipe}, {metrics['checkpoint']['step']} steps "
-        f"of batch {plan['batch_size']}, budget {cfg.train_minutes:g} min), evaluated with "
+        f"of them (split {split}, preset {preset}, recipe {cfg.recipe}, "
+        f"{metrics['checkpoint']['step']} steps of batch {plan['batch_size']}, budget {cfg.train_minutes:g} "
+        "min), evaluated with "
         f"{metrics['steps']} denoising step(s). Machine: {plan['cpu']['model']} ({plan['cpu']['isa']}, "
         f"{plan['cpu']['cores']} cores). Whole demo: {minutes:.1f} min."
     )

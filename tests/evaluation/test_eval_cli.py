@@ -87,7 +87,6 @@ def test_split_all_evaluates_a_foreign_dataset(person_run: Path, tmp_path: Path,
     """A run trained with `person=p2` on a dataset evaluated on every frame of another one, whose people
     have other names (the run's own split would fail there)."""
     from conftest import tinyrun
-
     from dirigent.data import load_meta
 
     other = tinyrun.write_learnable_dataset(tmp_path / "other", seed=5, people=("q1", "q2"))

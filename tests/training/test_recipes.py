@@ -97,7 +97,9 @@ def test_learning_rate_schedule():
     cfg = TrainConfig(lr=1e-3, warmup_steps=10, lr_schedule="cosine", min_lr_ratio=0.1)
     assert learning_rate(cfg, 0, 100) == pytest.approx(1e-4)
     assert learning_rate(cfg, 9, 100) == pytest.approx(1e-3)
-    assert learning_rate(cfg, 55, 100) == pytest.approx(1e-3 * (0.1 + 0.9 * 0.5 * (1 + math.cos(math.pi * 0.5))))
+    assert learning_rate(cfg, 55, 100) == pytest.approx(
+        1e-3 * (0.1 + 0.9 * 0.5 * (1 + math.cos(math.pi * 0.5)))
+    )
     assert learning_rate(cfg, 100, 100) == pytest.approx(1e-4)
     assert learning_rate(TrainConfig(lr=3e-4), 5000, 100) == 3e-4  # the paper: constant
 

@@ -67,7 +67,9 @@ def test_run_folder_has_the_promised_files(full_run: Path, tiny_data: Path):
     assert split["test_indices"] == test.tolist() and split["n_train"] + split["n_test"] == 80
     state, _, _, _ = load_training_state(last)
     assert (state.epoch, state.step, state.batch_in_epoch, state.finished) == (3, 27, 0, True)
-    assert state.best_metric is not None and state.samples_seen == 3 * 66  # 65 frames (7 validate) + 1 borrowed
+    assert (
+        state.best_metric is not None and state.samples_seen == 3 * 66
+    )  # 65 frames (7 validate) + 1 borrowed
     policy = DirigentPolicy.from_pretrained(last / "pretrained_model")
     assert policy.cfg.widths == (8, 16, 16)
 

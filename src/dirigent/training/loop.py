@@ -29,6 +29,7 @@ import torch
 from torch import nn
 
 from dirigent.data.errors import DatasetError
+from dirigent.training.augment import Augmenter
 from dirigent.training.checkpoint import (
     PRETRAINED,
     TrainingState,
@@ -38,7 +39,6 @@ from dirigent.training.checkpoint import (
     restore_rng,
     save_checkpoint,
 )
-from dirigent.training.augment import Augmenter
 from dirigent.training.config import TrainConfig, save_train_config
 from dirigent.training.ema import EMA
 from dirigent.training.stop import TIME_UP, GracefulStop, agreed_stop, ignore_stop_signals_in_worker

@@ -59,7 +59,12 @@ def cpu_info() -> dict[str, str]:
         order = ["older than AVX2", "AVX2", "AVX-512", "AMX-BF16"]
         if capped in order and order.index(capped) < order.index(isa):
             isa = f"{capped} (ONEDNN_MAX_CPU_ISA={cap} on a {isa} CPU)"
-    return {"model": model, "isa": isa, "cores": str(os.cpu_count() or 0), "torch_threads": str(torch.get_num_threads())}
+    return {
+        "model": model,
+        "isa": isa,
+        "cores": str(os.cpu_count() or 0),
+        "torch_threads": str(torch.get_num_threads()),
+    }
 
 
 def default_device() -> torch.device:
