@@ -11,7 +11,7 @@ variant's checkpoint (EMA weights where the recipe has EMA) is evaluated on `--e
 held-out frames: held-out frames of the seen people and frames of the unseen person, per axis (mm),
 arm-joint MSE and hand MSE. Minutes are training time only (the run's `train_seconds`), not evaluation.
 
-The data default to the demo's: 10 simulated people x 1 recording x 40 s at 128 px (recorded into
+The data default to the demo's: 10 simulated people x 2 recordings x 20 s at 128 px (recorded into
 OUT/data unless --data is given); split `person=<last>+random`. The mean-pose reference and the pose-oracle
 floor (`dirigent sim difficulty`) of the same split are drawn as lines. Writes OUT/learning_curve.json and
 OUT/learning_curve.png; rerunning continues where it stopped (finished chunks are kept).
@@ -167,8 +167,8 @@ def main(argv: list[str] | None = None) -> int:
     out = args.out
     data = args.data or out / "data"
     if args.data is None:
-        rec = ["sim", "record", "--out", str(data), "--participants", "10", "--recordings", "1"]
-        rc = cli([*rec, "--seconds", "40", "--resolution", "128", "--seed", str(args.seed)])
+        rec = ["sim", "record", "--out", str(data), "--participants", "10", "--recordings", "2"]
+        rc = cli([*rec, "--seconds", "20", "--resolution", "128", "--seed", str(args.seed)])
         if rc:
             return rc
     meta = load_meta(data)

@@ -35,10 +35,11 @@ class DemoConfig:
     """Demo folder: data/, run/ and report/ are written inside it."""
     participants: int = 10
     """Simulated people to record; the last one is never seen in training."""
-    recordings: int = 1
-    """Recordings per person."""
-    seconds: float = 40.0
-    """Length of each recording (s); at 15 frames/s this gives about 600 frames per recording."""
+    recordings: int = 2
+    """Recordings per person (each with its own stance and robot posture habits: two of 20 s generalised
+    better to the unseen person than one of 40 s, benchmarks/learning_curve.py)."""
+    seconds: float = 20.0
+    """Length of each recording (s); at 15 frames/s this gives about 300 frames per recording."""
     resolution: int = 128
     """Stored frame size (px); the model sees 64x64."""
     train_minutes: float = 22.0
