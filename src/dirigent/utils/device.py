@@ -58,7 +58,7 @@ def cpu_info() -> dict[str, str]:
         capped = "AVX2" if cap.startswith("AVX2") else "AVX-512" if cap.startswith("AVX512") else cap
         order = ["older than AVX2", "AVX2", "AVX-512", "AMX-BF16"]
         if capped in order and order.index(capped) < order.index(isa):
-            isa = f"{capped} (ONEDNN_MAX_CPU_ISA={cap} on a {isa} CPU)"
+            isa = f"{capped} (ONEDNN_MAX_CPU_ISA={cap}; the CPU has {isa})"
     return {
         "model": model,
         "isa": isa,
