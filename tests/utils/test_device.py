@@ -21,6 +21,6 @@ def test_onednn_cap_turns_an_amx_machine_into_an_avx2_one(monkeypatch: pytest.Mo
     assert device.cpu_has_amx_bf16() and device.cpu_info()["isa"] == "AMX-BF16"
     monkeypatch.setenv("ONEDNN_MAX_CPU_ISA", "AVX2")
     assert not device.cpu_has_amx_bf16()
-    assert device.cpu_info()["isa"].== "AVX2 (ONEDNN_MAX_CPU_ISA=AVX2; the CPU has AMX-BF16)"
+    assert device.cpu_info()["isa"] == "AVX2 (ONEDNN_MAX_CPU_ISA=AVX2; the CPU has AMX-BF16)"
     monkeypatch.setenv("ONEDNN_MAX_CPU_ISA", "AVX512_CORE_AMX")
     assert device.cpu_has_amx_bf16()
