@@ -96,16 +96,16 @@ def references(data: Path, run: Path, unseen: str) -> dict[str, Any]:
     return out
 
 
-def figure(result: dict[str, Any], path: Path) -> None:
+def figure(result: dict[str, Any], path: Path, x_axes: tuple[str, ...] = ("minutes", "step")) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(2, 2, figsize=(11, 7.5), sharey="row")
+    fig, axes = plt.subplots(len(x_axes), 2, figsize=(13, 3.8 * len(x_axes)), sharey="row", squeeze=False)
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for col, group in enumerate(("seen", "unseen")):
-        for row, xkey in enumerate(("minutes", "step")):
+        for row, xkey in enumerate(x_axes):
             ax = axes[row, col]
             for k, (name, points) in enumerate(result["variants"].items()):
                 xs = [p[xkey] for p in points if p.get(group)]
@@ -119,7 +119,7 @@ def figure(result: dict[str, Any], path: Path) -> None:
             ax.set_ylabel("end-effector error, mean of x/y/z (mm)")
             ax.set_title(f"{'seen people, held-out frames' if group == 'seen' else 'unseen person'}")
             ax.grid(alpha=0.3)
-    axes[0, 1].legend(fontsize=7)
+    axes[0, 1].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0))
     cpu = result["cpu"]
     fig.suptitle(f"Learning curves on {cpu['model']} ({cpu['isa']}, {cpu['cores']} cores), {result['date']}")
     fig.tight_layout()
@@ -143,11 +143,31 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--eval-frames", type=int, default=600, help="held-out frames per evaluation")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--replot", action="store_true", help="only redraw OUT/learning_curve.png from its JSON")
+    ap.add_argument(
+        "--merge",
+        nargs="+",
+        type=Path,
+        default=[],
+        help="with --replot: first add the variants of these learning_curve.json files (same data and split)",
+    )
+    ap.add_argument(
+        "--x-axis", nargs="+", default=["minutes", "step"], choices=["minutes", "step"], help="with --replot"
+    )
     args = ap.parse_args(argv)
     if args.replot:
-        from dirigent.utils.io import read_json
+        from dirigent.utils.io import read_json, write_json_atomic
 
-        figure(read_json(args.out / "learning_curve.json"), args.out / "learning_curve.png")
+        result = read_json(args.out / "learning_curve.json")
+        for other_path in args.merge:
+            other = read_json(other_path)
+            if (other["data"], other["split"]) != (result["data"], result["split"]):
+                ap.error(f"{other_path}: other data or split than {args.out / 'learning_curve.json'}")
+            result["variants"].update(other["variants"])
+            result["definitions"].update(other["definitions"])
+            result.setdefault("merged_from", []).append(str(other_path))
+        if args.merge:
+            write_json_atomic(args.out / "learning_curve.json", result)
+        figure(result, args.out / "learning_curve.png", tuple(args.x_axis))
         return 0
     budgets: dict[str, int] = {}
     for spec in args.variants:
