@@ -86,7 +86,12 @@ def test_eval_reports_a_missing_checkpoint(person_run: Path, capsys):
 def test_split_all_evaluates_a_foreign_dataset(person_run: Path, tmp_path: Path, capsys):
     """A run trained with `person=p2` on a dataset evaluated on every frame of another one, whose people
     have other names (the run's own split would fail there)."""
-    from conftest import tinyrun
+    import importlib.util
+
+    path = Path(__file__).parents[1] / "training" / "tinyrun.py"
+    spec = importlib.util.spec_from_file_location("tinyrun_eval", path)
+    tinyrun = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tinyrun)
     from dirigent.data import load_meta
 
     other = tinyrun.write_learnable_dataset(tmp_path / "other", seed=5, people=("q1", "q2"))
