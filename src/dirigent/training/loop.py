@@ -353,11 +353,11 @@ def train(cfg: TrainConfig) -> TrainResult:
         ckpt = resolve_checkpoint(run_dir, "last")
         policy = policy_cls.from_pretrained(ckpt / PRETRAINED, robot=robot, precision=model_cfg.precision)
         state, opt_state, rng, extra = load_training_state(ckpt, rank)
-        raw = extra.pop("train_weights", None)
-        if cfg.ema_decay > 0:  # pretrained_model holds the average; the trained weights are in raw
+        raw = extra.pop("train_weights", None)  # with EMA, pretrained_model holds the average
+        if cfg.ema_decay > 0:
             ema = EMA(policy.network, cfg.ema_decay, updates=int(extra.get("ema_updates", 0)))
-            if raw is not None:
-                policy.network.load_state_dict(raw)
+        if raw is not None:  # continue from the trained weights (also when EMA is switched off now)
+            policy.network.load_state_dict(raw)
     elif cfg.normalization == "dataset":
         actions = torch.tensor(np.stack(meta.read_column("action"))[fit_idx], dtype=torch.float32)
         norm = DirigentPolicy.dataset_normalization(robot, model_cfg, actions)
