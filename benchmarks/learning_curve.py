@@ -70,15 +70,12 @@ def train_config(name: str, data: Path, run: Path, split: str, steps: int, seed:
 
 
 def group_metrics(metrics: dict[str, Any], people: list[str]) -> dict[str, Any] | None:
-    per = metrics["per_participant"]
-    rows = [(per[p], per[p]["n_frames"]) for p in people if p in per]
-    if not rows:
-        return None
-    n = sum(w for _, w in rows)
-    out: dict[str, Any] = {"n_frames": n}
-    for key in ("joint_mse", "arm_joint_mse", "hand_mse", "cartesian_mse"):
-        out[key] = sum(r[key] * w for r, w in rows) / n
-    out["axis_mm"] = {a: 1000 * sum(r["axis_error_m"][a] * w for r, w in rows) / n for a in "xyz"}
+    """The demo's frame-weighted aggregate over `people`, with the axes in mm."""
+    from dirigent.demo import _aggregate
+
+    out = _aggregate(metrics["per_participant"], people)
+    if out is not None:
+        out["axis_mm"] = {a: 1000 * v for a, v in out.pop("axis_error_m").items()}
     return out
 
 

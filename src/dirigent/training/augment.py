@@ -69,7 +69,8 @@ def mirror_map(robot: Any, tol: float = 1e-4) -> tuple[torch.Tensor, torch.Tenso
             f"(best {1000 * best[0]:.1f} mm off)"
         )
     low, high = robot.limits
-    if (low[perm] * best[1]).minimum(high[perm] * best[1]).sub(low).min() < -1e-6:
+    a, b = low[perm] * best[1], high[perm] * best[1]
+    if (a.minimum(b) - low).abs().max() > 1e-6 or (a.maximum(b) - high).abs().max() > 1e-6:
         raise ValueError(f"mirror: the mirrored joint limits of {robot.name!r} are not the other arm's")
     out = (torch.tensor(perm), best[1])
     _MIRROR_CACHE[key] = out
@@ -96,8 +97,11 @@ def _colour_factors(b: int, gen: torch.Generator) -> list[torch.Tensor]:
 
 def _colour(img: torch.Tensor, factors: list[torch.Tensor]) -> torch.Tensor:
     """Apply `_colour_factors` to [B, 3, H, W] (or [B, K, 3, H, W]: the same change for all K frames)."""
-    sat, con, bri, tint = (f.view(f.shape[0], *([1] * (img.ndim - 4)), *f.shape[1:]) for f in factors)
-    grey = (img * torch.tensor([0.299, 0.587, 0.114]).view(3, 1, 1)).sum(-3, keepdim=True)
+    sat, con, bri, tint = (
+        f.to(img.device).view(f.shape[0], *([1] * (img.ndim - 4)), *f.shape[1:]) for f in factors
+    )
+    luma = torch.tensor([0.299, 0.587, 0.114], device=img.device).view(3, 1, 1)
+    grey = (img * luma).sum(-3, keepdim=True)
     img = grey + (img - grey) * sat
     mean = img.mean(dim=(-3, -2, -1), keepdim=True)
     img = mean + (img - mean) * con
@@ -118,7 +122,7 @@ def _affine(imgs: list[torch.Tensor], gen: torch.Generator, scale_range: float) 
     out = []
     for img in imgs:
         flat = img.reshape(b, -1, *img.shape[-2:])
-        grid = F.affine_grid(theta.to(flat.dtype), list(flat.shape), align_corners=False)
+        grid = F.affine_grid(theta.to(flat.device, flat.dtype), list(flat.shape), align_corners=False)
         warped = F.grid_sample(flat, grid, mode="bilinear", padding_mode="border", align_corners=False)
         out.append(warped.reshape(img.shape))
     return out
@@ -145,17 +149,15 @@ class Augmenter:
         out = dict(batch)
         img = torch.as_tensor(batch["image"]).float()
         past = batch.get("past_images")
-        device = img.device
-        img = img.cpu()
-        past = None if past is None else torch.as_tensor(past).float().cpu()
-        if self.mirror:
-            flip = torch.rand(img.shape[0], generator=gen) < 0.5
+        past = None if past is None else torch.as_tensor(past).float()
+        if self.mirror:  # the draws come from a CPU generator, the work runs where the batch is
+            flip = (torch.rand(img.shape[0], generator=gen) < 0.5).to(img.device)
             img = torch.where(flip.view(-1, 1, 1, 1), img.flip(-1), img)
             if past is not None:
                 past = torch.where(flip.view(-1, 1, 1, 1, 1), past.flip(-1), past)
             q = torch.as_tensor(batch["action"])
-            mirrored = mirror_actions(q.float().cpu(), self.robot).to(q.dtype)
-            out["action"] = torch.where(flip.view(-1, 1), mirrored, q.cpu()).to(q.device)
+            mirrored = mirror_actions(q.float(), self.robot).to(q.dtype)
+            out["action"] = torch.where(flip.view(-1, 1).to(q.device), mirrored, q)
         if self.kind != "none":
             factors = _colour_factors(img.shape[0], gen)
             img = _colour(img, factors)
@@ -167,7 +169,7 @@ class Augmenter:
                 img, past = _affine([img, past], gen, scale)
             else:
                 (img,) = _affine([img], gen, scale)
-        out["image"] = img.to(device)
+        out["image"] = img
         if past is not None:
-            out["past_images"] = past.to(device)
+            out["past_images"] = past
         return out

@@ -507,7 +507,7 @@ def train(cfg: TrainConfig) -> TrainResult:
             sampler.set_epoch(state.epoch, state.batch_in_epoch)
             t_session = time.monotonic()
             for batch in loader:
-                batch = to_device(augmenter(batch, state.step), device)
+                batch = augmenter(to_device(batch, device), state.step)
                 lr = learning_rate(cfg, state.step, horizon)
                 for g in optimizer.param_groups:
                     g["lr"] = lr
