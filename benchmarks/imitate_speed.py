@@ -28,12 +28,9 @@ def write_episode_video(data: Path, episode: int, path: Path, max_frames: int | 
     if not len(rows):
         raise SystemExit(f"{data}: no frames of episode {episode}")
     rows = rows[np.argsort(meta.frame_index[rows], kind="stable")][:max_frames]
-    paths = meta.read_column(meta.image_key)
     writer = None
     for i in rows:
-        bgr = cv2.imread(str(data / paths[i]))
-        if bgr is None:
-            raise SystemExit(f"{data / paths[i]}: not a readable image")
+        bgr = np.ascontiguousarray(meta.image(int(i))[:, :, ::-1])
         if writer is None:
             h, w = bgr.shape[:2]
             writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), float(meta.fps), (w, h))

@@ -35,7 +35,6 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
 
     import torch
-    from PIL import Image
 
     from dirigent.cli import main as cli
     from dirigent.data import load_meta
@@ -60,9 +59,7 @@ def main(argv: list[str] | None = None) -> int:
     imitator = Imitator.from_pretrained(args.run)
     robot = imitator.policy.robot
     t0 = time.perf_counter()
-    preds = np.stack(
-        [imitator(np.asarray(Image.open(meta.image_path(i)).convert("RGB"))) for i in range(meta.n_frames)]
-    )
+    preds = np.stack([imitator(meta.image(i)) for i in range(meta.n_frames)])
     seconds = time.perf_counter() - t0
     true = np.stack(meta.read_column("action")).astype(np.float32)
     fk = robot.forward_kinematics

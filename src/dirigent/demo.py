@@ -210,7 +210,6 @@ def _frames_figure(run: Path, data: Path, indices: np.ndarray, unseen: str, path
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from PIL import Image
 
     from dirigent.data import load_meta
     from dirigent.inference import Imitator
@@ -225,7 +224,7 @@ def _frames_figure(run: Path, data: Path, indices: np.ndarray, unseen: str, path
     rows = (n + cols - 1) // cols
     fig = plt.figure(figsize=(4.4 * cols, 2.4 * rows))
     for k, idx in enumerate(indices):
-        image = np.asarray(Image.open(meta.image_path(int(idx))).convert("RGB"))
+        image = meta.image(int(idx))
         pred = imitator(image)
         person = meta.frame_participant[idx]
         ax = fig.add_subplot(rows, 2 * cols, 2 * k + 1)

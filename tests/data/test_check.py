@@ -14,6 +14,7 @@ from dirigent.cli import main
 from dirigent.data.check import check_dataset
 
 DATA1 = "data/chunk-000/file-001.parquet"
+DATA2 = "data/chunk-000/file-002.parquet"
 
 
 @pytest.fixture
@@ -61,16 +62,46 @@ def _too_high(a):
     return a
 
 
+def _image(table, row, data):
+    key = "observation.images.left_eye"
+    col = table.column(key).combine_chunks()
+    frames = col.field("bytes").to_pylist()
+    frames[row] = data
+    new = pa.StructArray.from_arrays(
+        [pa.array(frames, pa.binary()), col.field("path")], fields=list(col.type)
+    )
+    return _set_column(table, key, new)
+
+
+def _drop_tasks_index(root):
+    path = root / "meta/tasks.parquet"
+    pq.write_table(pq.read_table(path).replace_schema_metadata(None), path)
+
+
 CORRUPTIONS = {
     "missing image": (
-        lambda r: (r / "images/observation.images.left_eye/episode-000001/frame-000002.jpg").unlink(),
-        "episode-000001/frame-000002.jpg: image missing (episode 1, frame 2)",
+        lambda r: _rewrite(r, DATA1, lambda t: _image(t, 2, None)),
+        f"{DATA1}: row 2: image bytes missing (episode 1, frame 2)",
     ),
     "undecodable image": (
-        lambda r: (r / "images/observation.images.left_eye/episode-000002/frame-000000.jpg").write_bytes(
-            b"xx"
+        lambda r: _rewrite(r, DATA2, lambda t: _image(t, 0, b"xx")),
+        f"{DATA2}: row 0: cannot decode image (episode 2, frame 0)",
+    ),
+    "tasks not indexed by task": (
+        _drop_tasks_index,
+        "tasks.parquet: not indexed by the task string",
+    ),
+    "no camera stats": (
+        lambda r: (r / "meta/stats.json").write_text(
+            json.dumps(
+                {
+                    k: v
+                    for k, v in json.loads((r / "meta/stats.json").read_text()).items()
+                    if "images" not in k
+                }
+            )
         ),
-        "episode-000002/frame-000000.jpg: cannot decode image",
+        "stats.json: no entry for the camera 'observation.images.left_eye'",
     ),
     "nan action": (
         lambda r: _rewrite(r, DATA1, lambda t: _actions(t, _nan)),

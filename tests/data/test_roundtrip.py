@@ -35,10 +35,9 @@ def test_layout_and_info(dataset, robot):
     assert table.schema.field("timestamp").type == "float"
     assert table.schema.field("action").type == pa.list_(pa.float32(), 26)
     assert table.column("index").to_pylist() == [7, 8, 9, 10, 11]
-    assert table.column("observation.images.left_eye").to_pylist()[1] == (
-        "images/observation.images.left_eye/episode-000002/frame-000001.jpg"
-    )
-    assert (root / table.column("observation.images.left_eye").to_pylist()[1]).is_file()
+    frame = table.column("observation.images.left_eye").to_pylist()[1]
+    assert frame["path"] == "frame-000001.jpg" and frame["bytes"][:3] == b"\xff\xd8\xff"
+    assert table.num_rows == 5 and not (root / "images").exists()  # frames live only in the data file
     assert pq.read_table(root / "meta/tasks.parquet").to_pylist() == [
         {"task_index": 0, "task": "diri"},
         {"task_index": 1, "task": "wave"},
@@ -101,7 +100,8 @@ def test_read_back_png_exact(tmp_path, robot):
     for i in range(len(ds)):
         got = (ds[i]["image"].permute(1, 2, 0).numpy() * 255).round().astype(np.uint8)
         np.testing.assert_array_equal(got, frames[i])
-    assert (root / "images/observation.images.left_eye/episode-000001/frame-000002.png").is_file()
+    assert load_meta(root).episode_images(1)[2][:8] == b"\x89PNG\r\n\x1a\n"
+    np.testing.assert_array_equal(load_meta(root).image(6), frames[6])
 
 
 def test_copy_image_files(tmp_path, robot):
@@ -119,8 +119,7 @@ def test_copy_image_files(tmp_path, robot):
         paths.append(src / f"{i}.jpg")
     with DatasetWriter(tmp_path / "ds", robot, fps=5) as w:
         w.add_episode(paths, np.zeros((3, 26), np.float32), [0.0, 0.2, 0.4], "p1", "r", "t")
-    copied = tmp_path / "ds/images/observation.images.left_eye/episode-000000/frame-000002.jpg"
-    assert copied.read_bytes() == paths[2].read_bytes()
+    assert load_meta(tmp_path / "ds").episode_images(0)[2] == paths[2].read_bytes()
     assert load_meta(tmp_path / "ds").info["features"]["observation.images.left_eye"]["shape"] == [24, 20, 3]
 
 
@@ -213,8 +212,16 @@ def test_cache_with_missing_image_fails_cleanly(dataset):
     from dirigent.data import DatasetError
 
     root, _ = dataset
-    victim = root / "images/observation.images.left_eye/episode-000003/frame-000002.jpg"
-    victim.unlink()
-    with pytest.raises(DatasetError, match=f"{victim}: image file not found"):
+    victim = root / "data/chunk-000/file-003.parquet"
+    table = pq.read_table(victim)
+    key = "observation.images.left_eye"
+    col = table.column(key).combine_chunks()
+    frames = col.field("bytes").to_pylist()
+    frames[2] = None
+    broken = pa.StructArray.from_arrays(
+        [pa.array(frames, pa.binary()), col.field("path")], fields=list(col.type)
+    )
+    pq.write_table(table.set_column(table.column_names.index(key), key, broken), victim)
+    with pytest.raises(DatasetError, match=f"{victim}: row 2: {key} has no image bytes"):
         DiriDataset(root, image_size=8, cache=True)
     assert [p.name for p in (root / "cache").iterdir() if p.suffix in (".npy", ".tmp")] == []

@@ -155,7 +155,7 @@ def test_import_cli_end_to_end(tmp_path, robot, capsys):
     meta = load_meta(out)
     assert [e["recording"] for e in meta.episodes] == ["rec_a", "rec_b"] and meta.n_frames == 12
     assert meta.fps == 10.0
-    assert (out / "images/observation.images.left_eye/episode-000001/frame-000005.jpg").is_file()
+    assert len(meta.episode_images(1)) == 6 and not (out / "images").exists()
     assert main(["data", "check", str(out)]) == 0
 
 

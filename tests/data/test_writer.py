@@ -15,7 +15,7 @@ def _episode(robot, rng, n=3):
 
 
 def test_resume_after_interrupted_commit(tmp_path, robot, monkeypatch):
-    """Data file + images written, the episode row not: the episode does not count and is redone."""
+    """Data file written, the episode row not: the episode does not count and is redone."""
     root = tmp_path / "ds"
     write_dataset(root, robot, episodes=EPISODES[:2], keypoints=False, finalize=False)
     rng = np.random.default_rng(1)
@@ -31,16 +31,13 @@ def test_resume_after_interrupted_commit(tmp_path, robot, monkeypatch):
     w.close()
     monkeypatch.undo()
     # what a hard kill in the middle of the next episode leaves behind
-    tmp_imgs = root / "images/observation.images.left_eye/.tmp-episode-000003"
-    tmp_imgs.mkdir()
-    (tmp_imgs / "frame-000000.jpg").write_bytes(b"half")
     (root / "data/chunk-000/.file-003.parquet.x1.tmp").write_bytes(b"half")
 
     w = DatasetWriter(root, robot, fps=10)
     assert w.num_episodes == 2 and w.num_frames == 7 and not w.has_episode("p2_run1")
     assert "data/chunk-000/file-002.parquet" in w.recovered
     assert not (root / "data/chunk-000/file-002.parquet").exists()
-    assert not tmp_imgs.exists() and not (root / "data/chunk-000/.file-003.parquet.x1.tmp").exists()
+    assert not (root / "data/chunk-000/.file-003.parquet.x1.tmp").exists()
     assert w.has_episode("p1_run2")
     assert w.add_episode(*_episode(robot, rng, 4), "p2", "p2_run1", "diri") == 2
     w.finalize()
@@ -50,7 +47,7 @@ def test_resume_after_interrupted_commit(tmp_path, robot, monkeypatch):
 
 
 def test_interrupted_frames_leave_nothing(tmp_path, robot):
-    """A frame source that fails half-way: no episode, no temp folder, the next episode gets the index."""
+    """A frame source that fails half-way: no episode, no file, the next episode gets the index."""
     root = tmp_path / "ds"
     rng = np.random.default_rng(2)
     frames, actions, ts = _episode(robot, rng, 4)
@@ -63,8 +60,8 @@ def test_interrupted_frames_leave_nothing(tmp_path, robot):
     w = DatasetWriter(root, robot, fps=10)
     with pytest.raises(RuntimeError):
         w.add_episode(broken(), actions, ts, "p1", "r1", "diri")
-    img_root = root / "images/observation.images.left_eye"
-    assert not img_root.exists() or list(img_root.iterdir()) == []
+    assert not (root / "data").exists() or list((root / "data").rglob("*")) == []
+    assert not (root / "images").exists()
     assert w.num_episodes == 0
     assert w.add_episode(iter(frames), actions, ts, "p1", "r1", "diri") == 0
     w.finalize()
@@ -140,7 +137,8 @@ def test_bad_image_files(tmp_path, robot):
     # png given to a jpg dataset is re-encoded
     w.add_episode([good, good], actions, ts, "p1", "r", "diri")
     w.finalize()
-    assert (tmp_path / "ds/images/observation.images.left_eye/episode-000000/frame-000001.jpg").is_file()
+    stored = load_meta(tmp_path / "ds").episode_images(0)
+    assert all(b[:3] == b"\xff\xd8\xff" for b in stored)  # JPEG
 
 
 def test_extra_features_must_match(tmp_path, robot):

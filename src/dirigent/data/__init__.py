@@ -1,12 +1,15 @@
 """The dataset: LeRobotDataset v3.0 layout on disk, writer, reader, training cache, splits, sync, importer.
 
     DIR/meta/info.json                      fps, robot_type, features (dtype/shape/names), totals, images
-    DIR/meta/stats.json                     min/max/mean/std/count per numeric feature (written by finalize())
-    DIR/meta/tasks.parquet                  task_index, task
+    DIR/meta/stats.json                     min/max/mean/std/count per feature, the camera's per channel
+    DIR/meta/tasks.parquet                  task_index, task (pandas index: task, as lerobot reads it)
     DIR/meta/episodes/chunk-000/file-000.parquet   one row per episode (the commit point of each episode)
-    DIR/data/chunk-CCC/file-FFF.parquet     frame rows of episode C*1000+F
-    DIR/images/observation.images.<camera>/episode-EEEEEE/frame-FFFFFF.jpg   (or .png)
+    DIR/data/chunk-CCC/file-FFF.parquet     frame rows of episode C*1000+F, each with its JPEG/PNG bytes
     DIR/cache/images_<S>px_<fingerprint>.npy   decoded uint8 frames at training resolution (DiriDataset)
+
+Frames are embedded as lerobot embeds `dtype: "image"` features, so `LeRobotDataset(..., root=DIR)` loads
+a dataset from any working directory (benchmarks/lerobot_interop.py proves it with lerobot 0.4.4);
+datasets written with frames as files under images/ are converted by `dirigent data upgrade DIR`.
 
     with DatasetWriter(DIR, "nicol", fps=30) as w:          # one writer per dataset (file lock)
         if not w.has_episode("p01_run1"):

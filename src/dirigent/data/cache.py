@@ -1,7 +1,8 @@
 """The decoded uint8 training cache: [N, S, S, 3] .npy under DIR/cache/, memory-mapped by every reader.
 
 The file name holds the resolution and a fingerprint of the data files (name, size, mtime of every parquet
-and image file), so a changed dataset gets a new cache; it is written under a temporary name and renamed.
+file, which holds the frames), so a changed dataset gets a new cache; it is written under a temporary name
+and renamed.
 """
 
 from __future__ import annotations
@@ -13,10 +14,10 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
-from PIL import Image
 
 from dirigent.data import format as fmt
 from dirigent.data.errors import DatasetError
+from dirigent.data.images import decode_image
 from dirigent.data.meta import DatasetMeta
 from dirigent.utils.progress import progress
 
@@ -25,31 +26,10 @@ CACHE_VERSION = 1
 BLOCK = 512
 
 
-def load_image(path: Path, size: int) -> np.ndarray:
-    """Decode one stored frame and resize it to size x size (PIL, antialiased) -> uint8 [S, S, 3]."""
-    try:
-        with Image.open(path) as img:
-            # Let libjpeg decode at a reduced scale, but never below 2x the target, then resample properly.
-            img.draft("RGB", (2 * size, 2 * size))
-            img = img.convert("RGB")
-            if img.size != (size, size):
-                img = img.resize((size, size), Image.Resampling.BICUBIC)
-            return np.array(img, dtype=np.uint8)
-    except FileNotFoundError:
-        raise DatasetError(f"{path}: image file not found") from None
-    except (OSError, SyntaxError, ValueError) as e:
-        raise DatasetError(f"{path}: cannot decode image: {e}") from None
-
-
 def fingerprint(meta: DatasetMeta) -> str:
-    """Hash of the names, sizes and modification times of the episodes table, data files and images."""
+    """Hash of the names, sizes and modification times of the episodes table and the data files."""
     h = hashlib.sha256(f"v{CACHE_VERSION}".encode())
     files = [meta.root / fmt.EPISODES_PATH, *meta.data_files()]
-    for ep in meta.episodes:
-        d = meta.root / fmt.image_dir_relpath(meta.image_key, ep["episode_index"])
-        if d.is_dir():
-            with os.scandir(d) as it:
-                files += sorted(Path(e.path) for e in it)
     for f in files:
         try:
             st = f.stat()
@@ -73,18 +53,23 @@ def ensure_cache(meta: DatasetMeta, size: int, workers: int | None = None) -> Pa
         fcntl.flock(lock, fcntl.LOCK_EX)  # another process building the same cache: wait, then reuse it
         if path.exists():
             return path
-        rel = meta.read_column(meta.image_key)
+        n = meta.n_frames
         tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-        out = np.lib.format.open_memmap(tmp, mode="w+", dtype=np.uint8, shape=(len(rel), size, size, 3))
+        out = np.lib.format.open_memmap(tmp, mode="w+", dtype=np.uint8, shape=(n, size, size, 3))
         try:
             workers = workers or min(8, os.cpu_count() or 1)
-            bar = progress(total=len(rel), desc=f"cache {size}px", unit="img")
+            bar = progress(total=n, desc=f"cache {size}px", unit="img")
             with ThreadPoolExecutor(workers) as pool:  # PIL decodes without the GIL
-                for start in range(0, len(rel), BLOCK):  # blocks bound the decoded images held in memory
-                    block = rel[start : start + BLOCK]
-                    for i, img in enumerate(pool.map(lambda r: load_image(meta.root / r, size), block)):
-                        out[start + i] = img
-                    bar.update(len(block))
+                for ep in meta.episodes:  # one episode's encoded frames in memory at a time
+                    e, first = ep["episode_index"], ep["dataset_from_index"]
+                    frames = meta.episode_images(e)
+                    for start in range(0, len(frames), BLOCK):  # bounds the decoded images held at once
+                        block = frames[start : start + BLOCK]
+                        where = f"{meta.root}: episode {e}, frame {{}}"
+                        jobs = [(b, where.format(start + i)) for i, b in enumerate(block)]
+                        for i, img in enumerate(pool.map(lambda j: decode_image(j[0], size, j[1]), jobs)):
+                            out[first + start + i] = img
+                        bar.update(len(block))
             bar.close()
             out.flush()
             del out

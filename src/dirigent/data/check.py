@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import io
 import json
 import os
 from pathlib import Path
@@ -18,6 +19,7 @@ from dirigent.data.stats import column_array
 
 LIMIT_TOLERANCE = 1e-4  # radians; float32 storage of values that sit exactly on a limit
 QUICK_IMAGES_PER_EPISODE = 3
+UPGRADE = "run `dirigent data upgrade DIR`"
 
 
 @dataclasses.dataclass
@@ -72,7 +74,7 @@ class CheckReport:
 def _expected_type(name: str, feature: dict[str, Any]) -> pa.DataType | None:
     """Arrow type a data-file column must have: index columns are scalars, the others fixed-size lists."""
     if feature["dtype"] == "image":
-        return pa.string()
+        return fmt.IMAGE_STRUCT
     base = {"float32": pa.float32(), "int64": pa.int64()}.get(feature["dtype"])
     if base is None or name in fmt.INDEX_COLUMNS:
         return base
@@ -92,6 +94,7 @@ def check_dataset(root: str | os.PathLike, quick: bool = False, seed: int = 0) -
 def _check(report: CheckReport, quick: bool, rng: np.random.Generator) -> None:
     root = report.root
     info = fmt.read_info(root)
+    fmt.require_current_layout(root, info)
     problems = report.problems
     key = info["image_key"]
     feats = info["features"]
@@ -100,8 +103,21 @@ def _check(report: CheckReport, quick: bool, rng: np.random.Generator) -> None:
     if not episodes:
         raise DatasetError(f"{root}: the dataset is empty (no episodes in {fmt.EPISODES_PATH})")
     report.participants = sorted({ep["participant"] for ep in episodes}, key=fmt.natural_key)
-    tasks = [str(t) for t in fmt.read_parquet(root / fmt.TASKS_PATH, "tasks").column("task").to_pylist()]
+    tasks_table = fmt.read_parquet(root / fmt.TASKS_PATH, "tasks")
+    tasks = [str(t) for t in tasks_table.column("task").to_pylist()]
     report.tasks = tasks
+    pandas_meta = json.loads((tasks_table.schema.metadata or {}).get(b"pandas", b"{}"))
+    if pandas_meta.get("index_columns") != ["task"]:
+        problems.append(
+            f"{root / fmt.TASKS_PATH}: not indexed by the task string (pandas index_columns "
+            f"{pandas_meta.get('index_columns')}; lerobot reads tasks.iloc[i].name); {UPGRADE}"
+        )
+    missing_ep = [f.name for f in fmt.EPISODES_SCHEMA if f.name not in episodes[0]]
+    if missing_ep:
+        problems.append(f"{root / fmt.EPISODES_PATH}: columns {missing_ep} missing; {UPGRADE}")
+    for field in ("data_files_size_in_mb", "video_files_size_in_mb"):
+        if field not in info:
+            problems.append(f"{root / fmt.INFO_PATH}: missing field {field!r}; {UPGRADE}")
 
     names = list(feats["action"]["names"])
     report.action_names = names
@@ -192,30 +208,33 @@ def _check(report: CheckReport, quick: bool, rng: np.random.Generator) -> None:
             elif c == "action":
                 amin = np.minimum(amin, v.min(0))
                 amax = np.maximum(amax, v.max(0))
-        rel = table.column(key).to_pylist()
+        images = table.column(key).combine_chunks()
+        data, names_col = images.field("bytes").to_pylist(), images.field("path").to_pylist()
         rows = range(L)
         if quick:
             picks = {0, L - 1} | set(rng.integers(0, L, QUICK_IMAGES_PER_EPISODE).tolist())
             rows = sorted(picks)
+        want_format = {"jpg": "JPEG", "png": "PNG"}[ext]
         for r in rows:
-            want_rel = fmt.image_relpath(key, e, r, ext)
-            if rel[r] != want_rel:
-                problems.append(f"{where}: row {r}: image path {rel[r]!r}, expected {want_rel!r}")
-                continue
+            want_name = fmt.frame_name(r, ext)
+            if names_col[r] != want_name:
+                problems.append(f"{where}: row {r}: image name {names_col[r]!r}, expected {want_name!r}")
             report.images_checked += 1
-            img_path = root / rel[r]
-            if not img_path.exists():
-                problems.append(f"{img_path}: image missing (episode {e}, frame {r})")
+            if not data[r]:
+                problems.append(f"{where}: row {r}: image bytes missing (episode {e}, frame {r})")
                 continue
             try:
-                with Image.open(img_path) as img:
+                with Image.open(io.BytesIO(data[r])) as img:
                     img.load()
                     got = [img.height, img.width, len(img.getbands())]
+                    got_format = img.format
             except (OSError, SyntaxError, ValueError) as err:
-                problems.append(f"{img_path}: cannot decode image: {err}")
+                problems.append(f"{where}: row {r}: cannot decode image (episode {e}, frame {r}): {err}")
                 continue
             if shape is not None and got != shape:
-                problems.append(f"{img_path}: image is {got}, info.json says {shape}")
+                problems.append(f"{where}: row {r}: image is {got}, info.json says {shape}")
+            if got_format != want_format:
+                problems.append(f"{where}: row {r}: image is {got_format}, info.json says {ext}")
         report.frames += L
 
     for what, have in (("total_episodes", len(episodes)), ("total_frames", report.frames)):
@@ -237,6 +256,8 @@ def _check(report: CheckReport, quick: bool, rng: np.random.Generator) -> None:
         problems.append(f"{stats_path}: missing (the writer was not finalized)")
     else:
         stats = json.loads(stats_path.read_text())
+        if key not in stats:
+            problems.append(f"{stats_path}: no entry for the camera {key!r}; {UPGRADE}")
         count = stats.get("action", {}).get("count", [None])[0]
         if count != report.frames:
             problems.append(

@@ -1,4 +1,10 @@
-"""The on-disk layout (LeRobotDataset v3.0 with images stored as files) and small shared readers."""
+"""The on-disk layout (LeRobotDataset v3.0, frames embedded in the data files) and small shared readers.
+
+Frames are stored as lerobot stores `dtype: "image"` features: the encoded JPEG/PNG bytes in the frame's row,
+as a struct {bytes, path} with the Hugging Face `datasets` Image type in the schema metadata, so that
+`LeRobotDataset` (and `datasets`) decode them from any working directory. Datasets written before this
+layout kept the frames as files under images/ (`storage: "file"`); `dirigent data upgrade DIR` converts them.
+"""
 
 from __future__ import annotations
 
@@ -15,6 +21,7 @@ from dirigent.data.errors import DatasetError
 CODEBASE_VERSION = "v3.0"
 CHUNKS_SIZE = 1000
 DATA_PATH = "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
+# The legacy layout's frame files (read only by `dirigent data upgrade`).
 IMAGE_PATH = "images/{image_key}/episode-{episode_index:06d}/frame-{frame_index:06d}.{ext}"
 INFO_PATH = "meta/info.json"
 STATS_PATH = "meta/stats.json"
@@ -22,6 +29,15 @@ TASKS_PATH = "meta/tasks.parquet"
 EPISODES_PATH = "meta/episodes/chunk-000/file-000.parquet"
 IMAGE_FORMATS = ("jpg", "png")
 JPEG_QUALITY = 95
+IMAGE_STORAGE = "embedded"
+LEGACY_IMAGE_STORAGE = "file"
+# lerobot's / datasets' Image storage type: the encoded file bytes and a file name.
+IMAGE_STRUCT = pa.struct([("bytes", pa.binary()), ("path", pa.string())])
+# Rows per parquet row group: random access to one frame reads one group (~2 MB of JPEG at 256 px).
+ROW_GROUP_ROWS = 128
+# lerobot's defaults (used only when lerobot itself appends to a dataset).
+DATA_FILES_SIZE_IN_MB = 100
+VIDEO_FILES_SIZE_IN_MB = 200
 
 # Columns every frame row has, in order (LeRobot's DEFAULT_FEATURES).
 INDEX_COLUMNS = ("timestamp", "frame_index", "episode_index", "index", "task_index")
@@ -35,6 +51,8 @@ EPISODES_SCHEMA = pa.schema(
         ("dataset_to_index", pa.int64()),
         ("data/chunk_index", pa.int64()),
         ("data/file_index", pa.int64()),
+        ("meta/episodes/chunk_index", pa.int64()),
+        ("meta/episodes/file_index", pa.int64()),
         ("tasks", pa.list_(pa.string())),
         ("task_index", pa.int64()),
         ("task", pa.string()),
@@ -46,6 +64,22 @@ EPISODES_SCHEMA = pa.schema(
     ]
 )
 TASKS_SCHEMA = pa.schema([("task_index", pa.int64()), ("task", pa.string())])
+# pandas metadata that makes `pd.read_parquet(tasks)` index the rows by the task string, as lerobot
+# reads it (`tasks.iloc[task_index].name`); written by hand so that pandas is not a dependency.
+TASKS_PANDAS_METADATA = {
+    "index_columns": ["task"],
+    "column_indexes": [
+        {"name": None, "field_name": None, "pandas_type": "unicode", "numpy_type": "object", "metadata": None}
+    ],
+    "columns": [
+        {"name": "task_index", "field_name": "task_index", "pandas_type": "int64", "numpy_type": "int64",
+         "metadata": None},
+        {"name": "task", "field_name": "task", "pandas_type": "unicode", "numpy_type": "object",
+         "metadata": None},
+    ],
+    "creator": {"library": "pyarrow", "version": pa.__version__},
+    "pandas_version": "2.2.3",
+}
 
 
 def image_key(camera: str) -> str:
@@ -71,7 +105,7 @@ def image_relpath(key: str, episode_index: int, frame_index: int, ext: str) -> s
 
 
 def frame_schema(n_actions: int, key: str, extras: dict[str, int]) -> pa.Schema:
-    """Arrow schema of a data file: index columns, `action`, the image path, then extra float features."""
+    """Arrow schema of a data file: index columns, `action`, the image, then extra float features."""
     fields = [
         pa.field("timestamp", pa.float32()),
         pa.field("frame_index", pa.int64()),
@@ -79,10 +113,38 @@ def frame_schema(n_actions: int, key: str, extras: dict[str, int]) -> pa.Schema:
         pa.field("index", pa.int64()),
         pa.field("task_index", pa.int64()),
         pa.field("action", pa.list_(pa.float32(), n_actions)),
-        pa.field(key, pa.string()),
+        pa.field(key, IMAGE_STRUCT),
     ]
     fields += [pa.field(name, pa.list_(pa.float32(), width)) for name, width in extras.items()]
-    return pa.schema(fields)
+    # Only the image column is described: `datasets` takes the other columns' types from Arrow, so this
+    # reads the same in datasets 2.x to 4.x.
+    hf = {"info": {"features": {key: {"_type": "Image"}}}}
+    return pa.schema(fields, metadata={b"huggingface": json.dumps(hf).encode()})
+
+
+def tasks_table(tasks: list[str]) -> pa.Table:
+    """meta/tasks.parquet: task_index and task columns, indexed by the task string for pandas."""
+    table = pa.Table.from_pydict({"task_index": list(range(len(tasks))), "task": tasks}, schema=TASKS_SCHEMA)
+    return table.replace_schema_metadata({b"pandas": json.dumps(TASKS_PANDAS_METADATA).encode()})
+
+
+def frame_name(frame_index: int, ext: str) -> str:
+    """The file name kept beside each frame's bytes (what lerobot's writer keeps)."""
+    return f"frame-{frame_index:06d}.{ext}"
+
+
+def image_storage(info: dict[str, Any]) -> str:
+    return info["features"][info["image_key"]].get("info", {}).get("storage", LEGACY_IMAGE_STORAGE)
+
+
+def require_current_layout(root: Path, info: dict[str, Any]) -> None:
+    """Refuse a dataset whose frames are files (the layout before frames were embedded)."""
+    if image_storage(info) != IMAGE_STORAGE:
+        raise DatasetError(
+            f"{root}: frames are stored as files under images/ (the layout before they were embedded in "
+            f"the data files, which lerobot needs); run `dirigent data upgrade {root}` once (it keeps "
+            "every frame byte for byte)"
+        )
 
 
 def features_dict(
@@ -105,11 +167,10 @@ def features_dict(
             "shape": image_shape,
             "names": ["height", "width", "channels"],
             "info": {
-                "storage": "file",
+                "storage": IMAGE_STORAGE,
                 "format": image_format,
                 "quality": JPEG_QUALITY if image_format == "jpg" else None,
                 "chroma_subsampling": "4:4:4" if image_format == "jpg" else None,
-                "path": IMAGE_PATH,
             },
         },
     }
@@ -152,6 +213,15 @@ def read_parquet(path: Path, what: str) -> pa.Table:
         return pq.read_table(path)
     except (pa.ArrowInvalid, OSError) as e:
         raise DatasetError(f"{path}: unreadable {what} file: {e}") from None
+
+
+def read_parquet_columns(path: Path, columns: list[str], what: str) -> pa.Table:
+    if not path.exists():
+        raise DatasetError(f"{path}: {what} file not found")
+    try:
+        return pq.read_table(path, columns=columns)
+    except (pa.ArrowInvalid, OSError, KeyError) as e:
+        raise DatasetError(f"{path}: unreadable {what} file (columns {columns}): {e}") from None
 
 
 def read_episodes(root: Path) -> list[dict[str, Any]]:

@@ -12,6 +12,7 @@ import numpy as np
 
 from dirigent.data import format as fmt
 from dirigent.data.errors import DatasetError
+from dirigent.data.images import FrameStore, decode_image, read_episode_images
 from dirigent.data.stats import column_array
 
 
@@ -34,6 +35,7 @@ class DatasetMeta:
     frame_task: np.ndarray
     """[N] str task name of each frame."""
     _columns: dict[str, np.ndarray] = dataclasses.field(default_factory=dict, repr=False)
+    _frames: FrameStore | None = dataclasses.field(default=None, repr=False)
 
     @property
     def robot(self) -> str:
@@ -85,38 +87,51 @@ class DatasetMeta:
         return [self.root / fmt.data_relpath(ep["episode_index"]) for ep in self.episodes]
 
     def read_column(self, name: str) -> np.ndarray:
-        """A per-frame column of the whole dataset, read once: [N] or [N, D] (image column: paths)."""
+        """A numeric per-frame column of the whole dataset, read once: [N] or [N, D]."""
         if name in self._columns:
             return self._columns[name]
         if name not in self.info["features"]:
             raise DatasetError(f"{self.root}: no feature {name!r}; have {sorted(self.info['features'])}")
+        if name == self.image_key:
+            raise DatasetError(f"{self.root}: {name!r} holds images; use episode_images() or image()")
         parts = []
         for ep, path in zip(self.episodes, self.data_files(), strict=True):
-            table = fmt.read_parquet(path, "data")
-            if name not in table.column_names:
-                raise DatasetError(f"{path}: column {name!r} missing")
+            table = fmt.read_parquet_columns(path, [name], "data")
             if len(table) != ep["length"]:
                 raise DatasetError(f"{path}: {len(table)} rows, episodes table says {ep['length']}")
-            if name == self.image_key:
-                parts.append(np.array(table.column(name).to_pylist(), dtype=str))
-            else:
-                parts.append(column_array(table, name))
+            parts.append(column_array(table, name))
         out = np.concatenate(parts)
         out.setflags(write=False)  # memoised and shared: callers copy before changing it
         self._columns[name] = out
         return out
 
-    def image_path(self, index: int) -> Path:
-        """Absolute path of frame `index`'s image (from the path template; the data files hold the same)."""
-        ep = int(self.frame_episode[index])
-        ext = self.info["features"][self.image_key]["info"]["format"]
-        return self.root / fmt.image_relpath(self.image_key, ep, int(self.frame_index[index]), ext)
+    def episode_images(self, episode_index: int) -> list[bytes]:
+        """The encoded frames (JPEG/PNG bytes) of one episode, in frame order."""
+        ep = self.episodes[episode_index]
+        path = self.root / fmt.data_relpath(episode_index)
+        frames = read_episode_images(path, self.image_key)
+        if len(frames) != ep["length"]:
+            raise DatasetError(f"{path}: {len(frames)} rows, episodes table says {ep['length']}")
+        return frames
+
+    def image_bytes(self, index: int) -> bytes:
+        """The encoded frame `index` (global), read with its parquet row group."""
+        if self._frames is None:
+            starts = np.array([ep["dataset_from_index"] for ep in self.episodes], dtype=np.int64)
+            self._frames = FrameStore(self.data_files(), starts, self.image_key)
+        return self._frames.get(int(index))
+
+    def image(self, index: int, size: int | None = None) -> np.ndarray:
+        """Frame `index` (global) as uint8 [H, W, 3] at full resolution, or resized to size x size."""
+        where = f"{self.root}: frame {index} (episode {int(self.frame_episode[index])})"
+        return decode_image(self.image_bytes(index), size, where)
 
 
 def load_meta(root: str | os.PathLike) -> DatasetMeta:
     """Read info, episodes, tasks and stats; build per-frame label arrays without touching any image."""
     root = Path(root)
     info = fmt.read_info(root)
+    fmt.require_current_layout(root, info)
     episodes = fmt.read_episodes(root)
     if not episodes:
         raise DatasetError(f"{root}: the dataset is empty (no episodes in {fmt.EPISODES_PATH})")

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from dirigent.data.cache import ensure_cache, load_image
+from dirigent.data.cache import ensure_cache
 from dirigent.data.errors import DatasetError
 from dirigent.data.meta import DatasetMeta, load_meta
 
@@ -25,7 +25,7 @@ class DiriDataset(torch.utils.data.Dataset):
 
     `indices`: global frame indices to expose (e.g. one side of `make_split`), default all.
     `cache=True` decodes every frame once into DIR/cache/ and memory-maps it (shared by DataLoader workers);
-    `cache=False` decodes from the stored files on each access.
+    `cache=False` decodes the frame's stored bytes on each access.
     """
 
     def __init__(
@@ -58,7 +58,6 @@ class DiriDataset(torch.utils.data.Dataset):
         self.extra_keys = tuple(extra_keys)
         self.extras = {k: self.meta.read_column(k).astype(np.float32).reshape(n, -1) for k in self.extra_keys}
         self._starts = self.meta.episode_start()
-        self.image_paths = self.meta.read_column(self.meta.image_key)
         self.cache_path = ensure_cache(self.meta, self.image_size) if cache else None
         self._images: np.ndarray | None = None
 
@@ -81,7 +80,7 @@ class DiriDataset(torch.utils.data.Dataset):
             if self._images is None:
                 self._images = np.load(self.cache_path, mmap_mode="r")
             return np.array(self._images[index])  # copy: the memory map is read-only
-        return load_image(self.root / self.image_paths[index], self.image_size)
+        return self.meta.image(index, self.image_size)
 
     def past_indices(self, index: int) -> np.ndarray:
         """Global indices of the `past_frames` frames before `index`, clamped to its episode's start."""

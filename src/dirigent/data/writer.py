@@ -1,6 +1,6 @@
 """`DatasetWriter`: append episodes to a LeRobotDataset v3.0 folder, atomically and resumably.
 
-An episode counts only once its data file, its image folder and its row in the episodes table are all
+An episode counts only once its data file (frames embedded) and its row in the episodes table are both
 written; each is written under a temporary name and renamed, and the episodes table is renamed last (the
 commit). Re-opening a folder removes what an interrupted episode left behind and appends after the last
 committed episode.
@@ -9,9 +9,9 @@ committed episode.
 from __future__ import annotations
 
 import fcntl
+import io
 import json
 import os
-import shutil
 import sys
 from collections.abc import Iterable, Mapping
 from pathlib import Path
@@ -98,6 +98,7 @@ class DatasetWriter:
 
     def _open_existing(self) -> None:
         info = fmt.read_info(self.root)
+        fmt.require_current_layout(self.root, info)
         path = self.root / fmt.INFO_PATH
         checks = [
             ("robot_type", info["robot_type"], self.robot.name),
@@ -115,24 +116,15 @@ class DatasetWriter:
             self.extras = fmt.extra_features(info)
         for ep in self.episodes:
             data = self.root / fmt.data_relpath(ep["episode_index"])
-            images = self.root / fmt.image_dir_relpath(self.image_key, ep["episode_index"])
-            if not data.exists() or not images.is_dir():
+            if not data.exists():
                 raise DatasetError(
                     f"{self.root}: committed episode {ep['episode_index']} ({ep['recording']!r}) is missing "
-                    f"{data if not data.exists() else images}; the dataset is damaged"
+                    f"{data}; the dataset is damaged"
                 )
 
     def _clean_partial(self) -> None:
         """Remove files of episodes that were being written when a previous run stopped."""
         n = len(self.episodes)
-        img_root = self.root / "images" / self.image_key
-        if img_root.is_dir():
-            for d in sorted(img_root.iterdir()):
-                name = d.name
-                idx = int(name[8:]) if name.startswith("episode-") and name[8:].isdigit() else None
-                if idx is None or idx >= n:
-                    self.recovered.append(str(d.relative_to(self.root)))
-                    shutil.rmtree(d) if d.is_dir() else d.unlink()
         data_root = self.root / "data"
         if data_root.is_dir():
             for f in sorted(data_root.glob("chunk-*/*")):
@@ -209,21 +201,10 @@ class DatasetWriter:
         task_index = tasks.index(task) if task in tasks else len(tasks)
         start = self.num_frames
 
-        img_dir = self.root / fmt.image_dir_relpath(self.image_key, ep)
-        tmp_dir = img_dir.parent / f".tmp-{img_dir.name}"
-        if tmp_dir.exists():
-            shutil.rmtree(tmp_dir)
-        tmp_dir.mkdir(parents=True)
-        try:
-            paths, shape = self._write_images(frames, length, tmp_dir, ep, where)
-            if self.image_shape is not None and shape != self.image_shape:
-                raise DatasetError(f"{where}: frames are {shape}, the dataset's are {self.image_shape}")
-            if img_dir.exists():
-                shutil.rmtree(img_dir)
-            os.replace(tmp_dir, img_dir)
-        finally:
-            if tmp_dir.exists():
-                shutil.rmtree(tmp_dir)
+        encoded, shape = self._encode_frames(frames, length, where)
+        if self.image_shape is not None and shape != self.image_shape:
+            raise DatasetError(f"{where}: frames are {shape}, the dataset's are {self.image_shape}")
+        names = [fmt.frame_name(i, self.image_format) for i in range(length)]
 
         cols: dict[str, pa.Array] = {
             "timestamp": pa.array((ts - ts[0]).astype(np.float32)),
@@ -232,7 +213,9 @@ class DatasetWriter:
             "index": pa.array(np.arange(start, start + length, dtype=np.int64)),
             "task_index": pa.array(np.full(length, task_index, dtype=np.int64)),
             "action": _fixed_list(actions),
-            self.image_key: pa.array(paths, pa.string()),
+            self.image_key: pa.StructArray.from_arrays(
+                [pa.array(encoded, pa.binary()), pa.array(names, pa.string())], fields=list(fmt.IMAGE_STRUCT)
+            ),
         }
         for name, values in extras.items():
             cols[name] = _fixed_list(values)
@@ -242,7 +225,7 @@ class DatasetWriter:
         table = pa.Table.from_arrays(list(cols.values()), schema=schema)
         data_path = self.root / fmt.data_relpath(ep)
         with atomic_path(data_path) as tmp:
-            pq.write_table(table, tmp)
+            write_data_file(table, tmp, self.image_key)
 
         chunk, file = fmt.chunk_file(ep)
         report = dict(report or {})
@@ -253,6 +236,8 @@ class DatasetWriter:
             "dataset_to_index": start + length,
             "data/chunk_index": chunk,
             "data/file_index": file,
+            "meta/episodes/chunk_index": 0,
+            "meta/episodes/file_index": 0,
             "tasks": [task],
             "task_index": task_index,
             "task": task,
@@ -319,17 +304,13 @@ class DatasetWriter:
                 raise DatasetError(f"{where}: extra features {have} differ from the dataset's {self.extras}")
         return out
 
-    def _write_images(
-        self, frames: FrameSource, length: int, tmp_dir: Path, ep: int, where: str
-    ) -> tuple[list[str], list[int]]:
+    def _encode_frames(self, frames: FrameSource, length: int, where: str) -> tuple[list[bytes], list[int]]:
         ext = self.image_format
-        paths: list[str] = []
+        encoded: list[bytes] = []
         shape: list[int] | None = None
         for i, frame in enumerate(frames):
             if i >= length:
                 raise DatasetError(f"{where}: more frames than the {length} actions")
-            rel = fmt.image_relpath(self.image_key, ep, i, ext)
-            dest = tmp_dir / Path(rel).name
             if isinstance(frame, np.ndarray):
                 if frame.dtype != np.uint8 or frame.ndim != 3 or frame.shape[2] != 3:
                     raise DatasetError(
@@ -337,18 +318,18 @@ class DatasetWriter:
                         f"got {frame.dtype} {list(frame.shape)}"
                     )
                 fshape = list(frame.shape)
-                _save(Image.fromarray(frame), dest, ext)
+                data = encode_image(Image.fromarray(frame), ext)
             else:
-                fshape = _copy_image(Path(frame), dest, ext, f"{where}: frame {i}")
+                data, fshape = _read_image_file(Path(frame), ext, f"{where}: frame {i}")
             if shape is None:
                 shape = fshape
             elif fshape != shape:
                 raise DatasetError(f"{where}: frame {i} is {fshape}, earlier frames are {shape}")
-            paths.append(rel)
-        if len(paths) != length:
-            raise DatasetError(f"{where}: {len(paths)} frames for {length} actions")
+            encoded.append(data)
+        if len(encoded) != length:
+            raise DatasetError(f"{where}: {len(encoded)} frames for {length} actions")
         assert shape is not None
-        return paths, shape
+        return encoded, shape
 
     def _commit(self, episodes: list[dict[str, Any]]) -> None:
         table = pa.Table.from_pylist(episodes, schema=fmt.EPISODES_SCHEMA)
@@ -360,12 +341,7 @@ class DatasetWriter:
     def _write_info(self) -> None:
         tasks = self.tasks()
         with atomic_path(self.root / fmt.TASKS_PATH) as tmp:
-            pq.write_table(
-                pa.Table.from_pydict(
-                    {"task_index": list(range(len(tasks))), "task": tasks}, schema=fmt.TASKS_SCHEMA
-                ),
-                tmp,
-            )
+            pq.write_table(fmt.tasks_table(tasks), tmp)
         n_ep = len(self.episodes)
         info = {
             "codebase_version": fmt.CODEBASE_VERSION,
@@ -373,15 +349,16 @@ class DatasetWriter:
             "fps": self.fps,
             "camera": self.camera,
             "image_key": self.image_key,
-            "image_storage": {"storage": "file", "format": self.image_format, "path": fmt.IMAGE_PATH},
+            "image_storage": {"storage": fmt.IMAGE_STORAGE, "format": self.image_format},
             "total_episodes": n_ep,
             "total_frames": self.num_frames,
             "total_tasks": len(tasks),
             "total_participants": len({ep["participant"] for ep in self.episodes}),
             "chunks_size": fmt.CHUNKS_SIZE,
+            "data_files_size_in_mb": fmt.DATA_FILES_SIZE_IN_MB,
+            "video_files_size_in_mb": fmt.VIDEO_FILES_SIZE_IN_MB,
             "data_path": fmt.DATA_PATH,
             "video_path": None,
-            "image_path": fmt.IMAGE_PATH,
             "splits": {"train": f"0:{n_ep}"},
             "features": fmt.features_dict(
                 self.action_names, self.image_key, self.image_shape, self.image_format, self.extras or {}
@@ -426,20 +403,34 @@ def _fixed_list(values: np.ndarray) -> pa.FixedSizeListArray:
     return pa.FixedSizeListArray.from_arrays(pa.array(v.reshape(-1)), type=pa.list_(pa.float32(), v.shape[1]))
 
 
-def _save(img: Image.Image, dest: Path, ext: str) -> None:
+def write_data_file(table: pa.Table, path: Path, key: str) -> None:
+    """One episode's rows; row groups of ROW_GROUP_ROWS frames so that one frame can be read on its own.
+
+    The frames' column gets no min/max statistics and no dictionary (either would store frames twice).
+    """
+    others = [c for c in table.column_names if c != key]
+    pq.write_table(
+        table, path, row_group_size=fmt.ROW_GROUP_ROWS, write_statistics=others, use_dictionary=others
+    )
+
+
+def encode_image(img: Image.Image, ext: str) -> bytes:
+    buf = io.BytesIO()
     if ext == "jpg":
         # 4:4:4 chroma: at 256 px the size cost is small and skin/clothing colours stay sharp.
-        img.save(dest, format="JPEG", quality=fmt.JPEG_QUALITY, subsampling=0)
+        img.save(buf, format="JPEG", quality=fmt.JPEG_QUALITY, subsampling=0)
     else:
-        img.save(dest, format="PNG")
+        img.save(buf, format="PNG")
+    return buf.getvalue()
 
 
-def _copy_image(src: Path, dest: Path, ext: str, where: str) -> list[int]:
-    """Copy (same format) or re-encode an image file; the source is fully decoded to prove it is readable."""
+def _read_image_file(src: Path, ext: str, where: str) -> tuple[bytes, list[int]]:
+    """The bytes to store for an image file (as they are, or re-encoded); fully decoded to prove it reads."""
     if not src.exists():
         raise DatasetError(f"{where}: image file {src} not found")
     try:
-        with Image.open(src) as img:
+        data = src.read_bytes()
+        with Image.open(io.BytesIO(data)) as img:
             img.load()
             fmt_name = img.format
             if img.mode != "RGB":
@@ -448,12 +439,10 @@ def _copy_image(src: Path, dest: Path, ext: str, where: str) -> list[int]:
             shape = [img.height, img.width, 3]
             same = (ext == "jpg" and fmt_name == "JPEG") or (ext == "png" and fmt_name == "PNG")
             if not same:
-                _save(img, dest, ext)
+                data = encode_image(img, ext)
     except (OSError, SyntaxError, ValueError) as e:
         raise DatasetError(f"{where}: cannot read image {src}: {e}") from None
-    if same:
-        shutil.copyfile(src, dest)
-    return shape
+    return data, shape
 
 
 def _json_default(obj: Any) -> Any:

@@ -42,32 +42,22 @@ Row = tuple[str, list[np.ndarray], np.ndarray, np.ndarray | None]  # label, imag
 
 def rows_from_dataset(root: Path, frames: int) -> list[Row]:
     """One row per episode: `frames` evenly spaced frames with their actions and keypoints."""
-    import pyarrow.parquet as pq
-    from PIL import Image
+    from dirigent.data.images import decode_image
+    from dirigent.data.meta import load_meta
 
-    from dirigent.utils.io import read_json
-
-    info = read_json(root / "meta" / "info.json")
-    key = info["image_key"]
-    episodes = pq.read_table(root / "meta" / "episodes" / "chunk-000" / "file-000.parquet").to_pylist()
+    meta = load_meta(root)
+    actions_all = meta.read_column("action")
+    kp_all = meta.read_column(KEYPOINTS_KEY) if KEYPOINTS_KEY in meta.info["features"] else None
     rows: list[Row] = []
-    for ep in episodes:
-        data = (
-            root
-            / "data"
-            / f"chunk-{ep['data/chunk_index']:03d}"
-            / f"file-{ep['data/file_index']:03d}.parquet"
-        )
-        table = pq.read_table(data)
-        n = table.num_rows
+    for ep in meta.episodes:
+        start, n = ep["dataset_from_index"], ep["length"]
         pick = np.linspace(0, n - 1, frames).round().astype(int)
-        actions = np.array(table.column("action").to_pylist(), dtype=np.float32)[pick]
-        paths = [table.column(key)[int(i)].as_py() for i in pick]
-        images = [np.asarray(Image.open(root / p).convert("RGB")) for p in paths]
+        encoded = meta.episode_images(ep["episode_index"])
+        images = [decode_image(encoded[i], None, f"{root}: episode {ep['episode_index']}") for i in pick]
+        actions = np.asarray(actions_all[start + pick], dtype=np.float32)
         kp = None
-        if KEYPOINTS_KEY in table.column_names:
-            allkp = np.array(table.column(KEYPOINTS_KEY).to_pylist(), dtype=np.float32)
-            kp = allkp[pick].reshape(len(pick), -1, 3)
+        if kp_all is not None:
+            kp = np.asarray(kp_all[start + pick], np.float32).reshape(len(pick), -1, 3)
         rows.append((f"{ep['recording']}", images, actions, kp))
     return rows
 

@@ -1,0 +1,167 @@
+"""`dirigent data upgrade DIR`: bring a dataset to the current layout, in place, resumably.
+
+What it changes (each step is idempotent, so an interrupted upgrade is finished by running it again):
+  1. frames kept as files under images/ are embedded, byte for byte, in each episode's data file;
+  2. meta/episodes gains `meta/episodes/chunk_index` / `file_index`; meta/tasks.parquet is indexed by the
+     task string; info.json gains lerobot's file-size fields and `storage: "embedded"`;
+  3. meta/stats.json is recomputed (now with the camera's entry); then images/ is removed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import fcntl
+import json
+import shutil
+import sys
+from pathlib import Path
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from dirigent.data import format as fmt
+from dirigent.data.errors import DatasetError
+from dirigent.data.stats import compute_stats
+from dirigent.data.writer import write_data_file
+from dirigent.utils.io import atomic_path, write_json_atomic
+from dirigent.utils.progress import progress
+
+
+@dataclasses.dataclass
+class UpgradeReport:
+    root: Path
+    episodes_embedded: int = 0
+    frames_embedded: int = 0
+    bytes_embedded: int = 0
+    removed_images_dir: bool = False
+    changed_meta: list[str] = dataclasses.field(default_factory=list)
+
+    def summary(self) -> str:
+        if not (self.episodes_embedded or self.removed_images_dir or self.changed_meta):
+            return f"{self.root}: already in the current layout; nothing changed"
+        lines = [f"{self.root}: upgraded"]
+        if self.episodes_embedded:
+            lines.append(
+                f"  embedded {self.frames_embedded} frames ({self.bytes_embedded / 1e6:.1f} MB) of "
+                f"{self.episodes_embedded} episode(s) in their data files"
+            )
+        if self.changed_meta:
+            lines.append("  metadata: " + ", ".join(self.changed_meta))
+        if self.removed_images_dir:
+            lines.append("  removed images/ (every frame is in data/)")
+        return "\n".join(lines)
+
+
+def _embed_episode(
+    root: Path, ep: dict, key: str, ext: str, extras: dict[str, int]
+) -> tuple[int, int] | None:
+    """Rewrite one legacy data file with its frames embedded; None if it already is."""
+    e = ep["episode_index"]
+    path = root / fmt.data_relpath(e)
+    table = fmt.read_parquet(path, "data")
+    if key not in table.column_names:
+        raise DatasetError(f"{path}: column {key!r} missing")
+    col = table.column(key)
+    if pa.types.is_struct(col.type):
+        return None
+    if not pa.types.is_string(col.type):
+        raise DatasetError(f"{path}: column {key!r} is {col.type}, expected file paths (string)")
+    rels = col.to_pylist()
+    data: list[bytes] = []
+    for r, rel in enumerate(rels):
+        src = root / rel
+        if not src.is_file():
+            raise DatasetError(f"{path}: row {r}: image file {src} not found; nothing was changed for it")
+        data.append(src.read_bytes())
+    images = pa.StructArray.from_arrays(
+        [pa.array(data, pa.binary()), pa.array([fmt.frame_name(r, ext) for r in range(len(rels))])],
+        fields=list(fmt.IMAGE_STRUCT),
+    )
+    n_actions = table.schema.field("action").type.list_size
+    schema = fmt.frame_schema(n_actions, key, extras)
+    arrays = [images if name == key else table.column(name) for name in schema.names]
+    new = pa.Table.from_arrays(arrays, schema=schema)
+    with atomic_path(path) as tmp:
+        write_data_file(new, tmp, key)
+    return len(rels), sum(len(d) for d in data)
+
+
+def upgrade_dataset(root: str | Path) -> UpgradeReport:
+    """Upgrade `root` in place (see the module docstring); holds the writer's lock while it works."""
+    root = Path(root)
+    info = fmt.read_info(root)
+    report = UpgradeReport(root=root)
+    with open(root / "meta" / ".writer.lock", "w") as lock:
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise DatasetError(f"{root}: a DatasetWriter has it open; upgrade it afterwards") from None
+        key = info["image_key"]
+        feature = info["features"][key]
+        ext = feature["info"]["format"]
+        extras = fmt.extra_features(info)
+        episodes = fmt.read_episodes(root)
+        bar = progress(total=len(episodes), desc="embed frames", unit="ep")
+        for ep in episodes:
+            done = _embed_episode(root, ep, key, ext, extras)
+            if done is not None:
+                report.episodes_embedded += 1
+                report.frames_embedded += done[0]
+                report.bytes_embedded += done[1]
+            bar.update(1)
+        bar.close()
+
+        if episodes and any(f.name not in episodes[0] for f in fmt.EPISODES_SCHEMA):
+            for ep in episodes:
+                ep.setdefault("meta/episodes/chunk_index", 0)
+                ep.setdefault("meta/episodes/file_index", 0)
+            with atomic_path(root / fmt.EPISODES_PATH) as tmp:
+                pq.write_table(pa.Table.from_pylist(episodes, schema=fmt.EPISODES_SCHEMA), tmp)
+            report.changed_meta.append("episodes table (meta/episodes columns)")
+
+        tasks_table = fmt.read_parquet(root / fmt.TASKS_PATH, "tasks")
+        if (tasks_table.schema.metadata or {}).get(b"pandas") is None:
+            tasks = [str(t) for t in tasks_table.column("task").to_pylist()]
+            with atomic_path(root / fmt.TASKS_PATH) as tmp:
+                pq.write_table(fmt.tasks_table(tasks), tmp)
+            report.changed_meta.append("tasks.parquet (indexed by task)")
+
+        new_info = dict(info)
+        new_info["features"] = {**info["features"], key: {**feature, "info": dict(feature["info"])}}
+        image_info = new_info["features"][key]["info"]
+        image_info["storage"] = fmt.IMAGE_STORAGE
+        image_info.pop("path", None)
+        new_info["image_storage"] = {"storage": fmt.IMAGE_STORAGE, "format": ext}
+        new_info.pop("image_path", None)
+        new_info.setdefault("data_files_size_in_mb", fmt.DATA_FILES_SIZE_IN_MB)
+        new_info.setdefault("video_files_size_in_mb", fmt.VIDEO_FILES_SIZE_IN_MB)
+        if new_info != info:
+            write_json_atomic(root / fmt.INFO_PATH, new_info)
+            report.changed_meta.append("info.json")
+
+        stats_path = root / fmt.STATS_PATH
+        stale = not stats_path.exists() or key not in json.loads(stats_path.read_text())
+        if episodes and (stale or report.episodes_embedded):
+            write_json_atomic(stats_path, compute_stats(root))
+            report.changed_meta.append("stats.json (camera entry)")
+
+        images_dir = root / "images"
+        if images_dir.exists():
+            shutil.rmtree(images_dir)
+            report.removed_images_dir = True
+    return report
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("root", type=Path, metavar="DIR", help="dataset folder, upgraded in place")
+
+
+def run(args: argparse.Namespace) -> int:
+    try:
+        report = upgrade_dataset(args.root)
+    except DatasetError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+    print(report.summary())
+    return 0
