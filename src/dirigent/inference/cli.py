@@ -44,7 +44,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from dirigent.inference.imitator import ImageError, Imitator, load_rgb
+    from dirigent.inference.images import ImageError, load_rgb
+    from dirigent.inference.imitator import Imitator
     from dirigent.utils.device import default_device
 
     device = args.device or str(default_device())

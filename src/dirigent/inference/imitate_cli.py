@@ -28,9 +28,7 @@ from dirigent.utils.io import write_json_atomic
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--run", required=True, type=Path, help="a run folder or a pretrained_model folder"
-    )
+    parser.add_argument("--run", required=True, type=Path, help="a run folder or a pretrained_model folder")
     src = parser.add_mutually_exclusive_group(required=True)
     src.add_argument("--video", type=Path, help="a video file (mp4, avi, ...)")
     src.add_argument("--camera", help="a camera: index (0, 1, ..) or device path (/dev/video0)")

@@ -20,16 +20,16 @@ from typing import Any
 
 import numpy as np
 import torch
-from PIL import Image, UnidentifiedImageError
 
 from dirigent.data.keypoints import KEYPOINTS_DEPTH_KEY, KEYPOINTS_KEY
+from dirigent.inference.images import ImageLike, load_rgb
 from dirigent.models.checkpoint import CONFIG_NAME, load_pretrained
 
-ImageLike = str | os.PathLike | np.ndarray | Image.Image
 
-
-class ImageError(ValueError):
-    """An input that is not a usable image; the message names it."""
+def starting_noise(dim: int, seed: int, rows: int) -> np.ndarray:
+    """Row k: torch.randn(1, dim) from Generator(seed + k); row 0 is the noise every frame starts from."""
+    out = [torch.randn(1, dim, generator=torch.Generator().manual_seed(seed + k)) for k in range(rows)]
+    return torch.cat(out).numpy().astype(np.float32)
 
 
 def resolve_checkpoint(path: str | os.PathLike) -> Path:
@@ -44,46 +44,6 @@ def resolve_checkpoint(path: str | os.PathLike) -> Path:
         f"{path}: no checkpoint found (looked for {CONFIG_NAME} in it, in pretrained_model/ "
         "and in checkpoints/last/pretrained_model/)"
     )
-
-
-def load_rgb(image: ImageLike, size: int, name: str | None = None) -> np.ndarray:
-    """Any image input -> uint8 [size, size, 3]; errors name the file (or `name`)."""
-    label = name or (str(image) if isinstance(image, (str, os.PathLike)) else type(image).__name__)
-    if isinstance(image, (str, os.PathLike)):
-        path = Path(image)
-        if not path.is_file():
-            raise ImageError(f"{path}: image file not found")
-        try:
-            with Image.open(path) as img:
-                img.draft("RGB", (2 * size, 2 * size))
-                pil = img.convert("RGB")
-        except (UnidentifiedImageError, OSError, SyntaxError, ValueError) as e:
-            raise ImageError(f"{path}: not a readable image ({e})") from None
-    elif isinstance(image, Image.Image):
-        pil = image.convert("RGB")
-    elif isinstance(image, np.ndarray):
-        arr = image
-        if arr.ndim == 2:
-            arr = np.stack([arr] * 3, axis=-1)
-        if arr.ndim != 3 or arr.shape[2] not in (3, 4):
-            raise ImageError(f"{label}: expected an HxWx3 image array, got shape {arr.shape}")
-        if arr.dtype != np.uint8:
-            if (
-                np.issubdtype(arr.dtype, np.floating)
-                and np.isfinite(arr).all()
-                and arr.min() >= 0
-                and arr.max() <= 1
-            ):
-                arr = np.round(arr * 255.0)
-            elif not (np.issubdtype(arr.dtype, np.integer) and arr.min() >= 0 and arr.max() <= 255):
-                raise ImageError(f"{label}: expected uint8 values (or floats in [0, 1]), got {arr.dtype}")
-            arr = arr.astype(np.uint8)
-        pil = Image.fromarray(np.ascontiguousarray(arr[..., :3]))
-    else:
-        raise ImageError(f"{label}: unsupported image type {type(image).__name__}")
-    if pil.size != (size, size):
-        pil = pil.resize((size, size), Image.Resampling.BICUBIC)
-    return np.asarray(pil, dtype=np.uint8)
 
 
 class Imitator:
@@ -107,8 +67,19 @@ class Imitator:
         robot: Any = None,
         precision: str | None = None,
         seed: int | None = 0,
+        backend: str = "torch",
     ) -> Imitator:
-        """Load from a run folder (RUN/checkpoints/last/pretrained_model) or a pretrained_model folder."""
+        """Load from a run folder (RUN/checkpoints/last/pretrained_model) or a pretrained_model folder.
+
+        backend="onnxruntime" returns an `OnnxImitator` on the run's export (`dirigent export`), which needs
+        neither PyTorch nor autograd (one denoising step; steps, device, precision, seed do not apply).
+        """
+        if backend == "onnxruntime":
+            from dirigent.inference.onnx_backend import OnnxImitator
+
+            return OnnxImitator.from_pretrained(path)  # type: ignore[return-value]
+        if backend != "torch":
+            raise ValueError(f"backend must be 'torch' or 'onnxruntime', got {backend!r}")
         policy = load_pretrained(resolve_checkpoint(path), robot=robot, device=device, precision=precision)
         return cls(policy, steps=steps, seed=seed)
 
@@ -174,6 +145,25 @@ class Imitator:
         if self.policy.cfg.past_frames > 0:
             batch["past_images"] = img.unsqueeze(1).repeat(1, self.policy.cfg.past_frames, 1, 1, 1)
         return self._run(batch, len(images))
+
+    def sample(self, image: ImageLike, k: int) -> np.ndarray:
+        """k commands for one frame from k starting noises (rows of `starting_noise(D, seed, k)`; row 0 is
+        what `__call__` starts from), the image path run once -> np.float32 [k, n]."""
+        if (
+            self.policy.cfg.condition != "rgb"
+            or self.policy.cfg.past_frames
+            or not hasattr(self.policy, "diffusion")
+        ):
+            raise ValueError("sample() needs an RGB diffusion model without past frames")
+        if k < 1:
+            raise ValueError(f"k must be >= 1, got {k}")
+        noise = torch.from_numpy(starting_noise(self.policy.network.vector_dim, self.seed or 0, k))
+        gen = torch.Generator().manual_seed((self.seed or 0) + 1)
+        with torch.inference_mode():
+            q = self.policy.predict(
+                {"image": self._tensor([image])}, steps=self.steps, generator=gen, noise=noise, samples=k
+            )
+        return q.float().cpu().numpy().astype(np.float32)
 
     def from_keypoints(
         self, keypoints: np.ndarray | torch.Tensor, depth: np.ndarray | torch.Tensor | None = None

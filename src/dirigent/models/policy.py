@@ -316,20 +316,24 @@ class DirigentPolicy(nn.Module):
         generator: torch.Generator | None = None,
         eta: float | None = None,
         noise: torch.Tensor | None = None,
+        samples: int = 1,
     ) -> torch.Tensor:
-        """The sampled diffusion vector x0 [B, D] in [-1, 1] (normalised actions [+ Cartesian]); `noise`
-        [B, D] replaces the starting noise drawn from `generator`."""
+        """The sampled diffusion vector x0 [B * samples, D] in [-1, 1] (normalised actions [+ Cartesian]);
+        `noise` [B * samples, D] replaces the starting noise drawn from `generator`. With `samples` > 1 each
+        frame's condition features are computed once and shared by its `samples` rows (frame-major)."""
         cond = self.condition_image(batch)
         net = self.inference_network()
         with self.autocast():
             feats = net.encode_condition(cond)
+        if samples > 1:
+            feats = [f.repeat_interleave(samples, dim=0) for f in feats]
 
         def denoise(x: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
             with self.autocast():
                 return net.denoise(x, t, feats).float()
 
         steps = self.cfg.inference_steps if steps is None else int(steps)
-        shape = (cond.shape[0], self.n_actions + self.cartesian_dim)
+        shape = (cond.shape[0] * samples, self.n_actions + self.cartesian_dim)
         return self.diffusion.sample(
             denoise, shape, steps=steps, eta=eta, generator=generator, device=self.device, noise=noise
         )
@@ -342,9 +346,12 @@ class DirigentPolicy(nn.Module):
         generator: torch.Generator | None = None,
         eta: float | None = None,
         noise: torch.Tensor | None = None,
+        samples: int = 1,
     ) -> torch.Tensor:
-        """Actions [B, n] in radians (hand motors in motor units), always inside the robot's limits."""
-        x0 = self.predict_vector(batch, steps=steps, generator=generator, eta=eta, noise=noise)
+        """Actions [B * samples, n] in radians (hand motors in motor units), inside the robot's limits."""
+        x0 = self.predict_vector(
+            batch, steps=steps, generator=generator, eta=eta, noise=noise, samples=samples
+        )
         q = self.denormalize_actions(x0[:, : self.n_actions].clamp(-1.0, 1.0))
         return self.clamp_actions(q)
 
