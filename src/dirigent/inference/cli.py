@@ -41,6 +41,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--device", default=None, help="cpu, cuda, ... (default: cuda if available)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the starting noise")
     parser.add_argument("--batch-size", type=int, default=16, help="images per forward pass")
+    parser.add_argument(
+        "--render",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="also write DIR/<image name>.png: the image beside NICOL rendered in the predicted pose",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -78,6 +85,23 @@ def run(args: argparse.Namespace) -> int:
                     "actions": {n: float(v) for n, v in zip(imitator.action_names, row, strict=True)},
                 }
             )
+    if args.render is not None:
+        import numpy as np
+        from PIL import Image
+
+        from dirigent.inference.side_by_side import side_by_side
+        from dirigent.robots.render import RobotRenderer
+
+        renderer = RobotRenderer(imitator.policy.robot, 240, ghost=False)
+        args.render.mkdir(parents=True, exist_ok=True)
+        for k, (path, res) in enumerate(zip(args.images, results, strict=True)):
+            q = np.array([res["actions"][n] for n in imitator.action_names], dtype=np.float32)
+            full = np.asarray(Image.open(path).convert("RGB"))
+            picture = side_by_side(full, renderer.render(q), [(Path(path).name, (255, 255, 255))])
+            out = args.render / f"{k:03d}_{Path(path).stem}.png"
+            Image.fromarray(picture).save(out)
+            res["render"] = str(out)
+        renderer.close()
     if args.json is not None:
         write_json_atomic(args.json, results)
         print(f"wrote {len(results)} predictions to {args.json}", file=sys.stderr)

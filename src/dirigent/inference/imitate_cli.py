@@ -2,15 +2,19 @@
 
 Runs a trained model on every frame of a video (or live on a camera, or on a folder of images) and turns each
 prediction into a safe robot command (`SafeCommand`: finite, inside the joint limits, rate limited to
-`--max-velocity` rad/s at the command period 1 / fps). With `--out DIR` it writes
+`--max-velocity` rad/s at the command period 1 / fps, free of self-collision). The robot holds still (sends
+its last command again) when the frame is unfamiliar to the model (`--hold`, after `dirigent calibrate`) or
+its K samples disagree (`--samples K --max-spread M`). With `--out DIR` it writes
 
-- `commands.jsonl`: one line per processed frame, flushed as it goes (an interruption keeps every line):
-  ``{"frame", "time_s", "latency_ms", "dropped", "command": {name: value}, "raw": {name: value}}``;
-- `summary.json`: source, frames, dropped frames, latency median / p95 / max, frames/s, settings;
-- `trajectory.png`: the raw prediction and the safe command of every action over time, per arm and hand.
+- `commands.jsonl`: one line per processed frame, flushed as it goes (an interruption keeps every line); the
+  schema is in `dirigent.inference.sinks` (frame, time, latency, state, event, command, raw, signals);
+- `summary.json`: source, frames, dropped and held frames, latency median / p95 / max, frames/s, settings;
+- `trajectory.png`: the raw prediction and the safe command of every action over time, per arm and hand;
+- `side_by_side.mp4`: the input frame beside NICOL in the commanded pose (the raw prediction as a ghost),
+  with frame number, latency and state (`--no-video` to skip).
 
-`--stdout` prints each line of `commands.jsonl` to stdout as well, for piping into a robot driver. Ctrl-C
-stops after the current frame and still writes the summary and the plot.
+`--stdout` prints each line to stdout as well; `--zmq tcp://127.0.0.1:5555` publishes it on a ZeroMQ PUB
+socket. Ctrl-C stops after the current frame and still writes the summary, the plot and the video.
 """
 
 from __future__ import annotations
@@ -58,6 +62,34 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--steps", type=int, default=None, help="denoising steps (default: the model's, 1)")
     parser.add_argument("--device", default=None, help="cpu, cuda, ... (default: cuda if available)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the starting noise")
+    parser.add_argument(
+        "--backend",
+        choices=("torch", "onnxruntime"),
+        default="torch",
+        help="onnxruntime: the run's `dirigent export` (one step, no PyTorch in the model loop)",
+    )
+    parser.add_argument(
+        "--hold",
+        choices=("auto", "on", "off"),
+        default="auto",
+        help="hold still on unfamiliar frames: auto = when RUN/confidence exists (`dirigent calibrate`)",
+    )
+    parser.add_argument("--samples", type=int, default=1, help="K starting noises per frame (spread, m)")
+    parser.add_argument(
+        "--max-spread", type=float, default=None, help="hold when an arm's spread exceeds this (m)"
+    )
+    parser.add_argument(
+        "--resume-frames", type=int, default=3, help="familiar frames in a row before following"
+    )
+    parser.add_argument(
+        "--collision",
+        choices=("on", "off"),
+        default="on",
+        help="self-collision check of every command (NICOL)",
+    )
+    parser.add_argument("--zmq", default=None, metavar="ADDRESS", help="also publish on a ZeroMQ PUB socket")
+    parser.add_argument("--zmq-warmup", type=float, default=0.5, help="seconds to wait for subscribers")
+    parser.add_argument("--no-video", action="store_true", help="do not write side_by_side.mp4")
 
 
 def _initial(path: Path | None, names: list[str]) -> np.ndarray | None:
@@ -127,6 +159,32 @@ def plot_trajectory(jsonl: Path, names: list[str], path: Path, robot: Any = None
     tmp.replace(path)
 
 
+def _monitor(args: argparse.Namespace, robot: Any) -> Any:
+    """The HoldMonitor the flags ask for, or None."""
+    from dirigent.inference.confidence import Familiarity, HoldMonitor
+    from dirigent.inference.imitator import resolve_checkpoint
+
+    familiarity = None
+    if args.hold != "off":
+        folder = _run_folder(args.run, resolve_checkpoint) / "confidence"
+        if args.hold == "on" or (folder / "familiarity.json").is_file():
+            familiarity = Familiarity.load(folder)
+    if args.max_spread is not None and args.samples < 2:
+        raise ValueError("--max-spread needs --samples >= 2")
+    if familiarity is None and args.max_spread is None:
+        return None
+    return HoldMonitor(familiarity, max_spread=args.max_spread, resume_frames=args.resume_frames)
+
+
+def _run_folder(path: Path, resolve: Any) -> Path:
+    """RUN for RUN, RUN/pretrained_model or RUN/checkpoints/last/pretrained_model."""
+    ckpt = resolve(path)
+    for parent in (ckpt, *ckpt.parents):
+        if (parent / "split.json").is_file() or (parent / "confidence").is_dir():
+            return parent
+    return Path(path)
+
+
 def run(args: argparse.Namespace) -> int:
     from dirigent.inference.imitator import Imitator
     from dirigent.inference.safety import SafeCommand
@@ -142,26 +200,51 @@ def run(args: argparse.Namespace) -> int:
         return fail(f"--fps must be > 0 frames/s, got {args.fps}")
     if args.max_frames is not None and args.max_frames < 1:
         return fail(f"--max-frames must be >= 1, got {args.max_frames}")
+    if args.samples < 1 or args.resume_frames < 1:
+        return fail("--samples and --resume-frames must be >= 1")
+    sink = None
     try:
-        imitator = Imitator.from_pretrained(
+        torch_imitator = Imitator.from_pretrained(
             args.run, steps=args.steps, device=args.device or str(default_device()), seed=args.seed
         )
-        if imitator.policy.cfg.condition != "rgb":
-            return fail(f"{args.run}: this model takes {imitator.policy.cfg.condition} keypoints, not frames")
+        if torch_imitator.policy.cfg.condition != "rgb":
+            return fail(
+                f"{args.run}: this model takes {torch_imitator.policy.cfg.condition} keypoints, not frames"
+            )
+        robot = torch_imitator.policy.robot
+        imitator = torch_imitator
+        if args.backend == "onnxruntime":
+            imitator = Imitator.from_pretrained(args.run, backend="onnxruntime")
         names = imitator.action_names
         initial = _initial(args.initial, names)
+        monitor = _monitor(args, robot)
+        collision = None
+        if args.collision == "on":
+            from dirigent.inference.collision import CAPSULES, SelfCollision
+
+            collision = SelfCollision(robot) if robot.name in CAPSULES else None
         source = open_source(video=args.video, camera=args.camera, frames=args.frames, fps=args.fps)
+        if args.max_velocity <= 0:
+            return fail("--max-velocity must be > 0 rad/s")
+        safe = SafeCommand.for_robot(
+            robot,
+            max_velocity=args.max_velocity,
+            dt=1.0 / source.fps,
+            smoothing=args.smoothing,
+            initial=initial,
+            collision=collision,
+        )
+        if args.zmq:
+            from dirigent.inference.sinks import ZmqSink
+
+            sink = ZmqSink(args.zmq, warmup_s=args.zmq_warmup)
     except (FileNotFoundError, ValueError, KeyError, SourceError) as e:
         return fail(e)
-    if args.max_velocity <= 0:
-        return fail("--max-velocity must be > 0 rad/s")
-    safe = SafeCommand.for_robot(
-        imitator.policy.robot,
-        max_velocity=args.max_velocity,
-        dt=1.0 / source.fps,
-        smoothing=args.smoothing,
-        initial=initial,
-    )
+    video = None
+    if args.out is not None and not args.no_video:
+        from dirigent.inference.side_by_side import SideBySideWriter
+
+        video = SideBySideWriter(args.out / "side_by_side.mp4", robot, fps=source.fps)
     stats = StreamStats()
     stop = {"now": False}
 
@@ -176,14 +259,31 @@ def run(args: argparse.Namespace) -> int:
     total = args.max_frames or source.frame_count or None
     bar = progress(total=total, unit="frame", desc="imitate", file=sys.stderr)
     try:
-        for rec in imitate(imitator, source, safe, max_frames=args.max_frames, stats=stats):
+        frames = imitate(
+            imitator,
+            source,
+            safe,
+            max_frames=args.max_frames,
+            stats=stats,
+            monitor=monitor,
+            samples=args.samples,
+            robot=robot,
+            keep_frames=video is not None,
+        )
+        for rec in frames:
             row = {
+                "type": "command",
                 "frame": rec.frame,
                 "time_s": round(rec.time_s, 6),
                 "latency_ms": round(rec.latency_ms, 3),
                 "dropped": rec.dropped,
-                "command": {n: float(v) for n, v in zip(names, rec.command, strict=True)},
+                "state": rec.state,
+                "event": rec.event,
+                "command": None
+                if rec.command is None
+                else {n: float(v) for n, v in zip(names, rec.command, strict=True)},
                 "raw": {n: float(v) for n, v in zip(names, rec.raw, strict=True)},
+                "signals": {k: round(v, 4) for k, v in rec.signals.items()},
             }
             line = json.dumps(row)
             if jsonl is not None:
@@ -191,6 +291,10 @@ def run(args: argparse.Namespace) -> int:
                 jsonl.flush()
             if args.stdout:
                 print(line, flush=True)
+            if sink is not None:
+                sink.send(row)
+            if video is not None:
+                video.add(rec)
             bar.update(1)
             bar.set_postfix(ms=f"{rec.latency_ms:.1f}", refresh=False)
             if stop["now"]:
@@ -203,18 +307,35 @@ def run(args: argparse.Namespace) -> int:
         source.close()
         if jsonl is not None:
             jsonl.close()
+        if video is not None:
+            video.close()
     summary = {
         "source": source.name,
         "fps": source.fps,
         "live": source.live,
         **stats.summary(),
         "rejected_commands": safe.rejected,
+        "self_collisions_stopped": safe.collisions,
+        "hold": None
+        if monitor is None
+        else {
+            "familiarity_threshold": None if monitor.familiarity is None else monitor.familiarity.threshold,
+            "max_spread_m": monitor.max_spread,
+            "samples": args.samples,
+            "resume_frames": args.resume_frames,
+        },
+        "collision_check": collision is not None,
+        "backend": args.backend,
+        "video": None if video is None else str(video.path),
         "interrupted": stop["now"],
         "max_velocity_rad_s": args.max_velocity,
         "smoothing": args.smoothing,
         "steps": imitator.steps,
         "run": str(args.run),
     }
+    if sink is not None:
+        sink.send({"type": "end", "summary": summary})
+        sink.close()
     if args.out is not None:
         write_json_atomic(args.out / "summary.json", summary)
         if stats.frames:
@@ -222,7 +343,8 @@ def run(args: argparse.Namespace) -> int:
             plot_trajectory(args.out / "commands.jsonl", names, args.out / "trajectory.png", robot)
     s = summary
     print(
-        f"imitate: {s['frames']} frames from {s['source']} ({s['dropped']} dropped), model latency median "
+        f"imitate: {s['frames']} frames from {s['source']} ({s['dropped']} dropped, {s['held']} held), model "
+        "latency median "
         f"{s['latency_ms_median']:.1f} ms (p95 {s['latency_ms_p95']:.1f}), {s['frames_per_s']:.1f} frames/s"
         + (f"; wrote {args.out}" if args.out is not None else ""),
         file=sys.stderr,

@@ -146,9 +146,10 @@ class Imitator:
             batch["past_images"] = img.unsqueeze(1).repeat(1, self.policy.cfg.past_frames, 1, 1, 1)
         return self._run(batch, len(images))
 
-    def sample(self, image: ImageLike, k: int) -> np.ndarray:
+    def sample(self, image: ImageLike, k: int, features: list | None = None) -> np.ndarray:
         """k commands for one frame from k starting noises (rows of `starting_noise(D, seed, k)`; row 0 is
-        what `__call__` starts from), the image path run once -> np.float32 [k, n]."""
+        what `__call__` starts from), the image path run once -> np.float32 [k, n]. Pass a list as
+        `features` to receive the frame's condition features [c1, c2, c3] (for `confidence.pool_features`)."""
         if (
             self.policy.cfg.condition != "rgb"
             or self.policy.cfg.past_frames
@@ -161,9 +162,22 @@ class Imitator:
         gen = torch.Generator().manual_seed((self.seed or 0) + 1)
         with torch.inference_mode():
             q = self.policy.predict(
-                {"image": self._tensor([image])}, steps=self.steps, generator=gen, noise=noise, samples=k
+                {"image": self._tensor([image])},
+                steps=self.steps,
+                generator=gen,
+                noise=noise,
+                samples=k,
+                features=features,
             )
         return q.float().cpu().numpy().astype(np.float32)
+
+    def condition_features(self, images: Sequence[ImageLike]) -> list[torch.Tensor]:
+        """The image path's outputs [c1, c2, c3] for a batch of frames (float32)."""
+        with torch.inference_mode():
+            cond = self.policy.condition_image({"image": self._tensor(images)})
+            net = self.policy.inference_network()
+            with self.policy.autocast():
+                return [f.float() for f in net.encode_condition(cond)]
 
     def from_keypoints(
         self, keypoints: np.ndarray | torch.Tensor, depth: np.ndarray | torch.Tensor | None = None

@@ -107,9 +107,15 @@ class OnnxImitator:
     def __call__(self, image: ImageLike) -> np.ndarray:
         return self.predict_batch([image])[0]
 
-    def sample(self, image: ImageLike, k: int) -> np.ndarray:
-        """k commands for one frame from the first k stored starting noises -> float32 [k, n]."""
+    def sample(self, image: ImageLike, k: int, features: list | None = None) -> np.ndarray:
+        """k commands for one frame from the first k stored starting noises -> float32 [k, n]; a list given as
+        `features` receives the frame's condition features [c1, c2, c3]."""
         if not 1 <= k <= len(self.noise):
             raise ValueError(f"k must be in 1..{len(self.noise)} (the stored starting noises), got {k}")
-        feats = [np.repeat(f, k, axis=0) for f in self.features([image])]
-        return self.actions(self.denoise(feats, self.noise[:k]))
+        feats = self.features([image])
+        if features is not None:
+            features[:] = feats
+        return self.actions(self.denoise([np.repeat(f, k, axis=0) for f in feats], self.noise[:k]))
+
+    def condition_features(self, images: Sequence[ImageLike]) -> list[np.ndarray]:
+        return self.features(images)

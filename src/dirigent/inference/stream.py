@@ -153,10 +153,19 @@ class Record:
     """Model time for this frame (image resize + network + denormalise)."""
     raw: np.ndarray
     """The imitator's output, float32 [n] (inside the limits, not rate limited)."""
-    command: np.ndarray
-    """The safe command, float32 [n]: finite, inside the limits, rate limited."""
+    command: np.ndarray | None
+    """The safe command, float32 [n]: finite, inside the limits, rate limited, free of self-collision; None
+    while holding before any command was sent (nothing to hold yet)."""
     dropped: int = 0
     """Frames of a live source skipped before this one because the model was busy."""
+    state: str = "following"
+    """following, holding (the last command again) or waiting (holding, no command sent yet)."""
+    event: str | None = None
+    """What the safety layer did to this command (held and why, stopped short of a self-collision)."""
+    signals: dict[str, float] = field(default_factory=dict)
+    """The hold monitor's measurements (familiarity distance, arm spread in metres)."""
+    rgb: np.ndarray | None = None
+    """The input frame, with `keep_frames` (for the side-by-side video)."""
 
 
 @dataclass
@@ -165,12 +174,14 @@ class StreamStats:
     dropped: int = 0
     latencies_ms: list[float] = field(default_factory=list)
     wall_s: float = 0.0
+    held: int = 0
 
     def summary(self) -> dict[str, float | int]:
         lat = np.asarray(self.latencies_ms or [float("nan")])
         return {
             "frames": self.frames,
             "dropped": self.dropped,
+            "held": self.held,
             "latency_ms_median": float(np.median(lat)),
             "latency_ms_p95": float(np.percentile(lat, 95)),
             "latency_ms_max": float(lat.max()),
@@ -203,8 +214,17 @@ def imitate(
     safe: Any,
     max_frames: int | None = None,
     stats: StreamStats | None = None,
+    monitor: Any = None,
+    samples: int = 1,
+    robot: Any = None,
+    keep_frames: bool = False,
 ) -> Iterator[Record]:
-    """One `Record` per processed frame; `stats` (if given) collects frames, drops and latencies."""
+    """One `Record` per processed frame; `stats` (if given) collects frames, drops and latencies.
+
+    With a `monitor` (`HoldMonitor`) each frame's familiarity (and, with `samples` > 1, the arms' spread over
+    that many starting noises; needs `robot` for the FK) decides whether the robot follows or holds."""
+    from dirigent.inference.confidence import arm_spread, pool_features
+
     stats = stats if stats is not None else StreamStats()
     live = source.live
     frames = _latest(iter(source), 1.0 / source.fps) if live else ((f, 0) for f in source)
@@ -213,11 +233,30 @@ def imitate(
         if max_frames is not None and stats.frames >= max_frames:
             break
         t = time.perf_counter()
-        raw = imitator(frame.rgb)
+        reason, signals = None, {}
+        if monitor is None and samples <= 1:
+            raw = imitator(frame.rgb)
+        else:
+            feats: list = []
+            qs = imitator.sample(frame.rgb, max(samples, 1), features=feats)
+            raw = qs[0]
+            spread = arm_spread(robot, qs) if samples > 1 and robot is not None else None
+            if monitor is not None:
+                pooled = pool_features(feats) if monitor.familiarity is not None else None
+                reason, signals = monitor(pooled, spread)
+            elif spread is not None:
+                signals = {"spread_m": float(np.max(spread))}
         latency = 1000 * (time.perf_counter() - t)
-        command = safe(raw)
+        state = "following" if reason is None else "holding"
+        if reason is not None and safe.last is None:
+            command, state, event = None, "waiting", f"waiting: {reason}"
+        else:
+            command = safe(raw, hold=reason)
+            event = safe.last_event
         stats.frames += 1
         stats.dropped += dropped
+        stats.held += state != "following"
         stats.latencies_ms.append(latency)
         stats.wall_s = time.monotonic() - t0
-        yield Record(frame.index, frame.time_s, latency, raw, command, dropped)
+        rgb = frame.rgb if keep_frames else None
+        yield Record(frame.index, frame.time_s, latency, raw, command, dropped, state, event, signals, rgb)

@@ -317,14 +317,18 @@ class DirigentPolicy(nn.Module):
         eta: float | None = None,
         noise: torch.Tensor | None = None,
         samples: int = 1,
+        features: list[torch.Tensor] | None = None,
     ) -> torch.Tensor:
         """The sampled diffusion vector x0 [B * samples, D] in [-1, 1] (normalised actions [+ Cartesian]);
         `noise` [B * samples, D] replaces the starting noise drawn from `generator`. With `samples` > 1 each
-        frame's condition features are computed once and shared by its `samples` rows (frame-major)."""
+        frame's condition features are computed once and shared by its `samples` rows (frame-major). Pass a
+        list as `features` to receive the condition features [c1, c2, c3] of the B frames."""
         cond = self.condition_image(batch)
         net = self.inference_network()
         with self.autocast():
             feats = net.encode_condition(cond)
+        if features is not None:
+            features[:] = feats
         if samples > 1:
             feats = [f.repeat_interleave(samples, dim=0) for f in feats]
 
@@ -347,10 +351,11 @@ class DirigentPolicy(nn.Module):
         eta: float | None = None,
         noise: torch.Tensor | None = None,
         samples: int = 1,
+        features: list[torch.Tensor] | None = None,
     ) -> torch.Tensor:
         """Actions [B * samples, n] in radians (hand motors in motor units), inside the robot's limits."""
         x0 = self.predict_vector(
-            batch, steps=steps, generator=generator, eta=eta, noise=noise, samples=samples
+            batch, steps=steps, generator=generator, eta=eta, noise=noise, samples=samples, features=features
         )
         q = self.denormalize_actions(x0[:, : self.n_actions].clamp(-1.0, 1.0))
         return self.clamp_actions(q)

@@ -11,6 +11,7 @@ import dataclasses
 import numpy as np
 
 from dirigent.data.keypoints import COCO17
+from dirigent.utils.gl import fix_offscreen_context
 
 from . import choose_gl_backend
 from .human import N_ARM, ArmModel, joint_axes, sway_rotations
@@ -19,26 +20,7 @@ from .participants import GROUPS, MATERIALS, SIDES, TORSO_KEYPOINTS, Participant
 choose_gl_backend()
 import mujoco  # noqa: E402  (the GL backend must be chosen first)
 
-
-def _fix_gl_context() -> None:
-    """If mujoco was imported before MUJOCO_GL was set (pytorch-kinematics imports it), it picked GLFW,
-    which needs a display; switch its offscreen context class to the chosen headless backend."""
-    from mujoco.rendering.classic import gl_context
-
-    want = choose_gl_backend()
-    if getattr(gl_context, "_MUJOCO_GL", want) == want:
-        return
-    if want == "egl":
-        from mujoco.egl import GLContext
-    elif want == "osmesa":
-        from mujoco.osmesa import GLContext
-    else:
-        return
-    gl_context.GLContext = GLContext
-    gl_context._MUJOCO_GL = want
-
-
-_fix_gl_context()
+fix_offscreen_context()
 
 SKIN_GROUP = 1
 

@@ -21,3 +21,21 @@ def choose_gl_backend() -> str:
     if os.environ["MUJOCO_GL"] == "osmesa":
         os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
     return os.environ["MUJOCO_GL"]
+
+
+def fix_offscreen_context() -> None:
+    """If mujoco was imported before MUJOCO_GL was set (pytorch-kinematics imports it), it picked GLFW,
+    which needs a display; switch its offscreen context class to the chosen headless backend."""
+    from mujoco.rendering.classic import gl_context
+
+    want = choose_gl_backend()
+    if getattr(gl_context, "_MUJOCO_GL", want) == want:
+        return
+    if want == "egl":
+        from mujoco.egl import GLContext
+    elif want == "osmesa":
+        from mujoco.osmesa import GLContext
+    else:
+        return
+    gl_context.GLContext = GLContext
+    gl_context._MUJOCO_GL = want
