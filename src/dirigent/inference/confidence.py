@@ -106,7 +106,10 @@ def fit_familiarity(
     ids = sorted(set(people.tolist()))
     if len(ids) < 2:
         raise ValueError(f"calibration needs training frames of at least 2 people, got {ids}")
-    left_out = [ids[round(k * (len(ids) - 1) / max(folds - 1, 1))] for k in range(min(folds, len(ids)))]
+    if folds >= len(ids):
+        left_out = ids
+    else:  # evenly spread over the (naturally sorted) people
+        left_out = [ids[round(k * (len(ids) - 1) / max(folds - 1, 1))] for k in range(folds)]
     held = []
     for person in dict.fromkeys(left_out):
         inside = people != person

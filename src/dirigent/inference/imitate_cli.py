@@ -143,7 +143,11 @@ def plot_trajectory(jsonl: Path, names: list[str], path: Path, robot: Any = None
         for k, name in enumerate(group):
             color = plt.cm.tab10(k % 10)
             ax.plot(t, [r["raw"][name] for r in records], color=color, lw=0.8, alpha=0.45)
-            ax.plot(t, [r["command"][name] for r in records], color=color, lw=1.6, label=name)
+            cmd = [np.nan if r.get("command") is None else r["command"][name] for r in records]
+            ax.plot(t, cmd, color=color, lw=1.6, label=name)
+        held = np.array([r.get("state", "following") != "following" for r in records])
+        if held.any() and len(t) > 1:
+            ax.fill_between(t, 0, 1, where=held, transform=ax.get_xaxis_transform(), color="0.85", lw=0)
         ax.set_title(title, fontsize=10)
         ax.legend(fontsize=7, ncol=4, loc="upper right")
         ax.grid(alpha=0.3)
@@ -151,7 +155,7 @@ def plot_trajectory(jsonl: Path, names: list[str], path: Path, robot: Any = None
         ax.set_xlabel("time (s)")
     for ax in list(axes.T.flat)[len(panels) :]:
         ax.axis("off")
-    fig.suptitle("Imitation: raw prediction (thin) and safe command (thick)")
+    fig.suptitle("Imitation: raw prediction (thin) and safe command (thick); grey: holding")
     fig.tight_layout()
     tmp = path.with_suffix(".tmp.png")
     fig.savefig(tmp, dpi=100)
@@ -339,7 +343,6 @@ def run(args: argparse.Namespace) -> int:
     if args.out is not None:
         write_json_atomic(args.out / "summary.json", summary)
         if stats.frames:
-            robot = imitator.policy.robot
             plot_trajectory(args.out / "commands.jsonl", names, args.out / "trajectory.png", robot)
     s = summary
     print(
