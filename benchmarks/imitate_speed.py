@@ -3,9 +3,10 @@
     .venv/bin/python benchmarks/imitate_speed.py --run outputs/demo/run --data outputs/demo/data --episode 4
 
 Writes the episode's stored frames (in order, at the dataset's fps) to OUT/episode.mp4 with OpenCV, runs
-`dirigent imitate --video OUT/episode.mp4 --out OUT/imitation` (decoding, resizing, one denoising step,
-SafeCommand, JSONL writing, all included) and prints its summary: frames/s over the whole loop and the model
-latency per frame (median, p95).
+`dirigent imitate --video OUT/episode.mp4 --out OUT/imitation [EXTRA...]` (decoding, resizing, one denoising
+step, the hold monitor, SafeCommand with the self-collision check, JSONL, side_by_side.mp4 rendering and
+encoding, all included) and prints its summary: frames/s over the whole loop and the model latency per frame
+(median, p95), with the CPU model and ISA (`--json` writes it).
 """
 
 from __future__ import annotations
@@ -47,15 +48,33 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--episode", type=int, default=0)
     parser.add_argument("--max-frames", type=int, default=450, help="frames of the episode to use")
     parser.add_argument("--out", type=Path, default=Path("outputs/imitate_speed"))
+    parser.add_argument("--json", type=Path, default=None, help="also write the summary + CPU here")
+    parser.add_argument("extra", nargs="*", help="more `dirigent imitate` flags, after --")
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     video = args.out / "episode.mp4"
     n = write_episode_video(args.data, args.episode, video, args.max_frames)
     print(f"wrote {n} frames to {video}", file=sys.stderr)
     out = args.out / "imitation"
-    code = dirigent_main(["imitate", "--run", str(args.run), "--video", str(video), "--out", str(out)])
+    code = dirigent_main(
+        ["imitate", "--run", str(args.run), "--video", str(video), "--out", str(out), *args.extra]
+    )
     if code == 0:
-        print(json.dumps(json.loads((out / "summary.json").read_text()), indent=2))
+        import time
+
+        from dirigent.utils.device import cpu_info
+
+        summary = json.loads((out / "summary.json").read_text())
+        summary.update(
+            cpu=cpu_info(),
+            date=time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+            episode=args.episode,
+            extra=args.extra,
+        )
+        print(json.dumps(summary, indent=2))
+        if args.json is not None:
+            args.json.parent.mkdir(parents=True, exist_ok=True)
+            args.json.write_text(json.dumps(summary, indent=2))
     return code
 
 

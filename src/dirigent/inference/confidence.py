@@ -21,6 +21,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -52,11 +53,21 @@ class Familiarity:
     precision: np.ndarray
     threshold: float
     info: dict[str, Any]
+    _precision_t: Any = dataclasses.field(default=None, repr=False)
 
     def distance(self, pooled: np.ndarray) -> np.ndarray:
         """[B, F] pooled features -> [B] Mahalanobis distances."""
         d = np.asarray(pooled, dtype=np.float64) - self.mean
-        return np.sqrt(np.maximum(((d @ self.precision) * d).sum(axis=1), 0.0))
+        if "torch" in sys.modules:
+            # torch's own thread pool: numpy's BLAS pool would spin beside it and slow the next forward pass
+            # of the model ~7x on 2 cores (measured); numpy's einsum is single-threaded but ~10x slower.
+            import torch
+
+            if self._precision_t is None:
+                self._precision_t = torch.from_numpy(self.precision)
+            dt = torch.from_numpy(d)
+            return torch.sqrt(((dt @ self._precision_t) * dt).sum(dim=1).clamp_min(0.0)).numpy()
+        return np.sqrt(np.maximum(np.einsum("bi,ij,bj->b", d, self.precision, d, optimize=False), 0.0))
 
     def save(self, directory: str | os.PathLike) -> Path:
         from safetensors.numpy import save_file
