@@ -64,7 +64,15 @@ def _visuals(urdf: str) -> dict[str, list[dict[str, Any]]]:
     return out
 
 
-def _mjcf(visuals: dict[str, list[dict[str, Any]]], size: int, ghost: bool, eye, target) -> str:
+def _mjcf(
+    visuals: dict[str, list[dict[str, Any]]],
+    size: int,
+    ghost: bool,
+    eye,
+    target,
+    extra: str = "",
+    fovy: float = 40,
+) -> str:
     def geoms(link: str, alpha: float | None) -> str:
         parts = []
         for g in visuals[link]:
@@ -97,8 +105,9 @@ def _mjcf(visuals: dict[str, list[dict[str, Any]]], size: int, ghost: bool, eye,
   <worldbody>
     <light pos="2 -1 3" dir="-0.5 0.3 -1" diffuse="0.6 0.6 0.6" castshadow="false"/>
     <geom type="plane" size="4 4 0.1" material="grid" contype="0" conaffinity="0"/>
-    <camera name="front" pos="{" ".join(map(str, eye))}" xyaxes="{axes}" fovy="40"/>
+    <camera name="front" pos="{" ".join(map(str, eye))}" xyaxes="{axes}" fovy="{fovy}"/>
     {bodies}
+    {extra}
   </worldbody>
 </mujoco>"""
 
@@ -113,13 +122,18 @@ class RobotRenderer:
         ghost: bool = True,
         eye: tuple[float, float, float] = (2.3, -0.35, 1.5),
         target: tuple[float, float, float] = (0.25, 0.0, 1.12),
+        extra_xml: str = "",
+        fovy: float = 40.0,
     ) -> None:
+        """`extra_xml`: more MJCF worldbody elements (a table, objects as mocap bodies: see `set_body`)."""
         self.robot = robot
         self.size = int(size)
         visuals = _visuals(robot.urdf_path.read_text())
         self.links = [link for link in visuals if link in robot.link_names]
         visuals = {link: visuals[link] for link in self.links}
-        self.model = mujoco.MjModel.from_xml_string(_mjcf(visuals, self.size, ghost, eye, target))
+        self.model = mujoco.MjModel.from_xml_string(
+            _mjcf(visuals, self.size, ghost, eye, target, extra_xml, fovy)
+        )
         self.data = mujoco.MjData(self.model)
         self.renderer = mujoco.Renderer(self.model, self.size, self.size)
         self.ghost = ghost
@@ -139,6 +153,13 @@ class RobotRenderer:
             i = self._mocap[(link, ghost)]
             self.data.mocap_pos[i] = T[:3, 3]
             mujoco.mju_mat2Quat(quat, T[:3, :3].reshape(-1))
+            self.data.mocap_quat[i] = quat
+
+    def set_body(self, name: str, pos: np.ndarray, quat: np.ndarray | None = None) -> None:
+        """Place a mocap body of `extra_xml` (position in the base frame, quaternion w, x, y, z)."""
+        i = int(self.model.body(name).mocapid[0])
+        self.data.mocap_pos[i] = pos
+        if quat is not None:
             self.data.mocap_quat[i] = quat
 
     def render(self, q: np.ndarray, ghost: np.ndarray | None = None) -> np.ndarray:

@@ -54,6 +54,14 @@ SETUPS = {
         # NIAS motor range [-pi, pi]; -2.0 bends each finger joint by (pi - 2) / 6 = 0.19 rad: a relaxed hand.
         hand_rest=-2.0,
     ),
+    # EMIL (dirigent.sim.emil): NICO seated at a table; its IK's nominal posture reaches the box centre.
+    "nico": RobotSetup(
+        boxes={"right": ((0.13, -0.40, 0.47), (0.34, -0.06, 0.72))},
+        shoulder_link={"right": "right_shoulder:11"},
+        mirror={"right": "l"},
+        arm_points={"right": ("right_upper_arm:11", "right_lower_arm:11", "right_wrist:11", "right_tcp")},
+        hand_rest=0.0,
+    ),
 }
 
 

@@ -1,4 +1,5 @@
-"""`dirigent sim record`: record simulated DIRI-style demonstrations into a dataset folder."""
+"""`dirigent sim record`: record simulated DIRI-style demonstrations (NICOL, people imitating it) or, with
+`--robot nico`, simulated EMIL recordings (NICO doing lift / push / pull / scoot) into a dataset folder."""
 
 from __future__ import annotations
 
@@ -15,10 +16,12 @@ from dirigent.utils.config import add_dataclass_arguments, dataclass_from_args
 class RecordConfig:
     out: Path = Path("data/sim")
     """Dataset folder (created, or resumed if it holds finished recordings)."""
+    robot: Literal["nicol", "nico"] = "nicol"
+    """nicol: DIRI (people imitating NICOL, its eye camera); nico: EMIL (NICO at a table, external camera)."""
     participants: int = 10
-    """Number of simulated people (the shipped ten, reused with new stances beyond that)."""
-    recordings: int = 3
-    """Recordings per person."""
+    """Number of simulated people (the shipped ten, reused with new stances beyond that; DIRI only)."""
+    recordings: int | None = None
+    """Recordings per person (DIRI, default 3) or per task (EMIL, default 30, as the paper's)."""
     seconds: float | None = None
     """Length of each recording in seconds (instead of --targets)."""
     targets: int | None = None
@@ -29,14 +32,15 @@ class RecordConfig:
     """Image width and height in pixels."""
     participants_dir: Path | None = None
     """Folder of participant .npz files (default: the shipped ones)."""
-    camera_fps: float = 15.0
-    """Nominal camera rate (Hz)."""
+    camera_fps: float | None = None
+    """Nominal camera rate (Hz; default 15 for DIRI, 30 for EMIL)."""
     joint_rate: float = 50.0
     """Joint state log rate (Hz)."""
     shadows: bool = False
     """Render shadows (a 512 px shadow map; on a CPU this triples the render time)."""
-    task: str = "imitate the robot"
-    """Task text stored with every episode."""
+    task: str | None = None
+    """DIRI: the task text stored with every episode (default "imitate the robot"). EMIL: lift, push, pull,
+    scoot, a comma list of them, or all (the default)."""
     scene: Literal["random", "lab"] = "random"
     """Rooms: a random room, light and camera offset per recording, or one fixed lab room."""
 
@@ -54,16 +58,38 @@ def settings_from(cfg: RecordConfig):
         raise ValueError(f"--resolution must be at least 16, got {cfg.resolution}")
     return RecordSettings(
         participants=cfg.participants,
-        recordings=cfg.recordings,
+        recordings=3 if cfg.recordings is None else cfg.recordings,
         seconds=cfg.seconds,
         targets=cfg.targets,
         seed=cfg.seed,
         resolution=cfg.resolution,
         participants_dir=cfg.participants_dir,
-        task=cfg.task,
+        task="imitate the robot" if cfg.task is None else cfg.task,
         scene=cfg.scene,
         shadows=cfg.shadows,
-        streams=StreamConfig(camera_fps=cfg.camera_fps, joint_rate=cfg.joint_rate),
+        streams=StreamConfig(camera_fps=cfg.camera_fps or 15.0, joint_rate=cfg.joint_rate),
+    )
+
+
+def emil_settings_from(cfg: RecordConfig):
+    from .emil import TASKS, EmilSettings
+    from .recorder import StreamConfig
+
+    if cfg.targets is not None:
+        raise ValueError("--targets is for DIRI recordings; EMIL recordings take --seconds")
+    names = TASKS if cfg.task in (None, "all") else tuple(t.strip() for t in cfg.task.split(","))
+    bad = [t for t in names if t not in TASKS]
+    if bad:
+        raise ValueError(f"--task {cfg.task!r}: unknown EMIL task(s) {bad}; use {', '.join(TASKS)} or all")
+    if cfg.resolution < 16:
+        raise ValueError(f"--resolution must be at least 16, got {cfg.resolution}")
+    return EmilSettings(
+        tasks=names,
+        recordings=30 if cfg.recordings is None else cfg.recordings,
+        seconds=16.0 if cfg.seconds is None else cfg.seconds,
+        seed=cfg.seed,
+        resolution=cfg.resolution,
+        streams=StreamConfig(camera_fps=cfg.camera_fps or 30.0, joint_rate=cfg.joint_rate),
     )
 
 
@@ -72,7 +98,12 @@ def run(args: argparse.Namespace) -> int:
     from .recorder import record
 
     try:
-        summary = record(cfg.out, settings_from(cfg))
+        if cfg.robot == "nico":
+            from .emil import record_emil
+
+            summary = record_emil(cfg.out, emil_settings_from(cfg))
+        else:
+            summary = record(cfg.out, settings_from(cfg))
     except (ValueError, FileNotFoundError) as e:
         print(f"dirigent sim record: {e}", file=sys.stderr)
         return 2
