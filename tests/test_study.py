@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from dirigent.cli import main
-from dirigent.study import KEYS, select_rows
+from dirigent.study import ROWS, select_rows
 
 _spec = importlib.util.spec_from_file_location(
     "tinyrun_for_study", Path(__file__).resolve().parent / "training" / "tinyrun.py"
@@ -24,9 +24,16 @@ def test_row_selection():
     assert [r.key for r in rows] == ["fold", "steps50"]  # steps50 re-evaluates the fold row's run
     assert skipped == [("pose2d", "the dataset has no observation.human_keypoints")]
     rows, _ = select_rows("all", {"observation.human_keypoints", "observation.human_keypoints_depth"})
-    assert [r.key for r in rows] == KEYS[:-1]
+    assert [r.key for r in rows] == [r.key for r in ROWS]
     with pytest.raises(ValueError, match="unknown study rows"):
         select_rows("fold,nope", set())
+    # EMIL data: all = the EMIL rows; cross_task names the cross-task row; DIRI rows are skipped with a reason
+    rows, skipped = select_rows("all", {"action"}, emil=True)
+    assert [r.key for r in rows] == ["emil_random", "emil_tasks"]
+    rows, skipped = select_rows("cross_task,fold", {"action"}, emil=True)
+    assert [r.key for r in rows] == ["emil_tasks"] and skipped[0][0] == "fold"
+    rows, skipped = select_rows("emil_random", {"action"}, emil=False)
+    assert rows == [] and "EMIL row" in skipped[0][1]
 
 
 def test_study_trains_evaluates_tabulates_and_resumes(tmp_path, capsys):

@@ -15,12 +15,16 @@ OUT/runs/<key> (or a re-evaluation of another row's run) with the paper's metric
 - steps50: + 50 iterative denoising steps (the `fold` run, evaluated with 50 DDIM steps)
 - past_frames: + overlayed past frame (--model.past-frames 10)
 - all_folds: DIRI average from all folds (every fold=k trained; only when named in --rows)
+- emil_random: EMIL random 90:10 (a dataset of `dirigent sim record --robot nico`)
+- emil_tasks: EMIL average from all tasks, the paper's cross-task test (`--rows cross_task` is the same): one
+  model per task (split train-task=<task>, each with the row budget), each evaluated on every other task
+  separately (4 x 3 evaluations for the 4 tasks), averaged; study.md adds the per-task table
 
 Every trained row gets the same budget (`--minutes` of training, or `--max-steps`), seed and flags. The study
 resumes: a finished row's numbers are read back (OUT/rows/<key>.json), an interrupted one continues with what
 is left of its budget. It writes
-OUT/study.json, OUT/study.md and OUT/study.html: our numbers beside the paper's, per row.
-EMIL rows are not reproduced (no EMIL data).
+OUT/study.json, OUT/study.md and OUT/study.html: our numbers beside the paper's, per row. On an EMIL
+dataset `all` means the EMIL rows; on a DIRI dataset the DIRI rows.
 """
 
 from __future__ import annotations
@@ -57,6 +61,8 @@ class StudyRow:
     """Evaluate this other row's run instead of training one."""
     needs: tuple[str, ...] = ()
     """Dataset features the row needs."""
+    emil: bool = False
+    """An EMIL row (a NICO dataset of tasks); the others need DIRI data (participants to hold out)."""
 
 
 ROWS: tuple[StudyRow, ...] = (
@@ -89,7 +95,12 @@ ROWS: tuple[StudyRow, ...] = (
     StudyRow("past_frames", "DIRI fold 10 + overlayed past frame", train=("--model.past-frames", "10")),
 )
 ALL_FOLDS = StudyRow("all_folds", "DIRI average from all folds")
-KEYS = [r.key for r in ROWS] + [ALL_FOLDS.key]
+EMIL_ROWS = (
+    StudyRow("emil_random", "EMIL Random 90:10", split="random", emil=True),
+    StudyRow("emil_tasks", "EMIL Average from all tasks", split="cross_task", emil=True),
+)
+KEYS = [r.key for r in ROWS] + [ALL_FOLDS.key] + [r.key for r in EMIL_ROWS]
+ALIASES = {"cross_task": "emil_tasks"}
 METRICS = ("joint_mse", "cartesian_mse")
 
 
@@ -134,21 +145,31 @@ def _cli(argv: list[str]) -> None:
     run_or_exit(argv, "study")
 
 
-def select_rows(spec: str, features: set[str]) -> tuple[list[StudyRow], list[tuple[str, str]]]:
-    """(rows to run, [(key, why skipped)]) for a --rows spec and the dataset's features."""
-    keys = [k.strip() for k in spec.split(",") if k.strip()]
+def select_rows(
+    spec: str, features: set[str], emil: bool = False
+) -> tuple[list[StudyRow], list[tuple[str, str]]]:
+    """(rows to run, [(key, why skipped)]) for a --rows spec, the dataset's features and kind."""
+    keys = [ALIASES.get(k.strip(), k.strip()) for k in spec.split(",") if k.strip()]
     if keys == ["all"]:
-        keys = [r.key for r in ROWS]
+        keys = [r.key for r in (EMIL_ROWS if emil else ROWS)]
     unknown = [k for k in keys if k not in KEYS]
     if unknown:
         raise ValueError(f"unknown study rows {unknown}; choose from {KEYS}")
-    by_key = {r.key: r for r in (*ROWS, ALL_FOLDS)}
+    by_key = {r.key: r for r in (*ROWS, ALL_FOLDS, *EMIL_ROWS)}
     rows, skipped = {}, []
     for key in keys:
         row = by_key[key]
         missing = [f for f in row.needs if f not in features]
         if missing:
             skipped.append((key, f"the dataset has no {', '.join(missing)}"))
+            continue
+        if row.emil != emil:
+            why = (
+                "an EMIL row needs `dirigent sim record --robot nico` data"
+                if row.emil
+                else ("a DIRI row: an EMIL dataset has no participants to hold out")
+            )
+            skipped.append((key, why))
             continue
         if row.reuse:  # the run it re-evaluates is trained, and listed, too
             rows[row.reuse] = by_key[row.reuse]
@@ -207,8 +228,56 @@ def run_row(cfg: StudyConfig, row: StudyRow, fold_spec: str, folds: list[str]) -
         return {**_mean(per_fold), "folds": folds}
     if row.reuse:
         return evaluated(runs / row.reuse, row.eval_steps)
+    if row.split == "cross_task":
+        return cross_task(cfg, row, trained)
     split = "random" if row.split == "random" else fold_spec
     return {**evaluated(trained(row.key, split, row), row.eval_steps), "split": split}
+
+
+def cross_task(cfg: StudyConfig, row: StudyRow, trained: Any) -> dict[str, Any]:
+    """One model per task (train-task=<task>), evaluated on each other task separately; their mean."""
+    from dirigent.data import load_meta
+    from dirigent.evaluation.evaluate import evaluate
+
+    tasks = load_meta(cfg.data).tasks
+    if len(tasks) < 2:
+        raise ValueError(f"{cfg.data}: the cross-task test needs at least 2 tasks, the dataset has {tasks}")
+    per: dict[str, dict[str, Any]] = {}
+    for source in tasks:
+        run = trained(f"{row.key}-{source}", f"train-task={source}", row)
+        for target in tasks:
+            if target == source:
+                continue
+            print(f"\n[study] {row.key}: model of {source!r} on {target!r}", flush=True)
+            m = evaluate(
+                run,
+                split=f"task={target}",
+                max_frames=cfg.max_eval_frames,
+                seed=cfg.seed,
+                figures=False,
+                write=False,
+            )
+            per[f"{source}->{target}"] = _summary(m)
+    return {**_mean(list(per.values())), "split": "cross_task", "cross_task": per, "tasks": tasks}
+
+
+def cross_task_md(result: dict[str, Any]) -> str:
+    """The 4 x 3 table: rows = trained on, columns = tested on; cells: x / y / z error in mm."""
+    tasks = result["tasks"]
+    head = "| trained on \\ tested on | " + " | ".join(tasks) + " |"
+    lines = [head, "|" + " --- |" * (len(tasks) + 1)]
+    for source in tasks:
+        cells = []
+        for target in tasks:
+            r = result["cross_task"].get(f"{source}->{target}")
+            cells.append(
+                "-" if r is None else " / ".join(f"{1000 * r['axis_error_m'][a]:.0f}" for a in "xyz")
+            )
+        lines.append(f"| {source} | " + " | ".join(cells) + " |")
+    return (
+        "\n".join(lines)
+        + "\n\nCells: mean end-effector error along x / y / z (mm) on the tested task's frames.\n"
+    )
 
 
 def _table(results: dict[str, dict[str, Any]], rows: list[StudyRow]) -> list[list[str]]:
@@ -235,7 +304,7 @@ def write_outputs(cfg: StudyConfig, rows: list[StudyRow], results: dict, info: d
     md = ["| " + " | ".join(HEADER) + " |", "|" + " --- |" * len(HEADER)]
     md += ["| " + " | ".join(cells) + " |" for cells in table]
     note = (
-        f"{info['dataset']}; fold rows hold out {info['fold_participant']}; budget per row: "
+        f"{info['dataset']}; fold rows hold out {info['fold_participant']}; budget per trained model: "
         f"{info['budget']}; preset {cfg.preset}, seed {cfg.seed}. Ours: joint MSE of normalised actions, "
         "Cartesian MSE in m², mean absolute end-effector distance per axis in m. Paper: Table 1 as printed."
     )
@@ -267,7 +336,12 @@ def write_outputs(cfg: StudyConfig, rows: list[StudyRow], results: dict, info: d
         ref_md += (
             "\n\nThe floor: what perfect perception of the person reaches (`dirigent sim difficulty`).\n"
         )
-    write_text_atomic(cfg.out / "study.md", "\n".join(md) + f"\n{ref_md}\n{note}\n{skipped}\n")
+    cross = "".join(
+        f"\n### {row.key}: cross-task errors\n\n{cross_task_md(results[row.key])}"
+        for row in rows
+        if "cross_task" in results.get(row.key, {})
+    )
+    write_text_atomic(cfg.out / "study.md", "\n".join(md) + f"\n{ref_md}\n{cross}\n{note}\n{skipped}\n")
     write_json_atomic(cfg.out / "study.json", {"rows": results, "info": info, "config": to_dict(cfg)})
     cells = "".join("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in row) + "</tr>" for row in table)
     head = "".join(f"<th>{html.escape(h)}</th>" for h in HEADER)
@@ -326,7 +400,10 @@ def study(cfg: StudyConfig) -> dict[str, dict[str, Any]]:
 
     t0 = time.time()
     meta = load_meta(cfg.data)
-    rows, skipped = select_rows(cfg.rows, set(meta.info["features"]))
+    emil = meta.robot == "nico"
+    rows, skipped = select_rows(cfg.rows, set(meta.info["features"]), emil=emil)
+    if not rows:
+        raise ValueError(f"no study row runs on {cfg.data}: " + "; ".join(f"{k}: {w}" for k, w in skipped))
     people = meta.participants
     if not -len(people) <= cfg.fold < len(people):
         raise ValueError(f"--fold {cfg.fold}: {cfg.data} has {len(people)} participants")

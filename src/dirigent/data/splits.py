@@ -7,6 +7,8 @@ Spec strings:
   fold=<k>          leave-one-participant-out fold k (0-based) of the participants in natural order
                     ("p2" before "p10"); `all_folds(meta)` lists them
   task=<name>[,..]  hold the named task(s) out
+  train-task=<name>[,..]  train on the named task(s) only; test = every other task's frames (the paper's
+                    EMIL cross-task test: train on one task, test on each of the others)
   A+B               combine: test = the union of both test sets, e.g. `person=p7+random` holds out an
                     unseen participant and 10% of the other participants' frames
 """
@@ -20,8 +22,8 @@ from dirigent.data.meta import DatasetMeta
 
 DEFAULT_TRAIN_FRACTION = 0.9
 SPEC_HELP = (
-    "use random, random:<train fraction>, person=<id>, fold=<k> or task=<name>[,<name>...],"
-    " or several joined with '+'"
+    "use random, random:<train fraction>, person=<id>, fold=<k>, task=<name>[,<name>...] or"
+    " train-task=<name>[,<name>...], or several joined with '+'"
 )
 
 
@@ -83,13 +85,17 @@ def make_split(meta: DatasetMeta, spec: str, seed: int = 0) -> tuple[np.ndarray,
         except ValueError:
             raise DatasetError(f"split {spec!r}: fold must be an integer, got {arg!r}") from None
         test = meta.frame_participant == fold_participant(meta, k)
-    elif kind == "task":
+    elif kind in ("task", "train-task"):
         names = [t.strip() for t in arg.split(",") if t.strip()]
         known = sorted(set(meta.frame_task.tolist()))
         unknown = [t for t in names if t not in known]
         if unknown:
             raise DatasetError(f"split {spec!r}: unknown task(s) {unknown}; tasks are {known}")
         test = np.isin(meta.frame_task, names)
+        if kind == "train-task":
+            test = ~test
+            if not test.any():
+                raise DatasetError(f"split {spec!r}: no other task to test on (tasks are {known})")
     else:
         raise DatasetError(f"unknown split {spec!r}: {SPEC_HELP}")
     train_idx = np.flatnonzero(~test).astype(np.int64)

@@ -65,7 +65,7 @@ class Execution:
 def draw_execution(task: str, rng: np.random.Generator, home: np.ndarray) -> Execution:
     """Random object position and size, contact side and move distance for one execution of `task`."""
     size = np.array([rng.uniform(0.035, 0.05), rng.uniform(0.035, 0.05), rng.uniform(0.05, 0.08)])
-    obj = np.array([rng.uniform(0.22, 0.31), rng.uniform(-0.36, -0.15), TABLE_Z])
+    obj = np.array([rng.uniform(0.23, 0.30), rng.uniform(-0.33, -0.16), TABLE_Z])
     mid = obj + [0.0, 0.0, size[2] * 0.55]
     if task == "lift":
         contact = mid + [0.0, 0.0, size[2] * 0.45]
@@ -74,15 +74,15 @@ def draw_execution(task: str, rng: np.random.Generator, home: np.ndarray) -> Exe
     elif task == "push":
         contact = mid - [size[0] / 2 + 0.01, 0.0, 0.0]
         approach = contact + [-rng.uniform(0.04, 0.07), 0.0, rng.uniform(0.04, 0.07)]
-        move = np.array([rng.uniform(0.07, 0.11), 0.0, 0.0])
+        move = np.array([rng.uniform(0.06, 0.10), 0.0, 0.0])
     elif task == "pull":
         contact = mid + [size[0] / 2 + 0.01, 0.0, 0.0]
         approach = contact + [rng.uniform(0.02, 0.04), 0.0, rng.uniform(0.06, 0.09)]
-        move = np.array([-rng.uniform(0.07, 0.11), 0.0, 0.0])
+        move = np.array([-rng.uniform(0.06, 0.10), 0.0, 0.0])
     elif task == "scoot":
         contact = mid - [0.0, size[1] / 2 + 0.01, 0.0]
         approach = contact + [0.0, -rng.uniform(0.04, 0.07), rng.uniform(0.04, 0.07)]
-        move = np.array([0.0, rng.uniform(0.10, 0.15), 0.0])
+        move = np.array([0.0, rng.uniform(0.08, 0.12), 0.0])
     else:
         raise ValueError(f"unknown EMIL task {task!r}; known: {', '.join(TASKS)}")
     moved = contact + move
