@@ -383,3 +383,38 @@ def motion_range(root: str | Path) -> dict[str, float]:
 
 
 PAPER_RANGE_CM = {"x": 21.89, "y": 31.29, "z": 25.64}
+
+
+def preview_sheet(out: str | Path, resolution: int = 256, seed: int = 0, robot=None) -> Path:
+    """A contact sheet: one row per task, the first execution at approach, contact, moved and released."""
+    import cv2
+    from PIL import Image
+
+    if robot is None:
+        from dirigent.robots import load_robot
+
+        robot = load_robot("nico")
+    rows = []
+    for k, task in enumerate(TASKS):
+        rec = simulate_emil(robot, task, seed + 100 * k, 8.0, StreamConfig(camera_fps=30.0))
+        ex = rec.executions[0]
+        starts = np.concatenate([[0.0], np.cumsum(ex.durations)])
+        renderer = EmilRenderer(robot, rec, resolution, np.random.default_rng(seed + k))
+        cells = []
+        for phase, w in (
+            ("approach", 1),
+            ("contact", ex.contact),
+            ("moved", ex.contact + 1),
+            ("released", ex.release + 1),
+        ):
+            img = np.ascontiguousarray(renderer.render(float(starts[w])))
+            cv2.putText(
+                img, f"{task}: {phase}", (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (20, 20, 20), 1, cv2.LINE_AA
+            )
+            cells.append(img)
+        renderer.close()
+        rows.append(np.concatenate(cells, axis=1))
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    Image.fromarray(np.concatenate(rows, axis=0)).save(out)
+    return out

@@ -17,6 +17,8 @@ from dirigent.utils.config import add_dataclass_arguments, dataclass_from_args
 class PreviewConfig:
     out: Path = Path("sim_preview.png")
     """PNG to write."""
+    robot: str = "nicol"
+    """nicol: people beside the NICOL pose they imitate; nico: the EMIL tasks from the external camera."""
     data: Path | None = None
     """Dataset folder to preview (otherwise a few seconds are simulated per participant)."""
     participants: int = 4
@@ -167,6 +169,14 @@ def run(args: argparse.Namespace) -> int:
     cfg = dataclass_from_args(PreviewConfig, args)
     from dirigent.robots import load_robot
 
+    if cfg.robot == "nico":
+        from .emil import preview_sheet
+
+        print(f"wrote {preview_sheet(cfg.out, cfg.resolution, cfg.seed)}")
+        return 0
+    if cfg.robot != "nicol":
+        print(f"dirigent sim preview: --robot must be nicol or nico, got {cfg.robot!r}", file=sys.stderr)
+        return 2
     robot = load_robot("nicol")
     try:
         rows = rows_from_dataset(cfg.data, cfg.frames) if cfg.data else rows_from_simulation(cfg, robot)
