@@ -90,3 +90,17 @@ def test_export_refuses_pose_models(nicol, tmp_path, capsys):
     DirigentPolicy(cfg, nicol).save_pretrained(tmp_path / "p")
     assert main(["export", "--run", str(tmp_path / "p")]) == 2
     assert "RGB models without past frames" in capsys.readouterr().err
+
+
+def test_openvino_ir_equals_onnx(run_dir, tmp_path):
+    """`--format openvino` (where the openvino package is installed): the IR computes what the ONNX does."""
+    ov = pytest.importorskip("openvino")
+    out = tmp_path / "ov"
+    assert main(["export", "--run", str(run_dir), "--format", "openvino", "--out", str(out)]) == 0
+    onnx_im = OnnxImitator.from_pretrained(out)
+    core = ov.Core()
+    enc = core.compile_model(str(out / "encoder.xml"), "CPU", {"INFERENCE_PRECISION_HINT": "f32"})
+    image = onnx_im._images([FRAMES[0]])
+    got = [enc(image)[k] for k in range(3)]
+    for a, b in zip(got, onnx_im.features([FRAMES[0]]), strict=True):
+        np.testing.assert_allclose(a, b, atol=1e-4, rtol=0)

@@ -160,7 +160,7 @@ def export_openvino(onnx_dir: Path) -> list[Path]:
     written = []
     for name in ("encoder", "denoiser"):
         model = ov.convert_model(str(onnx_dir / f"{name}.onnx"))
-        ov.save_model(model, str(onnx_dir / f"{name}.xml"))
+        ov.save_model(model, str(onnx_dir / f"{name}.xml"), compress_to_fp16=False)  # the exact weights
         written.append(onnx_dir / f"{name}.xml")
     return written
 
