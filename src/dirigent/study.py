@@ -304,7 +304,9 @@ def write_outputs(cfg: StudyConfig, rows: list[StudyRow], results: dict, info: d
     md = ["| " + " | ".join(HEADER) + " |", "|" + " --- |" * len(HEADER)]
     md += ["| " + " | ".join(cells) + " |" for cells in table]
     note = (
-        f"{info['dataset']}; fold rows hold out {info['fold_participant']}; budget per trained model: "
+        f"{info['dataset']}; "
+        + (f"fold rows hold out {info['fold_participant']}; " if info.get("fold_participant") else "")
+        + "budget per trained model: "
         f"{info['budget']}; preset {cfg.preset}, seed {cfg.seed}. Ours: joint MSE of normalised actions, "
         "Cartesian MSE in m², mean absolute end-effector distance per axis in m. Paper: Table 1 as printed."
     )
@@ -320,7 +322,7 @@ def write_outputs(cfg: StudyConfig, rows: list[StudyRow], results: dict, info: d
         for name, r in refs.items()
     ]
     ref_head = [
-        "reference (no images: labels and exact keypoints)",
+        "reference (no images: labels, and exact keypoints for the floor)",
         "joint",
         "cart.",
         "x (m)",
@@ -335,6 +337,8 @@ def write_outputs(cfg: StudyConfig, rows: list[StudyRow], results: dict, info: d
         )
         ref_md += (
             "\n\nThe floor: what perfect perception of the person reaches (`dirigent sim difficulty`).\n"
+            if any("floor" in k for k in refs)
+            else "\n"
         )
     cross = "".join(
         f"\n### {row.key}: cross-task errors\n\n{cross_task_md(results[row.key])}"
@@ -365,32 +369,59 @@ def write_outputs(cfg: StudyConfig, rows: list[StudyRow], results: dict, info: d
     write_text_atomic(cfg.out / "study.html", page)
 
 
-def reference_rows(cfg: StudyConfig, meta: Any, fold_participant: str) -> dict[str, dict[str, Any]]:
-    """Mean pose and pose-oracle floor (`dirigent sim difficulty`) on the study's fold and random splits:
-    every row is read against them. Empty for data without the simulator's exact keypoints."""
-    from dirigent.data import make_split
-    from dirigent.sim.difficulty import floor_rows, load_labels
-
-    if not {KEYPOINTS_KEY, KEYPOINTS_DEPTH_KEY} <= set(meta.info["features"]):
-        return {}
-    labels = load_labels(cfg.data)
-    out: dict[str, dict[str, Any]] = {}
-    splits = {
-        f"fold ({fold_participant} unseen)": np.flatnonzero(meta.frame_participant == fold_participant),
-        "random 90:10": make_split(meta, "random", cfg.seed)[1],
+def _mean_pose_row(joints: np.ndarray, ee: np.ndarray, train: np.ndarray, test: np.ndarray) -> dict[str, Any]:
+    """What predicting the training frames' mean pose for every test frame scores (the paper's metrics)."""
+    err = ee[test] - ee[train].mean(0)
+    return {
+        "n_frames": int(len(test)),
+        "joint_mse": float(((joints[test] - joints[train].mean(0)) ** 2).mean()),
+        "cartesian_mse": float((err**2).mean()),
+        "axis_error_m": dict(zip("xyz", np.abs(err).reshape(-1, 3).mean(0).tolist(), strict=True)),
     }
+
+
+def reference_rows(cfg: StudyConfig, meta: Any, fold_participant: str | None) -> dict[str, dict[str, Any]]:
+    """Mean pose (any dataset) and the pose-oracle floor of `dirigent sim difficulty` (DIRI data with the
+    simulator's exact keypoints) on the study's splits: every row is read against them. On EMIL data the
+    splits are random 90:10 and, for the cross-task rows, each task's mean pose on each other task."""
+    import torch
+
+    from dirigent.data import make_split
+    from dirigent.robots import load_robot
+
+    robot = load_robot(meta.robot)
+    q = torch.as_tensor(np.array(meta.read_column("action"), dtype=np.float64))
+    with torch.no_grad():
+        ee = torch.cat([robot.forward_kinematics(c).position for c in q.split(8192)]).numpy()
+        joints = robot.normalize(q).numpy()
+    out: dict[str, dict[str, Any]] = {}
+    splits = {"random 90:10": make_split(meta, "random", cfg.seed)[1]}
+    if fold_participant is not None:
+        splits = {
+            f"fold ({fold_participant} unseen)": np.flatnonzero(meta.frame_participant == fold_participant),
+            **splits,
+        }
     for name, test in splits.items():
         train = np.setdiff1d(np.arange(meta.n_frames), test)
-        q_mean = labels.joints[train].mean(0)
-        err = labels.ee[test] - labels.ee[train].mean(0)
-        out[f"mean pose, {name}"] = {
-            "n_frames": int(len(test)),
-            "joint_mse": float(((labels.joints[test] - q_mean) ** 2).mean()),
-            "cartesian_mse": float((err**2).mean()),
-            "axis_error_m": dict(zip("xyz", np.abs(err).reshape(-1, 3).mean(0).tolist(), strict=True)),
-        }
-        for key, r in floor_rows(labels, train, {name: test}).items():
-            out[f"pose-oracle floor ({r['oracle']}), {key}"] = r
+        out[f"mean pose, {name}"] = _mean_pose_row(joints, ee, train, test)
+    if fold_participant is None and len(meta.tasks) > 1:
+        pairs = [
+            _mean_pose_row(
+                joints, ee, np.flatnonzero(meta.frame_task == a), np.flatnonzero(meta.frame_task == b)
+            )
+            for a in meta.tasks
+            for b in meta.tasks
+            if a != b
+        ]
+        out["mean pose, cross-task (each task's on each other task)"] = _mean(pairs)
+    if {KEYPOINTS_KEY, KEYPOINTS_DEPTH_KEY} <= set(meta.info["features"]):
+        from dirigent.sim.difficulty import floor_rows, load_labels
+
+        labels = load_labels(cfg.data)
+        for name, test in splits.items():
+            train = np.setdiff1d(np.arange(meta.n_frames), test)
+            for key, r in floor_rows(labels, train, {name: test}).items():
+                out[f"pose-oracle floor ({r['oracle']}), {key}"] = r
     return out
 
 
@@ -405,7 +436,7 @@ def study(cfg: StudyConfig) -> dict[str, dict[str, Any]]:
     if not rows:
         raise ValueError(f"no study row runs on {cfg.data}: " + "; ".join(f"{k}: {w}" for k, w in skipped))
     people = meta.participants
-    if not -len(people) <= cfg.fold < len(people):
+    if not emil and not -len(people) <= cfg.fold < len(people):
         raise ValueError(f"--fold {cfg.fold}: {cfg.data} has {len(people)} participants")
     k = cfg.fold % len(people)
     fold_spec = f"fold={k}"
@@ -425,11 +456,11 @@ def study(cfg: StudyConfig) -> dict[str, dict[str, Any]]:
         budget += f", at most {cfg.max_steps} steps"
     refs = cfg.out / "rows" / "_references.json"
     if not refs.exists():
-        write_json_atomic(refs, reference_rows(cfg, meta, people[k]))
+        write_json_atomic(refs, reference_rows(cfg, meta, None if emil else people[k]))
     info = {
         "references": read_json(refs),
         "dataset": f"{meta.n_frames} frames of {len(people)} people in {cfg.data}",
-        "fold_participant": people[k],
+        "fold_participant": None if emil else people[k],
         "budget": budget,
         "skipped": skipped,
         "minutes": round((time.time() - t0) / 60, 2),
