@@ -79,4 +79,8 @@ def test_paper_rows_by_split_kind():
     assert [r.name for r in rows_for("fold=2")] == names
     assert rows_for("fold=2", steps=50)[0].name == "DIRI fold 10 + 50 iterative denoising steps"
     assert rows_for("fold=0", model={"condition": "pose2d"})[0].name == "DIRI fold 10 Pose 2D"
+    # EMIL: the paper trains on one task and tests on the others; a held-out task has no row
+    assert [r.name for r in rows_for("random", robot="nico")] == ["EMIL Random 90:10"]
+    assert [r.name for r in rows_for("train-task=lift", robot="nico")] == ["EMIL Average from all tasks"]
+    assert rows_for("task=lift", robot="nico") == [] and rows_for("task=lift") == []
     assert ROWS["DIRI fold 10"].cartesian_loss == 0.111 and ROWS["HoRoPose DIRI fold 10"].x == 0.226

@@ -97,13 +97,29 @@ _ABLATION_ROWS: tuple[tuple[str, object, str], ...] = (
 )
 
 
-def rows_for(spec: str, steps: int = 1, model: dict | None = None) -> list[PaperRow]:
-    """The Table 1 rows a run with this split (and denoising steps, model config) is comparable with."""
+def rows_for(
+    spec: str, steps: int = 1, model: dict | None = None, robot: str | None = None
+) -> list[PaperRow]:
+    """The Table 1 rows a run with this split (and denoising steps, model config, robot) is comparable with.
+
+    EMIL (robot "nico"): random -> "EMIL Random 90:10"; train-task=<t> (trained on one task, tested on the
+    others, the paper's cross-task test) -> "EMIL Average from all tasks". A held-out task (task=<t>) has no
+    Table 1 row: the paper never trains on three tasks and tests on the fourth."""
     kind = split_kind(spec)
+    if "+" in spec:
+        kind = split_kind(spec.split("+")[0])
+    if robot == "nico":
+        if kind == "random":
+            return [ROWS["EMIL Random 90:10"]]
+        if kind == "train-task":
+            return [ROWS["EMIL Average from all tasks"]]
+        return []
     if kind == "random":
         return [ROWS["DIRI random 90:10"]]
-    if kind == "task":
+    if kind == "train-task":
         return [ROWS["EMIL Average from all tasks"]]
+    if kind == "task":
+        return []
     names = ["DIRI fold 10", "DIRI average from all folds", "HoRoPose DIRI fold 10"]
     model = model or {}
     extra: list[str] = []

@@ -48,7 +48,7 @@ def _paper_values(row: PaperRow) -> list[float]:
 
 def comparison_rows(metrics: dict[str, Any]) -> list[tuple[str, list[float]]]:
     """(name, values) for our evaluation followed by the comparable rows of the paper's Table 1."""
-    paper = rows_for(metrics["split"], int(metrics["steps"]), metrics.get("model"))
+    paper = rows_for(metrics["split"], int(metrics["steps"]), metrics.get("model"), metrics.get("robot"))
     return [(label_of(metrics), _our_values(metrics))] + [
         (f"paper: {r.name}", _paper_values(r)) for r in paper
     ]
