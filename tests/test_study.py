@@ -57,11 +57,24 @@ def test_study_trains_evaluates_tabulates_and_resumes(tmp_path, capsys):
     assert result["rows"]["steps50"]["n_frames"] == result["rows"]["fold"]["n_frames"]
     assert result["rows"]["steps50"]["joint_mse"] != result["rows"]["fold"]["joint_mse"]
     runs = sorted(p.name for p in (out / "runs").iterdir())
-    assert runs == ["fold", "horopose", "no_cartesian_loss", "random"]
+    trained = ["fold", "horopose", "no_cartesian_loss", "random"]
+    assert runs == sorted(trained + [f"{k}-seed1" for k in trained])  # two seeds by default
+    for key in trained:  # equal work: every run trained the same steps, each seed its own seed
+        row = result["rows"][key]
+        assert row["seeds"] == 2 and [r["steps"] for r in row["per_seed"]] == [2, 2]
+        assert row["sd"]["joint_mse"] >= 0
+    seeds = [
+        json.loads((out / "runs" / r / "train_config.json").read_text())["seed"]
+        for r in ("fold", "fold-seed1")
+    ]
+    assert seeds == [0, 1]
     cfg = json.loads((out / "runs" / "no_cartesian_loss" / "train_config.json").read_text())
     assert cfg["model"]["w_cartesian"] == 0.0
     md = (out / "study.md").read_text()
     assert "| steps50 | DIRI fold 10 + 50 iterative denoising steps |" in md and "0.009" in md
+    assert " ± " in md and "### Work per row" in md and "### The paper's claims" in md
+    assert "The unseen person is harder than the random split | random vs fold" in md
+    assert "its x column is our z" in md
     assert "<table>" in (out / "study.html").read_text()
     # A second call trains nothing and reads the rows back.
     capsys.readouterr()

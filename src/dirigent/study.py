@@ -20,7 +20,10 @@ OUT/runs/<key> (or a re-evaluation of another row's run) with the paper's metric
   model per task (split train-task=<task>, each with the row budget), each evaluated on every other task
   separately (4 x 3 evaluations for the 4 tasks), averaged; study.md adds the per-task table
 
-Every trained row gets the same budget (`--minutes` of training, or `--max-steps`), seed and flags. The study
+Every trained row gets the same work: `--steps-per-row` optimizer steps (by default what `--minutes` of
+training gives on this machine, measured by a short calibration run of the fold row; `epochs80` gets 4x),
+`--seeds` seeds (every cell mean +- sd), and the same flags; study.md lists each run's steps and seconds and
+checks the paper's section 5 claims against the seeds' spread (`dirigent.study_claims`). The study
 resumes: a finished row's numbers are read back (OUT/rows/<key>.json), an interrupted one continues with what
 is left of its budget. It writes
 OUT/study.json, OUT/study.md and OUT/study.html: our numbers beside the paper's, per row. On an EMIL
@@ -63,6 +66,8 @@ class StudyRow:
     """Dataset features the row needs."""
     emil: bool = False
     """An EMIL row (a NICO dataset of tasks); the others need DIRI data (participants to hold out)."""
+    steps_factor: int = 1
+    """Train this many times the per-row steps (the paper's 80 epochs against its 20: 4)."""
 
 
 ROWS: tuple[StudyRow, ...] = (
@@ -93,6 +98,7 @@ ROWS: tuple[StudyRow, ...] = (
     ),
     StudyRow("steps50", "DIRI fold 10 + 50 iterative denoising steps", eval_steps=50, reuse="fold"),
     StudyRow("past_frames", "DIRI fold 10 + overlayed past frame", train=("--model.past-frames", "10")),
+    StudyRow("epochs80", "DIRI fold 10 + 80 epochs", steps_factor=4),
 )
 ALL_FOLDS = StudyRow("all_folds", "DIRI average from all folds")
 EMIL_ROWS = (
@@ -115,9 +121,14 @@ class StudyConfig:
     fold: int = -1
     """Participant fold of the 'fold 10' rows: an index into the participants, -1 = the last one."""
     minutes: float = 10.0
-    """Training time budget per trained row (minutes); 0 = none (then --max-steps or the epochs end it)."""
+    """Sets the steps per row: a calibration run measures this machine's steps per minute for the `fold`
+    row and every row then trains that many minutes' worth of steps (equal work, not equal minutes)."""
+    steps_per_row: int | None = None
+    """Optimizer steps per trained row, instead of calibrating from --minutes."""
     max_steps: int | None = None
-    """Optimizer steps per trained row (stops earlier than the budget if reached)."""
+    """Deprecated alias of --steps-per-row (kept for scripts)."""
+    seeds: int = 2
+    """Seeds per row (seed, seed + 1, ...): every cell is mean +- sd over them."""
     epochs: int = 20
     """Upper bound on epochs per row (the paper: 20)."""
     preset: str = "paper"
@@ -178,11 +189,12 @@ def select_rows(
     return sorted(rows.values(), key=lambda r: order[r.key]), skipped
 
 
-def _train_argv(cfg: StudyConfig, row: StudyRow, split: str) -> list[str]:
-    argv = ["--data", str(cfg.data), "--split", split, "--epochs", str(cfg.epochs)]
-    argv += ["--batch-size", str(cfg.batch_size), "--seed", str(cfg.seed)]
-    if cfg.max_steps is not None:
-        argv += ["--max-steps", str(cfg.max_steps)]
+def _train_argv(cfg: StudyConfig, row: StudyRow, split: str, seed: int, steps: int | None) -> list[str]:
+    epochs = cfg.epochs * row.steps_factor
+    argv = ["--data", str(cfg.data), "--split", split, "--epochs", str(epochs)]
+    argv += ["--batch-size", str(cfg.batch_size), "--seed", str(seed)]
+    if steps is not None:
+        argv += ["--max-steps", str(steps * row.steps_factor)]
     if row.baseline:
         return ["--model-kind", "baseline", *argv, *shlex.split(cfg.baseline_args)]
     return [*argv, "--preset", cfg.preset, *row.train, *shlex.split(cfg.train_args)]
@@ -203,21 +215,30 @@ def _mean(results: list[dict[str, Any]]) -> dict[str, Any]:
     return out
 
 
-def run_row(cfg: StudyConfig, row: StudyRow, fold_spec: str, folds: list[str]) -> dict[str, Any]:
-    from dirigent.evaluation.evaluate import evaluate
+def run_name(key: str, j: int) -> str:
+    """Run folder of seed index j (the first seed keeps the row's own name)."""
+    return key if j == 0 else f"{key}-seed{j}"
 
-    minutes = cfg.minutes if cfg.minutes > 0 else None
+
+def run_row(
+    cfg: StudyConfig, row: StudyRow, fold_spec: str, folds: list[str], steps: int | None
+) -> dict[str, Any]:
+    from dirigent.evaluation.evaluate import evaluate
+    from dirigent.study_claims import aggregate
+
     runs = cfg.out / "runs"
 
-    def trained(key: str, split: str, spec_row: StudyRow) -> Path:
-        run = runs / key
-        train_within_budget(_train_argv(cfg, spec_row, split), run, minutes, _cli)
+    # With a step count every run trains exactly that many steps; without one (--minutes 0 and no steps)
+    # the epochs end it.
+    def trained(key: str, split: str, spec_row: StudyRow, j: int = 0) -> Path:
+        run = runs / run_name(key, j)
+        train_within_budget(_train_argv(cfg, spec_row, split, cfg.seed + j, steps), run, None, _cli)
         return run
 
-    def evaluated(run: Path, steps: int | None) -> dict[str, Any]:
-        print(f"\n[study] evaluating {run}" + (f" with {steps} steps" if steps else ""), flush=True)
-        m = evaluate(run, steps=steps, max_frames=cfg.max_eval_frames, seed=cfg.seed)
-        return _summary(m)
+    def evaluated(run: Path, eval_steps: int | None) -> dict[str, Any]:
+        print(f"\n[study] evaluating {run}" + (f" with {eval_steps} steps" if eval_steps else ""), flush=True)
+        m = evaluate(run, steps=eval_steps, max_frames=cfg.max_eval_frames, seed=cfg.seed)
+        return {**_summary(m), **_work(run)}
 
     if row.key == ALL_FOLDS.key:
         fold_row = next(r for r in ROWS if r.key == "fold")
@@ -226,12 +247,44 @@ def run_row(cfg: StudyConfig, row: StudyRow, fold_spec: str, folds: list[str]) -
             key = "fold" if spec == fold_spec else f"fold-{spec.split('=')[1]}"
             per_fold.append(evaluated(trained(key, spec, fold_row), None))
         return {**_mean(per_fold), "folds": folds}
+    seeds = range(max(cfg.seeds, 1))
     if row.reuse:
-        return evaluated(runs / row.reuse, row.eval_steps)
+        return aggregate([evaluated(runs / run_name(row.reuse, j), row.eval_steps) for j in seeds])
     if row.split == "cross_task":
         return cross_task(cfg, row, trained)
     split = "random" if row.split == "random" else fold_spec
-    return {**evaluated(trained(row.key, split, row), row.eval_steps), "split": split}
+    per_seed = [evaluated(trained(row.key, split, row, j), row.eval_steps) for j in seeds]
+    return {**aggregate(per_seed), "split": split}
+
+
+def _work(run: Path) -> dict[str, Any]:
+    """Steps trained and training seconds of a run (its last checkpoint)."""
+    from dirigent.training.budget import training_state
+
+    state = training_state(run) or {}
+    return {"steps": state.get("step"), "train_seconds": round(float(state.get("train_seconds", 0.0)), 1)}
+
+
+def calibrate_steps(cfg: StudyConfig, fold_spec: str) -> dict[str, Any]:
+    """This machine's training steps per minute for the `fold` row (a short run), -> steps for --minutes."""
+    path = cfg.out / "rows" / "_calibration.json"
+    if path.exists():
+        return read_json(path)
+    run = cfg.out / "runs" / "_calibration"
+    fold_row = next(r for r in ROWS if r.key == "fold")
+    minutes = min(1.0, max(cfg.minutes / 4, 0.25))
+    print(f"\n[study] calibrating: the fold row's steps per minute ({minutes:g} min)", flush=True)
+    train_within_budget(_train_argv(cfg, fold_row, fold_spec, cfg.seed, None), run, minutes, _cli)
+    work = _work(run)
+    rate = (work["steps"] or 0) / max(work["train_seconds"], 1e-9) * 60
+    out = {
+        "steps_per_minute": rate,
+        "minutes": cfg.minutes,
+        "steps_per_row": max(1, round(rate * cfg.minutes)),
+        **work,
+    }
+    write_json_atomic(path, out)
+    return out
 
 
 def cross_task(cfg: StudyConfig, row: StudyRow, trained: Any) -> dict[str, Any]:
@@ -286,15 +339,27 @@ def _table(results: dict[str, dict[str, Any]], rows: list[StudyRow]) -> list[lis
     def fmt(v: float) -> str:
         return f"{v:.4f}"
 
+    from dirigent.study_claims import fmt as fmt_sd
+
     out = []
     for row in rows:
         r, p = results[row.key], PAPER[row.paper]
-        ours = [fmt(r["joint_mse"]), fmt(r["cartesian_mse"]), *(fmt(r["axis_error_m"][a]) for a in "xyz")]
+        sd = r.get("sd", {})
+        ours = [
+            fmt_sd(r["joint_mse"], sd.get("joint_mse")),
+            fmt_sd(r["cartesian_mse"], sd.get("cartesian_mse")),
+            *(fmt_sd(r["axis_error_m"][a], sd.get("axis_error_m", {}).get(a)) for a in "xyz"),
+        ]
         paper = [f"{p.joint_loss:g}", f"{p.cartesian_loss:g}", f"{p.x:g}", f"{p.y:g}", f"{p.z:g}"]
         out.append([row.key, row.paper, *ours, *paper])
     return out
 
 
+AXES_NOTE = (
+    "Axes: ours are NICOL's base frame (x forward from the robot, the depth its eye sees; y lateral; z up). "
+    "The paper's text calls its x the up-down axis, y the reach and z the depth lost in 2D images, so its x "
+    "column is our z and its z column our x; the table keeps both as printed."
+)
 HEADER = ["row", "Table 1", "joint", "cart.", "x (m)", "y (m)", "z (m)"]
 HEADER += ["paper joint", "paper cart.", "paper x", "paper y", "paper z"]
 
@@ -340,12 +405,30 @@ def write_outputs(cfg: StudyConfig, rows: list[StudyRow], results: dict, info: d
             if any("floor" in k for k in refs)
             else "\n"
         )
+    from dirigent.study_claims import check_claims, claims_md
+
+    claims = check_claims(results)
+    info["claims"] = claims
+    work = ["| row | seeds | steps per run | training seconds per run |", "| --- | --- | --- | --- |"]
+    for row in rows:
+        per = results[row.key].get("per_seed") or [results[row.key]]
+        steps_ = ", ".join(str(r.get("steps", "-")) for r in per)
+        secs = (
+            ", ".join(f"{r['train_seconds']:.0f}" for r in per if r.get("train_seconds") is not None) or "-"
+        )
+        work.append(f"| {row.key} | {len(per)} | {steps_} | {secs} |")
+    extra_md = "\n### Work per row\n\n" + "\n".join(work) + "\n"
+    if claims:
+        extra_md += "\n### The paper's claims\n\n" + claims_md(claims)
+    extra_md += f"\n{AXES_NOTE}\n"
     cross = "".join(
         f"\n### {row.key}: cross-task errors\n\n{cross_task_md(results[row.key])}"
         for row in rows
         if "cross_task" in results.get(row.key, {})
     )
-    write_text_atomic(cfg.out / "study.md", "\n".join(md) + f"\n{ref_md}\n{cross}\n{note}\n{skipped}\n")
+    write_text_atomic(
+        cfg.out / "study.md", "\n".join(md) + f"\n{ref_md}\n{extra_md}{cross}\n{note}\n{skipped}\n"
+    )
     write_json_atomic(cfg.out / "study.json", {"rows": results, "info": info, "config": to_dict(cfg)})
     cells = "".join("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in row) + "</tr>" for row in table)
     head = "".join(f"<th>{html.escape(h)}</th>" for h in HEADER)
@@ -441,6 +524,11 @@ def study(cfg: StudyConfig) -> dict[str, dict[str, Any]]:
     k = cfg.fold % len(people)
     fold_spec = f"fold={k}"
     folds = all_folds(meta)
+    steps = cfg.steps_per_row if cfg.steps_per_row is not None else cfg.max_steps
+    calibration = None
+    if steps is None and cfg.minutes > 0:
+        calibration = calibrate_steps(cfg, "random" if emil else fold_spec)
+        steps = calibration["steps_per_row"]
     results: dict[str, dict[str, Any]] = {}
     for i, row in enumerate(rows, 1):
         done = cfg.out / "rows" / f"{row.key}.json"
@@ -449,11 +537,17 @@ def study(cfg: StudyConfig) -> dict[str, dict[str, Any]]:
             print(f"[study] row {i}/{len(rows)}: {row.key}: done earlier ({done})", flush=True)
             continue
         print(f"\n[study] row {i}/{len(rows)}: {row.key} ({row.paper})", flush=True)
-        results[row.key] = run_row(cfg, row, fold_spec, folds)
+        results[row.key] = run_row(cfg, row, fold_spec, folds, steps)
         write_json_atomic(done, results[row.key])
-    budget = f"{cfg.minutes:g} min" if cfg.minutes > 0 else "no time budget"
-    if cfg.max_steps is not None:
-        budget += f", at most {cfg.max_steps} steps"
+    if steps is None:
+        budget = f"{cfg.epochs} epochs per row"
+    else:
+        budget = f"{steps} steps per row" + (
+            f" ({calibration['steps_per_minute']:.0f} steps/min measured here x {cfg.minutes:g} min)"
+            if calibration
+            else ""
+        )
+    budget += f", {max(cfg.seeds, 1)} seed(s)"
     refs = cfg.out / "rows" / "_references.json"
     if not refs.exists():
         write_json_atomic(refs, reference_rows(cfg, meta, None if emil else people[k]))
@@ -462,6 +556,9 @@ def study(cfg: StudyConfig) -> dict[str, dict[str, Any]]:
         "dataset": f"{meta.n_frames} frames of {len(people)} people in {cfg.data}",
         "fold_participant": None if emil else people[k],
         "budget": budget,
+        "steps_per_row": steps,
+        "calibration": calibration,
+        "seeds": max(cfg.seeds, 1),
         "skipped": skipped,
         "minutes": round((time.time() - t0) / 60, 2),
     }
