@@ -202,6 +202,8 @@ def _train_argv(cfg: StudyConfig, row: StudyRow, split: str, seed: int, steps: i
 
 def _summary(metrics: dict[str, Any]) -> dict[str, Any]:
     out = {k: metrics[k] for k in METRICS}
+    if "cartesian_mse_7" in metrics:
+        out["cartesian_mse_7"] = metrics["cartesian_mse_7"]
     out["axis_error_m"] = {a: metrics["axis_error_m"][a] for a in "xyz"}
     out["n_frames"] = metrics.get("n_frames")
     return out
@@ -345,9 +347,11 @@ def _table(results: dict[str, dict[str, Any]], rows: list[StudyRow]) -> list[lis
     for row in rows:
         r, p = results[row.key], PAPER[row.paper]
         sd = r.get("sd", {})
+        pose7 = fmt_sd(r["cartesian_mse_7"], sd.get("cartesian_mse_7")) if "cartesian_mse_7" in r else "-"
         ours = [
             fmt_sd(r["joint_mse"], sd.get("joint_mse")),
             fmt_sd(r["cartesian_mse"], sd.get("cartesian_mse")),
+            pose7,
             *(fmt_sd(r["axis_error_m"][a], sd.get("axis_error_m", {}).get(a)) for a in "xyz"),
         ]
         paper = [f"{p.joint_loss:g}", f"{p.cartesian_loss:g}", f"{p.x:g}", f"{p.y:g}", f"{p.z:g}"]
@@ -360,7 +364,7 @@ AXES_NOTE = (
     "The paper's text calls its x the up-down axis, y the reach and z the depth lost in 2D images, so its x "
     "column is our z and its z column our x; the table keeps both as printed."
 )
-HEADER = ["row", "Table 1", "joint", "cart.", "x (m)", "y (m)", "z (m)"]
+HEADER = ["row", "Table 1", "joint", "cart. (m²)", "cart. 7 values", "x (m)", "y (m)", "z (m)"]
 HEADER += ["paper joint", "paper cart.", "paper x", "paper y", "paper z"]
 
 
@@ -373,7 +377,9 @@ def write_outputs(cfg: StudyConfig, rows: list[StudyRow], results: dict, info: d
         + (f"fold rows hold out {info['fold_participant']}; " if info.get("fold_participant") else "")
         + "budget per trained model: "
         f"{info['budget']}; preset {cfg.preset}, seed {cfg.seed}. Ours: joint MSE of normalised actions, "
-        "Cartesian MSE in m², mean absolute end-effector distance per axis in m. Paper: Table 1 as printed."
+        "Cartesian MSE in m² (positions) and over the 7 values of section 3.3 (position in m + unit "
+        "quaternion, mixed units), mean absolute end-effector distance per axis in m. "
+        "Paper: Table 1 as printed."
     )
     skipped = "".join(f"\n- {k}: skipped ({why})" for k, why in info["skipped"])
     refs = info.get("references") or {}

@@ -84,3 +84,13 @@ def test_paper_rows_by_split_kind():
     assert [r.name for r in rows_for("train-task=lift", robot="nico")] == ["EMIL Average from all tasks"]
     assert rows_for("task=lift", robot="nico") == [] and rows_for("task=lift") == []
     assert ROWS["DIRI fold 10"].cartesian_loss == 0.111 and ROWS["HoRoPose DIRI fold 10"].x == 0.226
+
+
+def test_pose7_mse_sign_invariant():
+    from dirigent.evaluation.metrics import pose7_mse
+
+    pos = np.zeros((4, 2, 3))
+    q = np.tile([1.0, 0.0, 0.0, 0.0], (4, 2, 1))
+    assert pose7_mse(pos, pos, q, -q) == 0.0  # q and -q: the same rotation
+    shifted = pos + [0.07, 0.0, 0.0]
+    assert pose7_mse(shifted, pos, q, q) == pytest.approx(0.07**2 / 7)

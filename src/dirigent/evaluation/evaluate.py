@@ -192,15 +192,18 @@ def evaluate(
             batch = {k: v.to(dev) if isinstance(v, torch.Tensor) else v for k, v in batch.items()}
             pred = policy.predict(batch, steps=steps, generator=gen).float()
             true = batch["action"].float()
+            fk_pred, fk_true = policy.robot.forward_kinematics(pred), policy.robot.forward_kinematics(true)
             collector.add(  # joint errors in the robot's limits, whatever the model's normalisation
                 policy.robot.normalize(pred),
                 policy.robot.normalize(true),
-                policy.robot.forward_kinematics(pred).position,
-                policy.robot.forward_kinematics(true).position,
+                fk_pred.position,
+                fk_true.position,
                 batch["participant"],
                 batch["episode_index"],
                 batch["frame_index"],
                 batch["index"],
+                pred_quat=fk_pred.quaternion,
+                true_quat=fk_true.quaternion,
             )
     seconds = time.perf_counter() - t0
     metrics = collector.metrics()

@@ -4,6 +4,9 @@
   normalisation the model used), the paper's "Joint Loss"; ``arm_joint_mse`` and ``hand_mse`` split it
   into the arm joints and the hand motors (given their indices).
 - ``cartesian_mse``: MSE of the end-effector positions in metres (squared metres), over frames, arms and axes.
+- ``cartesian_mse_7``: MSE over the seven values the paper's section 3.3 says describe the end effector,
+  position (m) and unit quaternion (w, x, y, z; the sign that matches better, q and -q being one rotation),
+  mixed units as in the paper (when the evaluation passes quaternions).
 - ``axis_error_m``: mean absolute end-effector distance along x, y and z in metres (the paper's axis columns),
   averaged over arms; ``per_arm`` gives each arm alone, ``per_participant`` the same numbers per demonstrator.
 
@@ -123,6 +126,8 @@ class EvalCollector:
     episode_index: list[np.ndarray] = field(default_factory=list)
     frame_index: list[np.ndarray] = field(default_factory=list)
     index: list[np.ndarray] = field(default_factory=list)
+    pred_quat: list[np.ndarray] = field(default_factory=list)
+    true_quat: list[np.ndarray] = field(default_factory=list)
 
     def add(
         self,
@@ -134,7 +139,12 @@ class EvalCollector:
         episode_index: Any,
         frame_index: Any,
         index: Any,
+        pred_quat: Any = None,
+        true_quat: Any = None,
     ) -> None:
+        if pred_quat is not None and true_quat is not None:
+            self.pred_quat.append(_as_np(pred_quat))
+            self.true_quat.append(_as_np(true_quat))
         self.pred_norm.append(_as_np(pred_norm))
         self.true_norm.append(_as_np(true_norm))
         self.pred_pos.append(_as_np(pred_pos))
@@ -165,7 +175,7 @@ class EvalCollector:
 
     def metrics(self) -> dict[str, Any]:
         a = self.arrays()
-        return compute_metrics(
+        out = compute_metrics(
             a["pred_norm"],
             a["true_norm"],
             a["pred_pos"],
@@ -174,3 +184,19 @@ class EvalCollector:
             a["participants"].tolist(),
             self.arm_joint_indices,
         )
+        if self.pred_quat and len(self.pred_quat) == len(self.pred_pos):
+            out["cartesian_mse_7"] = pose7_mse(
+                a["pred_pos"], a["true_pos"], np.concatenate(self.pred_quat), np.concatenate(self.true_quat)
+            )
+        return out
+
+
+def pose7_mse(
+    pred_pos: np.ndarray, true_pos: np.ndarray, pred_quat: np.ndarray, true_quat: np.ndarray
+) -> float:
+    """MSE over position (3, m) + quaternion (4) per arm and frame; each quaternion compared with the sign
+    that matches better."""
+    same = ((pred_quat - true_quat) ** 2).sum(-1)
+    flipped = ((pred_quat + true_quat) ** 2).sum(-1)
+    sq = ((pred_pos - true_pos) ** 2).sum(-1) + np.minimum(same, flipped)
+    return float(sq.mean() / 7)
