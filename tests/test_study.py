@@ -22,7 +22,7 @@ _spec.loader.exec_module(tinyrun)
 def test_row_selection():
     rows, skipped = select_rows("steps50,pose2d", {"action"})
     assert [r.key for r in rows] == ["fold", "steps50"]  # steps50 re-evaluates the fold row's run
-    assert skipped == [("pose2d", "the dataset has no observation.human_keypoints")]
+    assert skipped == [("pose2d_oracle", "the dataset has no observation.human_keypoints")]
     rows, _ = select_rows("all", {"observation.human_keypoints", "observation.human_keypoints_depth"})
     assert [r.key for r in rows] == [r.key for r in ROWS]
     with pytest.raises(ValueError, match="unknown study rows"):
@@ -48,7 +48,7 @@ def test_study_trains_evaluates_tabulates_and_resumes(tmp_path, capsys):
     assert main(argv) == 0
     result = json.loads((out / "study.json").read_text())
     assert sorted(result["rows"]) == ["fold", "horopose", "no_cartesian_loss", "random", "steps50"]
-    assert result["info"]["skipped"] == [["pose2d", "the dataset has no observation.human_keypoints"]]
+    assert result["info"]["skipped"] == [["pose2d_oracle", "the dataset has no observation.human_keypoints"]]
     assert result["info"]["fold_participant"] == "p2"
     for row in result["rows"].values():
         assert row["joint_mse"] > 0 and set(row["axis_error_m"]) == {"x", "y", "z"}

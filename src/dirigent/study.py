@@ -8,7 +8,8 @@ OUT/runs/<key> (or a re-evaluation of another row's run) with the paper's metric
 - random: DIRI random 90:10 (split random)
 - fold: DIRI fold 10 (split fold=K, the last participant by default)
 - horopose: HoRoPose DIRI fold 10 (--model-kind baseline)
-- pose2d, pose3d: DIRI fold 10 Pose 2D / 3D (--model.condition; the dataset needs keypoints)
+- pose2d_oracle, pose3d_oracle: DIRI fold 10 Pose 2D / 3D from the simulator's *exact* keypoints (and depths):
+  upper bounds of what a pose detector gives (`pose2d` / `pose3d` name them until a detector's rows exist)
 - no_cartesian_loss, no_joint_loss: DIRI fold 10 - Cartesian loss / - Joint loss (w_cartesian / w_joint = 0)
 - consistency, direct_cartesian: + Cartesian consistency / + Direct Cartesian generation
 - no_noisy_input: - noisy input for training (--model.noisy-input false)
@@ -74,9 +75,11 @@ ROWS: tuple[StudyRow, ...] = (
     StudyRow("random", "DIRI random 90:10", split="random"),
     StudyRow("fold", "DIRI fold 10"),
     StudyRow("horopose", "HoRoPose DIRI fold 10", baseline=True),
-    StudyRow("pose2d", "DIRI fold 10 Pose 2D", train=("--model.condition", "pose2d"), needs=(KEYPOINTS_KEY,)),
     StudyRow(
-        "pose3d",
+        "pose2d_oracle", "DIRI fold 10 Pose 2D", train=("--model.condition", "pose2d"), needs=(KEYPOINTS_KEY,)
+    ),
+    StudyRow(
+        "pose3d_oracle",
         "DIRI fold 10 Pose 3D",
         train=("--model.condition", "pose3d"),
         needs=(KEYPOINTS_KEY, KEYPOINTS_DEPTH_KEY),
@@ -106,7 +109,7 @@ EMIL_ROWS = (
     StudyRow("emil_tasks", "EMIL Average from all tasks", split="cross_task", emil=True),
 )
 KEYS = [r.key for r in ROWS] + [ALL_FOLDS.key] + [r.key for r in EMIL_ROWS]
-ALIASES = {"cross_task": "emil_tasks"}
+ALIASES = {"cross_task": "emil_tasks", "pose2d": "pose2d_oracle", "pose3d": "pose3d_oracle"}
 METRICS = ("joint_mse", "cartesian_mse")
 
 
