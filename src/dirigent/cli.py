@@ -17,6 +17,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "robots draw": ("dirigent.robots.draw_cli", "Draw a robot in a few poses to a PNG."),
     "data import": ("dirigent.data.import_cli", "Import a real recording (frames + joint log CSV)."),
     "data check": ("dirigent.data.check_cli", "Validate a dataset and print a summary."),
+    "data detect-poses": ("dirigent.data.detect_poses", "Add a real pose detector's keypoints (BlazePose)."),
     "data upgrade": ("dirigent.data.upgrade", "Bring a dataset to the current layout (frames embedded)."),
     "sim record": ("dirigent.sim.record_cli", "Record simulated DIRI-style demonstrations."),
     "sim preview": ("dirigent.sim.preview_cli", "Contact sheet: simulated people beside the robot pose."),
