@@ -20,10 +20,20 @@ _spec.loader.exec_module(tinyrun)
 
 
 def test_row_selection():
-    rows, skipped = select_rows("steps50,pose2d", {"action"})
+    rows, skipped = select_rows("steps50,pose2d_oracle", {"action"})
     assert [r.key for r in rows] == ["fold", "steps50"]  # steps50 re-evaluates the fold row's run
     assert skipped == [("pose2d_oracle", "the dataset has no observation.human_keypoints")]
-    rows, _ = select_rows("all", {"observation.human_keypoints", "observation.human_keypoints_depth"})
+    _, skipped = select_rows("pose2d", {"action"})
+    assert skipped == [("pose2d", "the dataset has no observation.human_keypoints_detected")]
+    rows, _ = select_rows(
+        "all",
+        {
+            "observation.human_keypoints",
+            "observation.human_keypoints_depth",
+            "observation.human_keypoints_detected",
+            "observation.human_keypoints_detected_3d",
+        },
+    )
     assert [r.key for r in rows] == [r.key for r in ROWS]
     with pytest.raises(ValueError, match="unknown study rows"):
         select_rows("fold,nope", set())
@@ -42,7 +52,7 @@ def test_study_trains_evaluates_tabulates_and_resumes(tmp_path, capsys):
     baseline = [a for a in tinyrun.BASELINE_TINY if a not in ("--model-kind", "baseline")]
     argv = [
         "study", "--data", str(data), "--out", str(out), "--minutes", "0", "--max-steps", "2",
-        "--rows", "random,no_cartesian_loss,steps50,horopose,pose2d", "--max-eval-frames", "8",
+        "--rows", "random,no_cartesian_loss,steps50,horopose,pose2d_oracle", "--max-eval-frames", "8",
         "--train-args", shlex.join(tinyrun.TINY), "--baseline-args", shlex.join(baseline),
     ]  # fmt: skip
     assert main(argv) == 0
@@ -81,3 +91,30 @@ def test_study_trains_evaluates_tabulates_and_resumes(tmp_path, capsys):
     assert main(argv) == 0
     assert "$ dirigent train" not in capsys.readouterr().out
     assert json.loads((out / "study.json").read_text())["rows"] == result["rows"]
+
+
+def test_pose_rows_train_on_detected_keypoints(tmp_path):
+    import numpy as np
+
+    from dirigent.data.detect_poses import detect_poses
+
+    data = tinyrun.write_learnable_dataset(tmp_path / "ds")
+
+    def fake_detector(frames):  # a detector's output: keypoints, scores and world landmarks
+        rng = np.random.default_rng(len(frames))
+        kp = rng.uniform(0.2, 0.8, (len(frames), 17, 3)).astype(np.float32)
+        return kp, rng.normal(0.0, 0.1, (len(frames), 17, 3)).astype(np.float32)
+
+    detect_poses(data, fake_detector, size=16, progress_bar=False)
+    out = tmp_path / "study"
+    argv = [
+        "study", "--data", str(data), "--out", str(out), "--minutes", "0", "--steps-per-row", "1",
+        "--seeds", "1", "--rows", "pose2d,pose3d", "--max-eval-frames", "8",
+        "--train-args", shlex.join(tinyrun.TINY),
+    ]  # fmt: skip
+    assert main(argv) == 0
+    result = json.loads((out / "study.json").read_text())
+    for key, condition in (("pose2d", "pose2d"), ("pose3d", "pose3d")):
+        assert result["rows"][key]["keypoints"] == "detected"
+        cfg = json.loads((out / "runs" / key / "train_config.json").read_text())
+        assert cfg["model"]["condition"] == condition and cfg["model"]["keypoints"] == "detected"

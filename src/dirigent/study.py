@@ -8,8 +8,9 @@ OUT/runs/<key> (or a re-evaluation of another row's run) with the paper's metric
 - random: DIRI random 90:10 (split random)
 - fold: DIRI fold 10 (split fold=K, the last participant by default)
 - horopose: HoRoPose DIRI fold 10 (--model-kind baseline)
-- pose2d_oracle, pose3d_oracle: DIRI fold 10 Pose 2D / 3D from the simulator's *exact* keypoints (and depths):
-  upper bounds of what a pose detector gives (`pose2d` / `pose3d` name them until a detector's rows exist)
+- pose2d, pose3d: DIRI fold 10 Pose 2D / 3D from a real detector's keypoints (`dirigent data detect-poses`,
+  BlazePose; 3D: its world landmarks' depth), as the paper's rows (a detector with its errors)
+- pose2d_oracle, pose3d_oracle: the same from the simulator's *exact* keypoints (and depths): upper bounds
 - no_cartesian_loss, no_joint_loss: DIRI fold 10 - Cartesian loss / - Joint loss (w_cartesian / w_joint = 0)
 - consistency, direct_cartesian: + Cartesian consistency / + Direct Cartesian generation
 - no_noisy_input: - noisy input for training (--model.noisy-input false)
@@ -44,7 +45,7 @@ from typing import Any
 
 import numpy as np
 
-from dirigent.data.keypoints import KEYPOINTS_DEPTH_KEY, KEYPOINTS_KEY
+from dirigent.data.keypoints import DETECTED_3D_KEY, DETECTED_KEY, KEYPOINTS_DEPTH_KEY, KEYPOINTS_KEY
 from dirigent.training.budget import train_within_budget
 from dirigent.utils.config import add_dataclass_arguments, dataclass_from_args, to_dict
 from dirigent.utils.io import read_json, write_json_atomic, write_text_atomic
@@ -75,6 +76,18 @@ ROWS: tuple[StudyRow, ...] = (
     StudyRow("random", "DIRI random 90:10", split="random"),
     StudyRow("fold", "DIRI fold 10"),
     StudyRow("horopose", "HoRoPose DIRI fold 10", baseline=True),
+    StudyRow(
+        "pose2d",
+        "DIRI fold 10 Pose 2D",
+        train=("--model.condition", "pose2d", "--model.keypoints", "detected"),
+        needs=(DETECTED_KEY,),
+    ),
+    StudyRow(
+        "pose3d",
+        "DIRI fold 10 Pose 3D",
+        train=("--model.condition", "pose3d", "--model.keypoints", "detected"),
+        needs=(DETECTED_KEY, DETECTED_3D_KEY),
+    ),
     StudyRow(
         "pose2d_oracle", "DIRI fold 10 Pose 2D", train=("--model.condition", "pose2d"), needs=(KEYPOINTS_KEY,)
     ),
@@ -109,7 +122,7 @@ EMIL_ROWS = (
     StudyRow("emil_tasks", "EMIL Average from all tasks", split="cross_task", emil=True),
 )
 KEYS = [r.key for r in ROWS] + [ALL_FOLDS.key] + [r.key for r in EMIL_ROWS]
-ALIASES = {"cross_task": "emil_tasks", "pose2d": "pose2d_oracle", "pose3d": "pose3d_oracle"}
+ALIASES = {"cross_task": "emil_tasks"}
 METRICS = ("joint_mse", "cartesian_mse")
 
 
@@ -259,7 +272,10 @@ def run_row(
         return cross_task(cfg, row, trained)
     split = "random" if row.split == "random" else fold_spec
     per_seed = [evaluated(trained(row.key, split, row, j), row.eval_steps) for j in seeds]
-    return {**aggregate(per_seed), "split": split}
+    out = {**aggregate(per_seed), "split": split}
+    if "--model.condition" in row.train:  # which keypoints a pose row drew: exact or a detector's
+        out["keypoints"] = "detected" if "detected" in row.train else "exact (the simulator's)"
+    return out
 
 
 def _work(run: Path) -> dict[str, Any]:

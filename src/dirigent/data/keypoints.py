@@ -6,6 +6,12 @@ from __future__ import annotations
 KEYPOINTS_KEY = "observation.human_keypoints"
 # [17]: each keypoint's depth along the camera's optical axis, metres
 KEYPOINTS_DEPTH_KEY = "observation.human_keypoints_depth"
+# A real detector's (`dirigent data detect-poses`): [17 * 3] u, v, score, and [17 * 3] world landmarks (m,
+# hip-centred, z towards the camera negative). Its depths for the pose3d image: the nominal distance of a
+# demonstrator plus the landmark's z (BlazePose gives no absolute distance).
+DETECTED_KEY = "observation.human_keypoints_detected"
+DETECTED_3D_KEY = "observation.human_keypoints_detected_3d"
+DETECTED_DEPTH_OFFSET_M = 1.75
 
 COCO17 = (
     "nose",

@@ -65,6 +65,9 @@ class DirigentConfig:
     """How the noisy action vector becomes a 3xSxS map: a learned linear layer or repeat-and-zero-pad."""
     condition: ConditionKind = "rgb"
     """Condition image: the RGB frame, or an image drawn from COCO-17 keypoints (2D, or coloured by depth)."""
+    keypoints: Literal["exact", "detected"] = "exact"
+    """Which keypoints the pose conditions draw: the simulator's exact ones, or a real detector's
+    (`dirigent data detect-poses`: BlazePose)."""
     past_frames: int = 0
     """Number of past frames blended into the condition image (the paper's 'time' ablation uses 10)."""
     past_opacity: float = 0.5

@@ -31,7 +31,13 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from dirigent.data.keypoints import KEYPOINTS_DEPTH_KEY, KEYPOINTS_KEY
+from dirigent.data.keypoints import (
+    DETECTED_3D_KEY,
+    DETECTED_DEPTH_OFFSET_M,
+    DETECTED_KEY,
+    KEYPOINTS_DEPTH_KEY,
+    KEYPOINTS_KEY,
+)
 from dirigent.models.checkpoint import (
     CONFIG_NAME,
     FORMAT_VERSION,
@@ -49,7 +55,7 @@ from dirigent.utils.config import from_dict, to_dict
 from dirigent.utils.device import use_bf16
 
 FORMAT = "dirigent-policy"
-KEYPOINT_KEYS = (KEYPOINTS_KEY, "keypoints")  # [B, 51] COCO-17 (u, v, visibility)
+KEYPOINT_KEYS = (KEYPOINTS_KEY, DETECTED_KEY, "keypoints")  # [B, 51] COCO-17 (u, v, visibility or score)
 DEPTH_KEYS = (KEYPOINTS_DEPTH_KEY, "keypoints_depth")  # [B, 17] metres, for pose3d
 __all__ = ["CONFIG_NAME", "FORMAT", "FORMAT_VERSION", "WEIGHTS_NAME", "DirigentPolicy"]
 
@@ -224,7 +230,10 @@ class DirigentPolicy(nn.Module):
                 f"'observation.human_keypoints' in the batch; it has {sorted(batch)}"
             )
         depths = None
-        if self.cfg.condition == "pose3d":
+        if self.cfg.condition == "pose3d" and DETECTED_3D_KEY in batch and key == DETECTED_KEY:
+            world = torch.as_tensor(batch[DETECTED_3D_KEY]).float().reshape(-1, 17, 3)
+            depths = DETECTED_DEPTH_OFFSET_M + world[..., 2]
+        elif self.cfg.condition == "pose3d":
             depth_key = next((k for k in DEPTH_KEYS if k in batch), None)
             if depth_key is None:
                 raise KeyError(

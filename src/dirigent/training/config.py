@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from dirigent.data.keypoints import KEYPOINTS_DEPTH_KEY, KEYPOINTS_KEY
+from dirigent.data.keypoints import DETECTED_3D_KEY, DETECTED_KEY, KEYPOINTS_DEPTH_KEY, KEYPOINTS_KEY
 from dirigent.models import PRESETS, BaselineConfig, DirigentConfig
 from dirigent.models.config import upgrade_model_dict
 from dirigent.training.augment import AUGMENT_KINDS
@@ -175,10 +175,11 @@ class TrainConfig:
 def dataset_kwargs(model: DirigentConfig | BaselineConfig, cache: bool = True) -> dict:
     """DiriDataset arguments matching a model config (either kind: both have condition, image size, past
     frames)."""
+    detected = getattr(model, "keypoints", "exact") == "detected"
     extra = {
         "rgb": (),
-        "pose2d": (KEYPOINTS_KEY,),
-        "pose3d": (KEYPOINTS_KEY, KEYPOINTS_DEPTH_KEY),
+        "pose2d": (DETECTED_KEY,) if detected else (KEYPOINTS_KEY,),
+        "pose3d": (DETECTED_KEY, DETECTED_3D_KEY) if detected else (KEYPOINTS_KEY, KEYPOINTS_DEPTH_KEY),
     }[model.condition]
     return {
         "image_size": model.image_size,
