@@ -109,7 +109,7 @@ def test_pose_rows_train_on_detected_keypoints(tmp_path):
     out = tmp_path / "study"
     argv = [
         "study", "--data", str(data), "--out", str(out), "--minutes", "0", "--steps-per-row", "1",
-        "--seeds", "1", "--rows", "pose2d,pose3d", "--max-eval-frames", "8",
+        "--seeds", "1", "--rows", "pose2d,pose3d,retarget", "--max-eval-frames", "8",
         "--train-args", shlex.join(tinyrun.TINY),
     ]  # fmt: skip
     assert main(argv) == 0
@@ -118,3 +118,11 @@ def test_pose_rows_train_on_detected_keypoints(tmp_path):
         assert result["rows"][key]["keypoints"] == "detected"
         cfg = json.loads((out / "runs" / key / "train_config.json").read_text())
         assert cfg["model"]["condition"] == condition and cfg["model"]["keypoints"] == "detected"
+    # retargeting trains nothing: detection + calibration + IK, scored with the same metrics
+    retarget = result["rows"]["retarget"]
+    assert (
+        retarget["keypoints"] == "detected"
+        and retarget["joint_mse"] > 0
+        and not (out / "runs" / "retarget").exists()
+    )
+    assert "| retarget | (not in the paper: BlazePose 3D" in (out / "study.md").read_text()

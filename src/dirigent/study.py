@@ -16,6 +16,9 @@ OUT/runs/<key> (or a re-evaluation of another row's run) with the paper's metric
 - no_noisy_input: - noisy input for training (--model.noisy-input false)
 - steps50: + 50 iterative denoising steps (the `fold` run, evaluated with 50 DDIM steps)
 - past_frames: + overlayed past frame (--model.past-frames 10)
+- epochs80: + 80 epochs (4x the per-row steps)
+- retarget: what practitioners use instead (not in the paper): BlazePose's 3D landmarks, mirrored and scaled
+  to NICOL's arms by a per-person calibration on each recording's first 3 s, the posture IK, a One-Euro filter
 - all_folds: DIRI average from all folds (every fold=k trained; only when named in --rows)
 - emil_random: EMIL random 90:10 (a dataset of `dirigent sim record --robot nico`)
 - emil_tasks: EMIL average from all tasks, the paper's cross-task test (`--rows cross_task` is the same): one
@@ -115,6 +118,11 @@ ROWS: tuple[StudyRow, ...] = (
     StudyRow("steps50", "DIRI fold 10 + 50 iterative denoising steps", eval_steps=50, reuse="fold"),
     StudyRow("past_frames", "DIRI fold 10 + overlayed past frame", train=("--model.past-frames", "10")),
     StudyRow("epochs80", "DIRI fold 10 + 80 epochs", steps_factor=4),
+    StudyRow(
+        "retarget",
+        "not in the paper: BlazePose 3D + retargeting + IK, fold 10",
+        needs=(DETECTED_KEY, DETECTED_3D_KEY),
+    ),
 )
 ALL_FOLDS = StudyRow("all_folds", "DIRI average from all folds")
 EMIL_ROWS = (
@@ -266,6 +274,17 @@ def run_row(
             per_fold.append(evaluated(trained(key, spec, fold_row), None))
         return {**_mean(per_fold), "folds": folds}
     seeds = range(max(cfg.seeds, 1))
+    if row.key == "retarget":  # no training: detection + per-person calibration + IK on the fold's frames
+        from dirigent.data import load_meta, make_split
+        from dirigent.inference.retarget import evaluate_retarget
+
+        meta = load_meta(cfg.data)
+        return {
+            **_summary(evaluate_retarget(meta, make_split(meta, fold_spec)[1])),
+            "split": fold_spec,
+            "keypoints": "detected",
+            "calibration_s": 3.0,
+        }
     if row.reuse:
         return aggregate([evaluated(runs / run_name(row.reuse, j), row.eval_steps) for j in seeds])
     if row.split == "cross_task":
@@ -364,7 +383,7 @@ def _table(results: dict[str, dict[str, Any]], rows: list[StudyRow]) -> list[lis
 
     out = []
     for row in rows:
-        r, p = results[row.key], PAPER[row.paper]
+        r, p = results[row.key], PAPER.get(row.paper)
         sd = r.get("sd", {})
         pose7 = fmt_sd(r["cartesian_mse_7"], sd.get("cartesian_mse_7")) if "cartesian_mse_7" in r else "-"
         ours = [
@@ -373,8 +392,12 @@ def _table(results: dict[str, dict[str, Any]], rows: list[StudyRow]) -> list[lis
             pose7,
             *(fmt_sd(r["axis_error_m"][a], sd.get("axis_error_m", {}).get(a)) for a in "xyz"),
         ]
-        paper = [f"{p.joint_loss:g}", f"{p.cartesian_loss:g}", f"{p.x:g}", f"{p.y:g}", f"{p.z:g}"]
-        out.append([row.key, row.paper, *ours, *paper])
+        paper = (
+            ["-"] * 5
+            if p is None
+            else [f"{p.joint_loss:g}", f"{p.cartesian_loss:g}", f"{p.x:g}", f"{p.y:g}", f"{p.z:g}"]
+        )
+        out.append([row.key, row.paper if p is not None else f"({row.paper})", *ours, *paper])
     return out
 
 

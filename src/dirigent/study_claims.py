@@ -98,6 +98,7 @@ CLAIMS: tuple[tuple[str, str, str, str], ...] = (
     ("HoRoPose is worse than DIRIGENt (unseen person)", "fold", "horopose", "ee_error_m"),
     ("The unseen person is harder than the random split", "random", "fold", "ee_error_m"),
     ("80 epochs beat 20 (here: 4x the steps)", "epochs80", "fold", "ee_error_m"),
+    ("DIRIGENt beats pose detection + retargeting + IK (not in the paper)", "fold", "retarget", "ee_error_m"),
 )  # fmt: skip
 STEPS_CLAIM = "50 denoising steps do not beat 1 step by much"
 
