@@ -23,6 +23,8 @@ import mujoco  # noqa: E402  (after the GL backend is chosen)
 fix_offscreen_context()
 
 GHOST_ALPHA = 0.28
+# The default camera per robot (eye, aim; base frame, m): in front, where a demonstrator would stand.
+VIEWS = {"nicol": ((2.3, -0.35, 1.5), (0.25, 0.0, 1.12)), "nico": ((1.05, -0.55, 0.95), (0.12, -0.1, 0.6))}
 
 
 def _floats(text: str | None, default: str) -> list[float]:
@@ -120,14 +122,16 @@ class RobotRenderer:
         robot: Any,
         size: int = 256,
         ghost: bool = True,
-        eye: tuple[float, float, float] = (2.3, -0.35, 1.5),
-        target: tuple[float, float, float] = (0.25, 0.0, 1.12),
+        eye: tuple[float, float, float] | None = None,
+        target: tuple[float, float, float] | None = None,
         extra_xml: str = "",
         fovy: float = 40.0,
     ) -> None:
         """`extra_xml`: more MJCF worldbody elements (a table, objects as mocap bodies: see `set_body`)."""
         self.robot = robot
         self.size = int(size)
+        view = VIEWS.get(robot.name, VIEWS["nicol"])
+        eye, target = eye or view[0], target or view[1]
         visuals = _visuals(robot.urdf_path.read_text())
         self.links = [link for link in visuals if link in robot.link_names]
         visuals = {link: visuals[link] for link in self.links}
