@@ -167,6 +167,9 @@ class StudyConfig:
     """More `dirigent train` flags for the DIRIGENt rows, as one shell-quoted string."""
     baseline_args: str = ""
     """More `dirigent train` flags for the HoRoPose row."""
+    baseline_preset: str = "paper"
+    """The HoRoPose-style row's preset: paper (ResNet-18, 128 px: CPU-sized) or horopose (ResNet-50, 256 px,
+    refined from the mean pose, with HoRoPose's recipe: clip 5, augmentation, cosine decay; GPU-sized)."""
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -220,7 +223,10 @@ def _train_argv(cfg: StudyConfig, row: StudyRow, split: str, seed: int, steps: i
     if steps is not None:
         argv += ["--max-steps", str(steps * row.steps_factor)]
     if row.baseline:
-        return ["--model-kind", "baseline", *argv, *shlex.split(cfg.baseline_args)]
+        preset = ["--preset", cfg.baseline_preset] + (
+            ["--recipe", "horopose"] if cfg.baseline_preset == "horopose" else []
+        )
+        return ["--model-kind", "baseline", *argv, *preset, *shlex.split(cfg.baseline_args)]
     return [*argv, "--preset", cfg.preset, *row.train, *shlex.split(cfg.train_args)]
 
 
@@ -417,6 +423,7 @@ def write_outputs(cfg: StudyConfig, rows: list[StudyRow], results: dict, info: d
     note = (
         f"{info['dataset']}; "
         + (f"fold rows hold out {info['fold_participant']}; " if info.get("fold_participant") else "")
+        + f"the horopose row is HoRoPose-style (JointNet + FK keypoints), preset {cfg.baseline_preset}; "
         + "budget per trained model: "
         f"{info['budget']}; preset {cfg.preset}, seed {cfg.seed}. Ours: joint MSE of normalised actions, "
         "Cartesian MSE in m² (positions) and over the 7 values of section 3.3 (position in m + unit "

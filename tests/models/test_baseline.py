@@ -57,3 +57,21 @@ def test_baseline_checkpoint_roundtrip_and_dispatch(nicol, tmp_path):
     imitator = Imitator.from_pretrained(tmp_path / "base")
     out = imitator(np.zeros((70, 40, 3), dtype=np.uint8))
     assert out.shape == (26,) and out.dtype == np.float32
+
+
+def test_horopose_preset_and_mean_pose_start(nicol, tmp_path):
+    """`horopose`: ResNet-50 at 256 px refining from the training frames' mean pose, which travels with the
+    checkpoint; an untrained network (residuals ~0) then answers about the mean pose."""
+    cfg = BaselineConfig.preset("horopose", precision="fp32", channels_last=False)
+    assert (cfg.backbone, cfg.image_size, cfg.init) == ("resnet50", 256, "mean")
+    small = BaselineConfig.preset("tiny", precision="fp32", channels_last=False, init="mean")
+    policy = BaselinePolicy(small, nicol).eval()
+    low, high = (t.numpy() for t in nicol.limits)
+    mean_q = torch.from_numpy(((low + high) / 2 + 0.3 * (high - low) / 2).astype(np.float32))
+    policy.set_init(policy.normalize_actions(mean_q[None])[0])
+    with torch.no_grad():
+        out = policy.predict({"image": torch.rand(2, 3, 32, 32)})
+    assert torch.allclose(out, mean_q.expand(2, -1), atol=0.05 * float((high - low).max()))
+    policy.save_pretrained(tmp_path / "b")
+    back = BaselinePolicy.from_pretrained(tmp_path / "b", robot=nicol)
+    assert torch.allclose(back.network.q_init, policy.network.q_init)

@@ -49,3 +49,37 @@ def test_baseline_trains_resumes_and_evaluates(tiny_data: Path, tmp_path: Path, 
     assert m["model"]["backbone"] == "resnet18" and m["checkpoint"]["epoch"] == 2
     assert set(m["axis_error_m"]) == {"x", "y", "z", "mean"} and set(m["per_arm"]) == {"right", "left"}
     assert 0 < m["joint_mse"] < 4 and m["cartesian_mse"] > 0
+
+
+def test_baseline_refines_from_the_training_mean_pose(tiny_data: Path, tmp_path: Path):
+    """`--baseline.init mean` (the horopose preset's): the start is the training frames' mean pose, saved."""
+    import numpy as np
+
+    from dirigent.data import load_meta
+
+    run = tmp_path / "mean"
+    argv = [
+        "train",
+        "--data",
+        str(tiny_data),
+        "--out",
+        str(run),
+        "--max-steps",
+        "1",
+        *BASELINE_TINY,
+        "--baseline.init",
+        "mean",
+        "--recipe",
+        "horopose",
+    ]
+    assert main(argv) == 0
+    policy = load_pretrained(run / "checkpoints/last/pretrained_model")
+    split = json.loads((run / "split.json").read_text())
+    meta = load_meta(tiny_data)
+    fit = np.setdiff1d(
+        np.arange(meta.n_frames), np.concatenate([split["test_indices"], split["val_indices"]])
+    )
+    actions = torch.from_numpy(meta.read_column("action")[fit].astype(np.float32))
+    want = policy.normalize_actions(actions).mean(dim=0)
+    assert torch.allclose(policy.network.q_init, want, atol=1e-5)
+    assert json.loads((run / "train_config.json").read_text())["grad_clip"] == 5.0

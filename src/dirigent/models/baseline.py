@@ -9,7 +9,10 @@ targets are robot-frame joint values, so FK runs in the robot's base frame):
 - Head (HoRoPose's JointNet): iterative residual regression, `iterations` times
   q <- q + MLP(concat(feature, q)) with MLP = Linear(F + n, 1024), Dropout(0.5), Linear(1024, 1024),
   Dropout(0.5), Linear(1024, n) (no nonlinearity, shared over iterations, last layer xavier gain 0.01),
-  starting from the middle of the joint ranges. q is in normalised units ([-1, 1] over each joint's limits).
+  starting from the middle of the joint ranges, or (`init="mean"`, HoRoPose) from the training frames' mean
+  pose, which travels with the checkpoint. q is in normalised units ([-1, 1] over each joint's limits).
+  Preset `horopose`: ResNet-50 at 256 px from the mean pose (with `--recipe horopose`: gradient clip 5,
+  augmentation, cosine LR decay), the closest to HoRoPose; `paper` stays the lighter ResNet-18 at 128 px.
 - Loss: w_joint * MSE(normalised joints) + w_keypoint * mean distance (metres) between the FK keypoints of the
   predicted and target joints (the robot's `fk.keypoints`, link origins along both arms); HoRoPose's 1 : 10.
 
@@ -59,6 +62,9 @@ class BaselineConfig:
     """channels_last memory format for the backbone."""
     precision: Literal["auto", "bf16", "fp32"] = "auto"
     """auto: bf16 autocast on GPUs and AMX CPUs, fp32 elsewhere; or force bf16 / fp32."""
+    init: Literal["middle", "mean"] = "middle"
+    """Where the iterative refinement starts: the middle of the joint ranges, or the training frames' mean
+    pose (HoRoPose)."""
     condition: Literal["rgb"] = "rgb"
     """The baseline sees RGB frames only."""
     past_frames: int = 0
@@ -76,7 +82,11 @@ class BaselineConfig:
 
     @classmethod
     def preset(cls, name: str, **overrides: Any) -> BaselineConfig:
-        presets = {"paper": {}, "tiny": {"image_size": 32, "base_width": 8, "hidden": 32}}
+        presets = {
+            "paper": {},
+            "horopose": {"backbone": "resnet50", "image_size": 256, "init": "mean"},
+            "tiny": {"image_size": 32, "base_width": 8, "hidden": 32},
+        }
         if name not in presets:
             raise ValueError(f"unknown baseline preset {name!r}; choose one of {sorted(presets)}")
         return dataclasses.replace(cls(**presets[name]), **overrides)
@@ -181,13 +191,15 @@ class BaselineNetwork(nn.Module):
             last,
         )
         self.n_actions = n_actions
+        # the refinement's start (normalised); not a weight: it travels in the checkpoint's config
+        self.register_buffer("q_init", torch.zeros(n_actions), persistent=False)
 
     def forward(self, image: torch.Tensor) -> torch.Tensor:
         """Image [B, 3, S, S] in [0, 1] -> normalised joints [B, n] (0 = the middle of each range)."""
         if self.cfg.channels_last:
             image = image.contiguous(memory_format=torch.channels_last)
         feat = self.backbone(image).float()
-        q = feat.new_zeros(feat.shape[0], self.n_actions)
+        q = self.q_init.float().expand(feat.shape[0], self.n_actions)
         with torch.autocast(device_type=feat.device.type, enabled=False):
             for _ in range(self.cfg.iterations):
                 q = q + self.regressor(torch.cat([feat, q], dim=1))
@@ -215,7 +227,16 @@ class BaselinePolicy(nn.Module):
         self.register_buffer("action_high", torch.tensor(self.normalization["action_high"]), persistent=False)
         if self.action_low.shape != (self.n_actions,):
             raise ValueError(f"normalization limits must have {self.n_actions} values")
+        if "init_q" in self.normalization:
+            self.set_init(torch.tensor(self.normalization["init_q"], dtype=torch.float32))
         self.precision: str = cfg.precision
+
+    def set_init(self, q_norm: torch.Tensor) -> None:
+        """Start the refinement at q_norm [n] (normalised; e.g. the training frames' mean pose)."""
+        if q_norm.shape != (self.n_actions,):
+            raise ValueError(f"init pose must have {self.n_actions} values, got {list(q_norm.shape)}")
+        self.network.q_init.copy_(q_norm.to(self.network.q_init.device))
+        self.normalization = {**self.normalization, "init_q": [float(v) for v in q_norm]}
 
     @property
     def device(self) -> torch.device:

@@ -364,6 +364,9 @@ def train(cfg: TrainConfig) -> TrainResult:
         policy = policy_cls(model_cfg, robot, normalization=norm)
     else:
         policy = policy_cls(model_cfg, robot)
+    if not cfg.resume and getattr(model_cfg, "init", "middle") == "mean":  # HoRoPose: from the mean pose
+        actions = torch.tensor(np.stack(meta.read_column("action"))[fit_idx], dtype=torch.float32)
+        policy.set_init(policy.normalize_actions(actions).mean(dim=0))
     if ema is None and cfg.ema_decay > 0:
         ema = EMA(policy.network, cfg.ema_decay)
     augmenter = Augmenter(cfg.augment, cfg.mirror, robot, cfg.seed + 7919 * rank)

@@ -3,7 +3,8 @@
 ``dirigent train --recipe NAME`` starts from these values; flags given on the command line override them.
 ``paper`` is the paper's recipe (Adam at a constant 1e-4, batch 6, no augmentation, uniform noise levels).
 ``cpu`` is the best combination measured by `benchmarks/learning_curve.py` on the simulated DIRI task at CPU
-budgets (README, "Learning per CPU minute"); the demo uses it.
+budgets (README, "Learning per CPU minute"); the demo uses it. ``horopose`` is HoRoPose's training (gradient
+clip 5, augmentation, cosine decay) for the `horopose` baseline preset.
 """
 
 from __future__ import annotations
@@ -23,6 +24,13 @@ RECIPES: dict[str, dict[str, Any]] = {
         "mirror": True,
         "normalization": "dataset",
         "model.top_noise_fraction": 0.25,
+    },
+    "horopose": {
+        "lr": 1e-4,
+        "warmup_steps": 100,
+        "lr_schedule": "cosine",
+        "grad_clip": 5.0,
+        "augment": "standard",
     },
 }
 
