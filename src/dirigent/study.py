@@ -381,10 +381,6 @@ def cross_task_md(result: dict[str, Any]) -> str:
 
 def _table(results: dict[str, dict[str, Any]], rows: list[StudyRow]) -> list[list[str]]:
     from dirigent.evaluation.paper_numbers import ROWS as PAPER
-
-    def fmt(v: float) -> str:
-        return f"{v:.4f}"
-
     from dirigent.study_claims import fmt as fmt_sd
 
     out = []

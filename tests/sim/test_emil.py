@@ -24,6 +24,11 @@ tinyrun = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(tinyrun)
 
 
+# the tiny EMIL dataset: every task, one 4 s recording each, 32 px
+RECORD = ["sim", "record", "--robot", "nico", "--task", "all", "--recordings", "1", "--seconds", "4",
+          "--resolution", "32"]  # fmt: skip
+
+
 @pytest.fixture(scope="module")
 def nico():
     return load_robot("nico")
@@ -32,22 +37,7 @@ def nico():
 @pytest.fixture(scope="module")
 def emil_data(tmp_path_factory):
     out = tmp_path_factory.mktemp("emil") / "ds"
-    argv = [
-        "sim",
-        "record",
-        "--robot",
-        "nico",
-        "--task",
-        "all",
-        "--recordings",
-        "1",
-        "--seconds",
-        "4",
-        "--resolution",
-        "32",
-        "--out",
-        str(out),
-    ]
+    argv = [*RECORD, "--out", str(out)]
     assert main(argv) == 0
     return out
 
@@ -80,22 +70,7 @@ def test_record_check_and_resume(emil_data, capsys):
     assert "observation.object_position" in meta.info["features"]
     assert main(["data", "check", str(emil_data)]) == 0
     assert "OK: no problems found" in capsys.readouterr().out
-    argv = [
-        "sim",
-        "record",
-        "--robot",
-        "nico",
-        "--task",
-        "all",
-        "--recordings",
-        "1",
-        "--seconds",
-        "4",
-        "--resolution",
-        "32",
-        "--out",
-        str(emil_data),
-    ]
+    argv = [*RECORD, "--out", str(emil_data)]
     assert main(argv) == 0
     out = capsys.readouterr().out
     assert "wrote 0 recordings" in out and "skipped 4 already there" in out

@@ -208,17 +208,20 @@ def run(args: argparse.Namespace) -> int:
         return fail("--samples and --resume-frames must be >= 1")
     sink = None
     try:
-        torch_imitator = Imitator.from_pretrained(
-            args.run, steps=args.steps, device=args.device or str(default_device()), seed=args.seed
-        )
-        if torch_imitator.policy.cfg.condition != "rgb":
-            return fail(
-                f"{args.run}: this model takes {torch_imitator.policy.cfg.condition} keypoints, not frames"
-            )
-        robot = torch_imitator.policy.robot
-        imitator = torch_imitator
-        if args.backend == "onnxruntime":
+        if args.backend == "onnxruntime":  # the exported graphs; the robot model for limits, FK and rendering
+            from dirigent.robots import load_robot
+
             imitator = Imitator.from_pretrained(args.run, backend="onnxruntime")
+            robot = load_robot(imitator.meta["robot"])  # export only takes RGB models
+        else:
+            imitator = Imitator.from_pretrained(
+                args.run, steps=args.steps, device=args.device or str(default_device()), seed=args.seed
+            )
+            if imitator.policy.cfg.condition != "rgb":
+                return fail(
+                    f"{args.run}: this model takes {imitator.policy.cfg.condition} keypoints, not frames"
+                )
+            robot = imitator.policy.robot
         names = imitator.action_names
         initial = _initial(args.initial, names)
         monitor = _monitor(args, robot)

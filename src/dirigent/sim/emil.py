@@ -20,8 +20,8 @@ import numpy as np
 
 from dirigent.robots.render import RobotRenderer
 
-from .demonstration import arm_ik, solve_demonstrations  # noqa: F401  (solve: the same IK threading rules)
-from .recorder import StageTimer, StreamConfig, camera_times, recording_seed
+from .demonstration import arm_ik
+from .recorder import SETTINGS_FILE, StageTimer, StreamConfig, camera_times, record_summary, recording_seed
 
 TASKS = ("lift", "push", "pull", "scoot")
 EMIL_VERSION = 1
@@ -322,23 +322,7 @@ def record_emil(
     finally:
         writer.close()
         bar.close()
-    wall = time.perf_counter() - t_start
-    frames_n = sum(r["frames"] for r in reports)
-    return {
-        "out": str(out),
-        "recordings_written": len(reports),
-        "recordings_skipped": len(jobs) - len(todo),
-        "frames": frames_n,
-        "seconds": wall,
-        "fps": frames_n / wall if wall > 0 else 0.0,
-        "stages": dict(timer.seconds),
-        "total_frames": info["total_frames"],
-        "total_episodes": info["total_episodes"],
-        "recordings": reports,
-    }
-
-
-SETTINGS_FILE = "meta/sim_record.json"
+    return record_summary(out, reports, len(jobs) - len(todo), time.perf_counter() - t_start, timer, info)
 
 
 def _check_emil_settings(root: Path, settings: EmilSettings) -> None:

@@ -374,12 +374,18 @@ def record(
     finally:
         writer.close()
         bar.close()
-    wall = time.perf_counter() - t_start
+    return record_summary(out, reports, len(plans) - len(todo), time.perf_counter() - t_start, timer, info)
+
+
+def record_summary(
+    out: str | Path, reports: list[dict], skipped: int, wall: float, timer: StageTimer, info: dict
+) -> dict[str, Any]:
+    """What `record` (and the EMIL recorder) return: counts, frames/s, per-stage seconds, per recording."""
     frames = sum(r["frames"] for r in reports)
     return {
         "out": str(out),
         "recordings_written": len(reports),
-        "recordings_skipped": len(plans) - len(todo),
+        "recordings_skipped": skipped,
         "frames": frames,
         "seconds": wall,
         "fps": frames / wall if wall > 0 else 0.0,
