@@ -86,6 +86,8 @@ def test_study_trains_evaluates_tabulates_and_resumes(tmp_path, capsys):
     assert "The unseen person is harder than the random split | random vs fold" in md
     assert "its x column is our z" in md
     assert "<table>" in (out / "study.html").read_text()
+    assert "Wall time of the whole study:" in md and result["info"]["wall_minutes_total"] > 0
+    assert all(r["wall_seconds"] > 0 for r in result["rows"].values())
     # A second call trains nothing and reads the rows back.
     capsys.readouterr()
     assert main(argv) == 0
@@ -126,3 +128,22 @@ def test_pose_rows_train_on_detected_keypoints(tmp_path):
         and not (out / "runs" / "retarget").exists()
     )
     assert "| retarget | (not in the paper: BlazePose 3D" in (out / "study.md").read_text()
+
+
+def test_study_preset_sets_the_cpu_table_and_flags_override_it():
+    import argparse
+
+    from dirigent.study import PAPER_DIRI_ROWS, STUDY_PRESETS, config_from_args, configure
+
+    parser = argparse.ArgumentParser()
+    configure(parser)
+    cfg = config_from_args(parser.parse_args(["--study-preset", "cpu", "--seeds", "1"]))
+    assert cfg.preset == "cpu" and cfg.steps_per_row == STUDY_PRESETS["cpu"]["steps_per_row"]
+    assert cfg.seeds == 1 and cfg.batch_size == 16 and "--recipe cpu" in cfg.train_args
+    assert cfg.rows == PAPER_DIRI_ROWS and "oracle" not in cfg.rows
+    rows, skipped = select_rows(cfg.rows, {"observation.human_keypoints_detected",
+                                           "observation.human_keypoints_detected_3d"})  # fmt: skip
+    assert not skipped and {r.key for r in rows} >= {"fold", "horopose", "no_joint_loss", "epochs80", "retarget"}
+    assert config_from_args(parser.parse_args([])).preset == "paper"  # no preset: the defaults
+    with pytest.raises(ValueError, match="unknown --study-preset"):
+        config_from_args(parser.parse_args(["--study-preset", "gpu9"]))

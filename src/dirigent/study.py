@@ -134,8 +134,34 @@ ALIASES = {"cross_task": "emil_tasks"}
 METRICS = ("joint_mse", "cartesian_mse")
 
 
+PAPER_DIRI_ROWS = (
+    "random,fold,horopose,pose2d,pose3d,no_cartesian_loss,no_joint_loss,consistency,direct_cartesian,"
+    "no_noisy_input,steps50,past_frames,epochs80,retarget"
+)
+STUDY_PRESETS: dict[str, dict[str, Any]] = {
+    # The whole DIRI table on a 2-core CPU (measured in the README): the CPU network and recipe of the demo,
+    # a fixed step count per row (equal work on any machine), 2 seeds, 600 evaluation frames per row; the
+    # HoRoPose-style row with HoRoPose's own recipe and its mean-pose start, at the same batch and steps.
+    "cpu": {
+        "rows": PAPER_DIRI_ROWS,
+        "preset": "cpu",
+        "train_args": "--recipe cpu",
+        "baseline_preset": "paper",
+        "baseline_args": "--recipe horopose --baseline.init mean",
+        "batch_size": 16,
+        "steps_per_row": 400,
+        "seeds": 2,
+        "max_eval_frames": 600,
+    },
+}
+
+
 @dataclass
 class StudyConfig:
+    study_preset: str = ""
+    """A named study setting (its values, then the flags given): cpu = the paper's whole DIRI table (rows
+    below but the oracle rows) on a 2-core CPU in about two hours: preset cpu, recipe cpu, batch 16, 400 steps
+    per row, 2 seeds, 600 evaluation frames; the dataset needs `dirigent data detect-poses` for the pose rows."""
     data: Path = Path("outputs/demo/data")
     """Dataset folder (`dirigent sim record` or `dirigent data import` output)."""
     out: Path = Path("outputs/study")
@@ -460,15 +486,25 @@ def write_outputs(cfg: StudyConfig, rows: list[StudyRow], results: dict, info: d
 
     claims = check_claims(results)
     info["claims"] = claims
-    work = ["| row | seeds | steps per run | training seconds per run |", "| --- | --- | --- | --- |"]
+    work = [
+        "| row | seeds | steps per run | training seconds per run | row wall minutes (train + eval) |",
+        "| --- | --- | --- | --- | --- |",
+    ]
     for row in rows:
         per = results[row.key].get("per_seed") or [results[row.key]]
         steps_ = ", ".join(str(r.get("steps", "-")) for r in per)
         secs = (
             ", ".join(f"{r['train_seconds']:.0f}" for r in per if r.get("train_seconds") is not None) or "-"
         )
-        work.append(f"| {row.key} | {len(per)} | {steps_} | {secs} |")
+        wall = results[row.key].get("wall_seconds")
+        wall_ = "-" if wall is None else f"{wall / 60:.1f}"
+        work.append(f"| {row.key} | {len(per)} | {steps_} | {secs} | {wall_} |")
     extra_md = "\n### Work per row\n\n" + "\n".join(work) + "\n"
+    if info.get("wall_minutes_total") is not None:
+        extra_md += (
+            f"\nWall time of the whole study: {info['wall_minutes_total']:.1f} min (every row, the references and "
+            f"the step calibration, summed over interrupted runs) on {info.get('cpu', 'this machine')}.\n"
+        )
     if claims:
         extra_md += "\n### The paper's claims\n\n" + claims_md(claims)
     extra_md += f"\n{AXES_NOTE}\n"
@@ -588,7 +624,10 @@ def study(cfg: StudyConfig) -> dict[str, dict[str, Any]]:
             print(f"[study] row {i}/{len(rows)}: {row.key}: done earlier ({done})", flush=True)
             continue
         print(f"\n[study] row {i}/{len(rows)}: {row.key} ({row.paper})", flush=True)
+        t_row = time.time()
         results[row.key] = run_row(cfg, row, fold_spec, folds, steps)
+        # an interrupted row's earlier wall time is lost; its runs' training seconds are not
+        results[row.key]["wall_seconds"] = round(time.time() - t_row, 1)
         write_json_atomic(done, results[row.key])
     if steps is None:
         budget = f"{cfg.epochs} epochs per row"
@@ -601,7 +640,16 @@ def study(cfg: StudyConfig) -> dict[str, dict[str, Any]]:
     budget += f", {max(cfg.seeds, 1)} seed(s)"
     refs = cfg.out / "rows" / "_references.json"
     if not refs.exists():
+        t_ref = time.time()
         write_json_atomic(refs, reference_rows(cfg, meta, None if emil else people[k]))
+        write_json_atomic(cfg.out / "rows" / "_references_time.json", {"wall_seconds": time.time() - t_ref})
+    ref_time = cfg.out / "rows" / "_references_time.json"
+    from dirigent.utils.device import cpu_info
+
+    cpu = cpu_info()
+    wall = sum(r.get("wall_seconds") or 0.0 for r in results.values())
+    wall += read_json(ref_time)["wall_seconds"] if ref_time.exists() else 0.0
+    wall += (calibration or {}).get("train_seconds") or 0.0
     info = {
         "references": read_json(refs),
         "dataset": f"{meta.n_frames} frames of {len(people)} people in {cfg.data}",
@@ -612,6 +660,9 @@ def study(cfg: StudyConfig) -> dict[str, dict[str, Any]]:
         "seeds": max(cfg.seeds, 1),
         "skipped": skipped,
         "minutes": round((time.time() - t0) / 60, 2),
+        "wall_minutes_total": round(wall / 60, 2),
+        "cpu": f"{cpu['model']} ({cpu['isa']}, {cpu.get('cores', '?')} cores)",
+        "study_preset": cfg.study_preset or None,
     }
     write_outputs(cfg, rows, results, info)
     print("\n" + (cfg.out / "study.md").read_text())
@@ -619,9 +670,19 @@ def study(cfg: StudyConfig) -> dict[str, dict[str, Any]]:
     return results
 
 
+def config_from_args(args: argparse.Namespace) -> StudyConfig:
+    """The StudyConfig of the flags: a --study-preset's values first, then the flags given."""
+    name = getattr(args, "study_preset", "") or ""
+    if not name:
+        return dataclass_from_args(StudyConfig, args)
+    if name not in STUDY_PRESETS:
+        raise ValueError(f"unknown --study-preset {name!r}; choose one of {sorted(STUDY_PRESETS)}")
+    return dataclass_from_args(StudyConfig, args, base=StudyConfig(study_preset=name, **STUDY_PRESETS[name]))
+
+
 def run(args: argparse.Namespace) -> int:
     try:
-        study(dataclass_from_args(StudyConfig, args))
+        study(config_from_args(args))
     except (ValueError, FileNotFoundError) as e:
         print(f"dirigent study: {e}", file=sys.stderr)
         return 2

@@ -57,6 +57,31 @@ with mp.solutions.pose.Pose(static_image_mode=True, model_complexity=1) as pose:
 np.savez(sys.argv[2], keypoints=kp, world=world)
 """
 
+# The same detector kept running for a live stream: frames in on stdin (int32 h, w, then h*w*3 bytes), results
+# out on stdout (2 x 17 x 3 float32: keypoints, world); tracking mode, as a video would use it.
+STREAM_WORKER = r"""
+import sys, struct, numpy as np, mediapipe as mp
+idx = [int(i) for i in sys.argv[1].split(",")]
+inp, out = sys.stdin.buffer, sys.stdout.buffer
+with mp.solutions.pose.Pose(static_image_mode=False, model_complexity=1) as pose:
+    out.write(b"ready"); out.flush()
+    while True:
+        head = inp.read(8)
+        if len(head) < 8:
+            break
+        h, w = struct.unpack("<ii", head)
+        f = np.frombuffer(inp.read(h * w * 3), np.uint8).reshape(h, w, 3)
+        res = np.zeros((2, 17, 3), np.float32)
+        r = pose.process(np.ascontiguousarray(f))
+        if r.pose_landmarks is not None:
+            lm = r.pose_landmarks.landmark
+            res[0] = [(lm[j].x, lm[j].y, lm[j].visibility) for j in idx]
+            if r.pose_world_landmarks is not None:
+                w3 = r.pose_world_landmarks.landmark
+                res[1] = [(w3[j].x, w3[j].y, w3[j].z) for j in idx]
+        out.write(res.tobytes()); out.flush()
+"""
+
 Detector = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
 """frames [N, H, W, 3] uint8 -> (keypoints [N, 17, 3], world [N, 17, 3]) float32."""
 
@@ -100,6 +125,83 @@ def blazepose(env: Path = DEFAULT_ENV) -> Detector:
             return res["keypoints"], res["world"]
 
     return detect
+
+
+class StreamDetector:
+    """BlazePose on one frame at a time, in a worker process of the detector environment that stays up
+    (`dirigent imitate --method retarget`): `detector(rgb)` -> (keypoints [17, 3], world [17, 3])."""
+
+    def __init__(self, env: Path = DEFAULT_ENV) -> None:
+        py = env_python(env)
+        if not py.exists():
+            raise DatasetError(
+                f"{env}: no pose-detector environment; create it once with "
+                f"`dirigent data detect-poses --setup` (installs {DETECTOR_PACKAGE} into {env})"
+            )
+        self.env = env
+        env_vars = {**os.environ, "GLOG_minloglevel": "2", "TF_CPP_MIN_LOG_LEVEL": "3"}
+        idx = ",".join(map(str, BLAZEPOSE_TO_COCO17))
+        self._log = tempfile.TemporaryFile()  # a file, not a pipe: a chatty worker never blocks on it
+        self._proc = subprocess.Popen(
+            [str(py), "-c", STREAM_WORKER, idx],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=self._log,
+            env=env_vars,
+        )
+        if self._read(5) != b"ready":
+            raise DatasetError(f"pose detector in {env} did not start: {self._stderr()}")
+
+    def _stderr(self) -> str:
+        self.close()
+        self._log.seek(0)
+        return self._log.read().decode(errors="replace").strip()[-800:]
+
+    def _read(self, n: int) -> bytes:
+        assert self._proc.stdout is not None
+        buf = b""
+        while len(buf) < n:
+            chunk = self._proc.stdout.read(n - len(buf))
+            if not chunk:
+                break
+            buf += chunk
+        return buf
+
+    def __call__(self, rgb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        import struct
+
+        f = np.ascontiguousarray(rgb, dtype=np.uint8)
+        if f.ndim != 3 or f.shape[2] != 3:
+            raise ValueError(f"expected an H x W x 3 RGB frame, got shape {f.shape}")
+        assert self._proc.stdin is not None
+        try:
+            self._proc.stdin.write(struct.pack("<ii", f.shape[0], f.shape[1]) + f.tobytes())
+            self._proc.stdin.flush()
+        except BrokenPipeError:
+            raise DatasetError(f"pose detector in {self.env} stopped: {self._stderr()}") from None
+        raw = self._read(2 * 17 * 3 * 4)
+        if len(raw) != 2 * 17 * 3 * 4:
+            raise DatasetError(f"pose detector in {self.env} stopped: {self._stderr()}")
+        res = np.frombuffer(raw, np.float32).reshape(2, 17, 3)
+        return res[0].copy(), res[1].copy()
+
+    def close(self) -> None:
+        if self._proc.poll() is None:
+            if self._proc.stdin is not None:
+                self._proc.stdin.close()
+            try:
+                self._proc.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                self._proc.kill()
+                self._proc.wait()
+        if self._proc.stdout is not None:
+            self._proc.stdout.close()
+
+    def __enter__(self) -> StreamDetector:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
 
 def detect_poses(root: str | Path, detector: Detector, size: int = 128, progress_bar: bool = True) -> dict:

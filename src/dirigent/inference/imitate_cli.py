@@ -32,7 +32,25 @@ from dirigent.utils.io import write_json_atomic
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--run", required=True, type=Path, help="a run folder or a pretrained_model folder")
+    parser.add_argument("--run", type=Path, help="a run folder or a pretrained_model folder")
+    parser.add_argument(
+        "--method",
+        choices=("model", "retarget"),
+        default="model",
+        help="model: the trained model of --run; retarget: no model, BlazePose's 3D landmarks retargeted to "
+        "the robot by arm length and solved by IK (what practitioners use instead; needs "
+        "`dirigent data detect-poses --setup`)",
+    )
+    parser.add_argument("--robot", default="nicol", help="the robot of --method retarget")
+    parser.add_argument(
+        "--pose-env", type=Path, default=Path(".venv-pose"), help="the pose detector's environment (retarget)"
+    )
+    parser.add_argument(
+        "--calibration-frames",
+        type=int,
+        default=15,
+        help="retarget: frames with a person that set the arm-length scale before the robot follows",
+    )
     src = parser.add_mutually_exclusive_group(required=True)
     src.add_argument("--video", type=Path, help="a video file (mp4, avi, ...)")
     src.add_argument("--camera", help="a camera: index (0, 1, ..) or device path (/dev/video0)")
@@ -207,8 +225,40 @@ def run(args: argparse.Namespace) -> int:
     if args.samples < 1 or args.resume_frames < 1:
         return fail("--samples and --resume-frames must be >= 1")
     sink = None
+    if args.method == "retarget":
+        given = [
+            flag
+            for flag, bad in (
+                ("--run", args.run is not None),
+                ("--backend onnxruntime", args.backend != "torch"),
+                ("--steps", args.steps is not None),
+                ("--samples", args.samples != 1),
+                ("--max-spread", args.max_spread is not None),
+                ("--hold on", args.hold == "on"),
+            )
+            if bad
+        ]
+        if given:
+            return fail(f"--method retarget uses no model: drop {', '.join(given)}")
+        args.hold = "off"
+    elif args.run is None:
+        return fail("--run RUN is required (or --method retarget)")
     try:
-        if args.backend == "onnxruntime":  # the exported graphs; the robot model for limits, FK and rendering
+        if args.method == "retarget":
+            from dirigent.data.detect_poses import StreamDetector
+            from dirigent.data.errors import DatasetError
+            from dirigent.inference.retarget import LiveRetargeter
+            from dirigent.robots import load_robot
+
+            robot = load_robot(args.robot)
+            if args.calibration_frames < 1:
+                return fail("--calibration-frames must be >= 1")
+            try:
+                detector = StreamDetector(args.pose_env)
+            except DatasetError as e:
+                return fail(e)
+            imitator = None  # made once the source's frame rate is known (the One-Euro filter's period)
+        elif args.backend == "onnxruntime":  # the exported graphs; the robot model for limits, FK and rendering
             from dirigent.robots import load_robot
 
             imitator = Imitator.from_pretrained(args.run, backend="onnxruntime")
@@ -222,7 +272,7 @@ def run(args: argparse.Namespace) -> int:
                     f"{args.run}: this model takes {imitator.policy.cfg.condition} keypoints, not frames"
                 )
             robot = imitator.policy.robot
-        names = imitator.action_names
+        names = list(robot.action_names) if imitator is None else imitator.action_names
         initial = _initial(args.initial, names)
         monitor = _monitor(args, robot)
         collision = None
@@ -231,6 +281,8 @@ def run(args: argparse.Namespace) -> int:
 
             collision = SelfCollision(robot) if robot.name in CAPSULES else None
         source = open_source(video=args.video, camera=args.camera, frames=args.frames, fps=args.fps)
+        if imitator is None:
+            imitator = LiveRetargeter(robot, detector, source.fps, calibration_frames=args.calibration_frames)
         if args.max_velocity <= 0:
             return fail("--max-velocity must be > 0 rad/s")
         safe = SafeCommand.for_robot(
@@ -246,6 +298,8 @@ def run(args: argparse.Namespace) -> int:
 
             sink = ZmqSink(args.zmq, warmup_s=args.zmq_warmup)
     except (FileNotFoundError, ValueError, KeyError, SourceError) as e:
+        if args.method == "retarget" and "detector" in locals():
+            detector.close()
         return fail(e)
     video = None
     if args.out is not None and not args.no_video:
@@ -312,6 +366,8 @@ def run(args: argparse.Namespace) -> int:
         signal.signal(signal.SIGINT, previous)
         bar.close()
         source.close()
+        if hasattr(imitator, "close"):
+            imitator.close()
         if jsonl is not None:
             jsonl.close()
         if video is not None:
@@ -338,7 +394,8 @@ def run(args: argparse.Namespace) -> int:
         "max_velocity_rad_s": args.max_velocity,
         "smoothing": args.smoothing,
         "steps": imitator.steps,
-        "run": str(args.run),
+        "method": args.method,
+        "run": None if args.run is None else str(args.run),
     }
     if sink is not None:
         sink.send({"type": "end", "summary": summary})

@@ -37,24 +37,37 @@ def arm_vectors(world: np.ndarray) -> dict[str, np.ndarray]:
 
 
 class OneEuro:
-    """The One-Euro filter (Casiez et al. 2012) over a sequence [T, D] sampled every `dt` seconds."""
+    """The One-Euro filter (Casiez et al. 2012) for samples every `dt` seconds: `step(x)` filters one sample
+    (state kept between calls, as live), `filter(xs)` a whole sequence [T, D] from a fresh state."""
 
     def __init__(self, dt: float, min_cutoff: float = 1.0, beta: float = 0.5, d_cutoff: float = 1.0) -> None:
         self.dt, self.min_cutoff, self.beta, self.d_cutoff = dt, min_cutoff, beta, d_cutoff
+        self.reset()
+
+    def reset(self) -> None:
+        self._prev: np.ndarray | None = None
+        self._dx: np.ndarray | float = 0.0
 
     def _alpha(self, cutoff: np.ndarray | float) -> np.ndarray | float:
         tau = 1.0 / (2 * np.pi * np.asarray(cutoff))
         return 1.0 / (1.0 + tau / self.dt)
 
-    def __call__(self, x: np.ndarray) -> np.ndarray:
-        out = np.array(x, dtype=np.float64, copy=True)
-        dx = np.zeros(x.shape[1])
-        for t in range(1, len(x)):
-            d = (x[t] - out[t - 1]) / self.dt
-            dx = self._alpha(self.d_cutoff) * d + (1 - self._alpha(self.d_cutoff)) * dx
-            a = self._alpha(self.min_cutoff + self.beta * np.abs(dx))
-            out[t] = a * x[t] + (1 - a) * out[t - 1]
-        return out
+    def step(self, x: np.ndarray) -> np.ndarray:
+        x = np.asarray(x, dtype=np.float64)
+        if self._prev is None:
+            self._prev = x.copy()
+            return self._prev.copy()
+        a_d = self._alpha(self.d_cutoff)
+        self._dx = a_d * (x - self._prev) / self.dt + (1 - a_d) * self._dx
+        a = self._alpha(self.min_cutoff + self.beta * np.abs(self._dx))
+        self._prev = a * x + (1 - a) * self._prev
+        return self._prev.copy()
+
+    def filter(self, xs: np.ndarray) -> np.ndarray:
+        self.reset()
+        return np.stack([self.step(x) for x in xs]) if len(xs) else np.asarray(xs, dtype=np.float64)
+
+    __call__ = filter
 
 
 def calibrate_arm(vectors: np.ndarray, rel: np.ndarray) -> tuple[float, np.ndarray]:
@@ -98,7 +111,7 @@ def retarget_episode(
             else:
                 targets[t] = last
         lo, hi = (np.array(b) for b in setup.boxes[arm])
-        targets = np.clip(OneEuro(1.0 / fps)(targets), lo - 0.1, hi + 0.1)
+        targets = np.clip(OneEuro(1.0 / fps).filter(targets), lo - 0.1, hi + 0.1)
         rest, rot = ik.recording_posture(np.zeros(ik.dof), np.zeros(3))
         q[:, ik.idx], _ = ik.solve(targets, rest, rot)
         hands = robot.hand_motor_indices(arm)
@@ -151,3 +164,113 @@ def evaluate_retarget(
         )
     metrics["calibration_s"] = calibration_s
     return metrics
+
+
+def arm_lengths(world: np.ndarray) -> dict[str, np.ndarray]:
+    """Per robot arm, the imitating person's arm length (shoulder-elbow + elbow-wrist, m) [N] from BlazePose
+    world landmarks [N, 17, 3]: independent of the pose, so a live stream calibrates without known poses."""
+    elbow = {L_SHOULDER: 7, R_SHOULDER: 8}
+    out = {}
+    for arm, (s, w) in ROBOT_ARM_FROM.items():
+        e = elbow[s]
+        out[arm] = np.linalg.norm(world[:, e] - world[:, s], axis=1) + np.linalg.norm(
+            world[:, w] - world[:, e], axis=1
+        )
+    return out
+
+
+class LiveRetargeter:
+    """Pose detection + retargeting + IK on a live stream (`dirigent imitate --method retarget`), frame by
+    frame: `retargeter(rgb)` -> joint values [n] (float32, inside the limits).
+
+    No robot poses are known live, so the calibration is by arm length: over the first `calibration_frames`
+    frames with a person, the person's median arm length per side sets the scale to the robot's arm (its
+    shoulder -> elbow -> wrist -> end effector at joint zero); targets = robot shoulder + scale x the mirrored
+    shoulder-to-wrist vector. Until then, and while nobody is found before that, the robot keeps its rest
+    posture; later frames without a person keep the last target."""
+
+    steps = None  # no denoising steps (the imitate summary reports the model's)
+
+    def __init__(
+        self,
+        robot: Any,
+        detector: Any,
+        fps: float,
+        calibration_frames: int = 15,
+        min_cutoff: float = 1.0,
+        beta: float = 0.5,
+    ) -> None:
+        from dirigent.sim.demonstration import arm_ik, link_origins, robot_setup
+
+        if calibration_frames < 1:
+            raise ValueError("calibration_frames must be >= 1")
+        self.robot, self.detector, self.calibration_frames = robot, detector, calibration_frames
+        self.action_names = list(robot.action_names)
+        self.setup = robot_setup(robot)
+        self.arms = list(robot.arms)
+        self.iks = {arm: arm_ik(robot, arm) for arm in self.arms}
+        points = [p for arm in self.arms for p in self.setup.arm_points[arm][:3]]
+        origins = link_origins(robot, points)
+        with torch.no_grad():
+            ee0 = robot.forward_kinematics(torch.zeros(1, robot.n_actions)).position[0].numpy()
+        self.shoulder, self.robot_length = {}, {}
+        for i, arm in enumerate(self.arms):
+            s, e, w = (origins[p] for p in self.setup.arm_points[arm][:3])
+            self.shoulder[arm] = s
+            self.robot_length[arm] = float(
+                np.linalg.norm(e - s) + np.linalg.norm(w - e) + np.linalg.norm(ee0[i] - w)
+            )
+        self.rest = {arm: self.iks[arm].recording_posture(np.zeros(self.iks[arm].dof), np.zeros(3)) for arm in self.arms}
+        self.filters = {arm: OneEuro(1.0 / fps, min_cutoff=min_cutoff, beta=beta) for arm in self.arms}
+        low, high = (x.numpy().astype(np.float64) for x in robot.limits)
+        self.low, self.high = low, high
+        q0 = np.zeros(robot.n_actions)
+        for arm in self.arms:
+            q0[self.iks[arm].idx] = self.rest[arm][0].numpy()
+            hands = robot.hand_motor_indices(arm)
+            if hands:
+                q0[hands] = self.setup.hand_rest
+        self.rest_q = np.clip(q0, low, high)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the person: calibrate again on the next frames."""
+        self._lengths: dict[str, list[float]] = {arm: [] for arm in self.arms}
+        self.scale: dict[str, float] | None = None
+        self._targets: dict[str, np.ndarray] | None = None
+        self._q = self.rest_q.copy()
+        for f in self.filters.values():
+            f.reset()
+        self.last_found = False
+
+    @property
+    def calibrated(self) -> bool:
+        return self.scale is not None
+
+    def __call__(self, rgb: np.ndarray) -> np.ndarray:
+        kp, world = self.detector(np.asarray(rgb))
+        self.last_found = found = bool(kp[:, 2].max() > 0)
+        if found and self.scale is None:
+            for arm, length in arm_lengths(world[None]).items():
+                self._lengths[arm].append(float(length[0]))
+            if len(self._lengths[self.arms[0]]) >= self.calibration_frames:
+                self.scale = {
+                    arm: self.robot_length[arm] / max(float(np.median(v)), 1e-3)
+                    for arm, v in self._lengths.items()
+                }
+        if found and self.scale is not None:
+            vectors = arm_vectors(world[None])
+            q = self._q.copy()
+            for arm in self.arms:
+                lo, hi = (np.array(b) for b in self.setup.boxes[arm])
+                target = self.shoulder[arm] + self.scale[arm] * vectors[arm][0]
+                target = np.clip(self.filters[arm].step(target), lo - 0.1, hi + 0.1)
+                rest, rot = self.rest[arm]
+                q[self.iks[arm].idx] = self.iks[arm].solve(target[None], rest, rot)[0][0]
+            self._q = np.clip(q, self.low, self.high)
+        return self._q.astype(np.float32)
+
+    def close(self) -> None:
+        close = getattr(self.detector, "close", None)
+        if close is not None:
+            close()
