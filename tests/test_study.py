@@ -143,7 +143,13 @@ def test_study_preset_sets_the_cpu_table_and_flags_override_it():
     assert cfg.rows == PAPER_DIRI_ROWS and "oracle" not in cfg.rows
     rows, skipped = select_rows(cfg.rows, {"observation.human_keypoints_detected",
                                            "observation.human_keypoints_detected_3d"})  # fmt: skip
-    assert not skipped and {r.key for r in rows} >= {"fold", "horopose", "no_joint_loss", "epochs80", "retarget"}
+    assert not skipped and {r.key for r in rows} >= {
+        "fold",
+        "horopose",
+        "no_joint_loss",
+        "epochs80",
+        "retarget",
+    }
     assert config_from_args(parser.parse_args([])).preset == "paper"  # no preset: the defaults
     with pytest.raises(ValueError, match="unknown --study-preset"):
         config_from_args(parser.parse_args(["--study-preset", "gpu9"]))

@@ -160,8 +160,8 @@ STUDY_PRESETS: dict[str, dict[str, Any]] = {
 class StudyConfig:
     study_preset: str = ""
     """A named study setting (its values, then the flags given): cpu = the paper's whole DIRI table (rows
-    below but the oracle rows) on a 2-core CPU in about two hours: preset cpu, recipe cpu, batch 16, 400 steps
-    per row, 2 seeds, 600 evaluation frames; the dataset needs `dirigent data detect-poses` for the pose rows."""
+    below but the oracle rows) on a 2-core CPU in about two hours: preset cpu, recipe cpu, batch 16, 400
+    steps per row, 2 seeds, 600 evaluation frames; the pose rows need `dirigent data detect-poses` first."""
     data: Path = Path("outputs/demo/data")
     """Dataset folder (`dirigent sim record` or `dirigent data import` output)."""
     out: Path = Path("outputs/study")
@@ -502,8 +502,9 @@ def write_outputs(cfg: StudyConfig, rows: list[StudyRow], results: dict, info: d
     extra_md = "\n### Work per row\n\n" + "\n".join(work) + "\n"
     if info.get("wall_minutes_total") is not None:
         extra_md += (
-            f"\nWall time of the whole study: {info['wall_minutes_total']:.1f} min (every row, the references and "
-            f"the step calibration, summed over interrupted runs) on {info.get('cpu', 'this machine')}.\n"
+            f"\nWall time of the whole study: {info['wall_minutes_total']:.1f} min (every row, the "
+            "references and the step calibration, summed over interrupted runs) on "
+            f"{info.get('cpu', 'this machine')}.\n"
         )
     if claims:
         extra_md += "\n### The paper's claims\n\n" + claims_md(claims)

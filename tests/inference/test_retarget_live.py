@@ -100,7 +100,9 @@ def test_live_retargeting_reaches_the_mirrored_hand_positions(nicol):
     for k in (1, 2):
         for _ in range(25):  # a held pose: the One-Euro filter converges
             q = rt(frame(k))
-        assert rt.calibrated and rt.scale["right"] == pytest.approx(rt.robot_length["right"] / PERSON_ARM, 1e-3)
+        assert rt.calibrated and rt.scale["right"] == pytest.approx(
+            rt.robot_length["right"] / PERSON_ARM, 1e-3
+        )
         assert (q >= low - 1e-6).all() and (q <= high + 1e-6).all()
         with torch.no_grad():
             got = nicol.forward_kinematics(torch.from_numpy(q)[None]).position[0].numpy()
@@ -117,7 +119,10 @@ def test_one_euro_step_equals_the_sequence_filter():
     seq = f.filter(xs)
     g = OneEuro(1 / 15, min_cutoff=1.0, beta=0.5)
     assert np.allclose(np.stack([g.step(x) for x in xs]), seq)
-    assert np.array_equal(seq[0], xs[0]) and np.abs(np.diff(seq, axis=0)).sum() < np.abs(np.diff(xs, axis=0)).sum()
+    assert (
+        np.array_equal(seq[0], xs[0])
+        and np.abs(np.diff(seq, axis=0)).sum() < np.abs(np.diff(xs, axis=0)).sum()
+    )
 
 
 def test_imitate_method_retarget_cli(nicol, tmp_path, monkeypatch, capsys):

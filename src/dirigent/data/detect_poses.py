@@ -141,7 +141,8 @@ class StreamDetector:
         self.env = env
         env_vars = {**os.environ, "GLOG_minloglevel": "2", "TF_CPP_MIN_LOG_LEVEL": "3"}
         idx = ",".join(map(str, BLAZEPOSE_TO_COCO17))
-        self._log = tempfile.TemporaryFile()  # a file, not a pipe: a chatty worker never blocks on it
+        # a file, not a pipe: a chatty worker never blocks on it
+        self._log = tempfile.TemporaryFile()  # noqa: SIM115 (closed with the worker)
         self._proc = subprocess.Popen(
             [str(py), "-c", STREAM_WORKER, idx],
             stdin=subprocess.PIPE,
@@ -153,9 +154,10 @@ class StreamDetector:
             raise DatasetError(f"pose detector in {env} did not start: {self._stderr()}")
 
     def _stderr(self) -> str:
-        self.close()
         self._log.seek(0)
-        return self._log.read().decode(errors="replace").strip()[-800:]
+        text = self._log.read().decode(errors="replace").strip()[-800:]
+        self.close()
+        return text
 
     def _read(self, n: int) -> bytes:
         assert self._proc.stdout is not None
@@ -196,6 +198,7 @@ class StreamDetector:
                 self._proc.wait()
         if self._proc.stdout is not None:
             self._proc.stdout.close()
+        self._log.close()
 
     def __enter__(self) -> StreamDetector:
         return self

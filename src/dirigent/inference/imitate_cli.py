@@ -258,7 +258,9 @@ def run(args: argparse.Namespace) -> int:
             except DatasetError as e:
                 return fail(e)
             imitator = None  # made once the source's frame rate is known (the One-Euro filter's period)
-        elif args.backend == "onnxruntime":  # the exported graphs; the robot model for limits, FK and rendering
+        elif (
+            args.backend == "onnxruntime"
+        ):  # the exported graphs; the robot model for limits, FK and rendering
             from dirigent.robots import load_robot
 
             imitator = Imitator.from_pretrained(args.run, backend="onnxruntime")

@@ -220,7 +220,10 @@ class LiveRetargeter:
             self.robot_length[arm] = float(
                 np.linalg.norm(e - s) + np.linalg.norm(w - e) + np.linalg.norm(ee0[i] - w)
             )
-        self.rest = {arm: self.iks[arm].recording_posture(np.zeros(self.iks[arm].dof), np.zeros(3)) for arm in self.arms}
+        self.rest = {
+            arm: self.iks[arm].recording_posture(np.zeros(self.iks[arm].dof), np.zeros(3))
+            for arm in self.arms
+        }
         self.filters = {arm: OneEuro(1.0 / fps, min_cutoff=min_cutoff, beta=beta) for arm in self.arms}
         low, high = (x.numpy().astype(np.float64) for x in robot.limits)
         self.low, self.high = low, high
