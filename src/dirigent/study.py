@@ -508,6 +508,12 @@ def write_outputs(cfg: StudyConfig, rows: list[StudyRow], results: dict, info: d
         )
     if claims:
         extra_md += "\n### The paper's claims\n\n" + claims_md(claims)
+    from dirigent.study_claims import separations, separations_md
+
+    seps = separations(results, {row.key: row.paper for row in rows})
+    info["separations"] = seps
+    if seps:
+        extra_md += "\n### Rows the paper separates by more than 2x\n\n" + separations_md(seps)
     extra_md += f"\n{AXES_NOTE}\n"
     cross = "".join(
         f"\n### {row.key}: cross-task errors\n\n{cross_task_md(results[row.key])}"

@@ -136,3 +136,53 @@ def claims_md(claims: list[dict[str, Any]]) -> str:
         + f"\n\nA claim holds when the difference exceeds {NOISE_SDS:g} x the seeds' combined sd "
         "(positive: the claimed-better row is better).\n"
     )
+
+
+SEPARATION = 2.0
+"""The paper's rows that differ from `fold` by more than this factor must separate in ours too."""
+
+
+def separations(results: dict[str, dict[str, Any]], paper_names: dict[str, str]) -> list[dict[str, Any]]:
+    """Every (row, metric) where Table 1 differs from the fold row by more than 2x (either way): the paper's
+    ratio row / fold, ours, and whether ours separates the same way beyond the seeds' noise.
+    `paper_names`: row key -> Table 1 row name."""
+    from dirigent.evaluation.paper_numbers import ROWS as PAPER
+
+    fold = PAPER.get(paper_names.get("fold", ""))
+    if fold is None or "fold" not in results:
+        return []
+    out = []
+    for key, name in paper_names.items():
+        row = PAPER.get(name)
+        if key == "fold" or row is None or key not in results:
+            continue
+        for metric, paper_row, paper_fold in (
+            ("joint_mse", row.joint_loss, fold.joint_loss),
+            ("ee_error_m", (row.x + row.y + row.z) / 3, (fold.x + fold.y + fold.z) / 3),
+        ):
+            ratio = paper_row / paper_fold
+            if 1 / SEPARATION <= ratio <= SEPARATION:
+                continue
+            better, worse = ("fold", key) if ratio > 1 else (key, "fold")
+            c = compare(results, better, worse, metric)
+            ours = _value(results[key], metric) / max(_value(results["fold"], metric), 1e-12)
+            out.append({"row": key, "metric": metric, "paper_ratio": ratio, "our_ratio": ours,
+                        "separates": c is not None and c["verdict"] == "holds"})  # fmt: skip
+    return out
+
+
+def separations_md(rows: list[dict[str, Any]]) -> str:
+    if not rows:
+        return ""
+    lines = ["| row vs fold | metric | paper: row / fold | ours: row / fold | separates the same way |",
+             "| --- | --- | --- | --- | --- |"]  # fmt: skip
+    for r in rows:
+        lines.append(
+            f"| {r['row']} | {r['metric']} | {r['paper_ratio']:.2f} | {r['our_ratio']:.2f} | "
+            f"{'yes' if r['separates'] else 'no'} |"
+        )
+    return (
+        "\n".join(lines)
+        + f"\n\nRows Table 1 separates from `fold` by more than {SEPARATION:g}x; 'yes' = ours "
+        f"differ the same way by more than {NOISE_SDS:g} x the seeds' combined sd.\n"
+    )
