@@ -139,17 +139,18 @@ PAPER_DIRI_ROWS = (
     "no_noisy_input,steps50,past_frames,epochs80,retarget"
 )
 STUDY_PRESETS: dict[str, dict[str, Any]] = {
-    # The whole DIRI table on a 2-core CPU (measured in the README): the CPU network and recipe of the demo,
-    # a fixed step count per row (equal work on any machine), 2 seeds, 600 evaluation frames per row; the
-    # HoRoPose-style row with HoRoPose's own recipe and its mean-pose start, at the same batch and steps.
+    # The whole DIRI table on a 2-core CPU (measured in the README): the `small` network (a third of the
+    # `cpu` preset's training time) with the demo's recipe, a fixed step count per row (equal work on any
+    # machine), 2 seeds, 600 evaluation frames per row; the HoRoPose-style row with HoRoPose's own recipe and
+    # its mean-pose start, at the same batch and steps.
     "cpu": {
         "rows": PAPER_DIRI_ROWS,
-        "preset": "cpu",
+        "preset": "small",
         "train_args": "--recipe cpu",
         "baseline_preset": "paper",
         "baseline_args": "--recipe horopose --baseline.init mean",
         "batch_size": 16,
-        "steps_per_row": 400,
+        "steps_per_row": 300,
         "seeds": 2,
         "max_eval_frames": 600,
     },
@@ -159,8 +160,8 @@ STUDY_PRESETS: dict[str, dict[str, Any]] = {
 @dataclass
 class StudyConfig:
     study_preset: str = ""
-    """A named study setting (its values, then the flags given): cpu = the paper's whole DIRI table (rows
-    below but the oracle rows) on a 2-core CPU in about two hours: preset cpu, recipe cpu, batch 16, 400
+    """A named study setting (its values, then the flags given): cpu = the paper's whole DIRI table (the rows
+    below but the oracle rows) on a 2-core CPU in under 2 hours: preset small, recipe cpu, batch 16, 300
     steps per row, 2 seeds, 600 evaluation frames; the pose rows need `dirigent data detect-poses` first."""
     data: Path = Path("outputs/demo/data")
     """Dataset folder (`dirigent sim record` or `dirigent data import` output)."""
@@ -253,7 +254,9 @@ def _train_argv(cfg: StudyConfig, row: StudyRow, split: str, seed: int, steps: i
             ["--recipe", "horopose"] if cfg.baseline_preset == "horopose" else []
         )
         return ["--model-kind", "baseline", *argv, *preset, *shlex.split(cfg.baseline_args)]
-    return [*argv, "--preset", cfg.preset, *row.train, *shlex.split(cfg.train_args)]
+    # Image augmentation and the mirror act on RGB frames: the keypoint rows train without them.
+    pose = ["--augment", "none", "--mirror", "false"] if "--model.condition" in row.train else []
+    return [*argv, "--preset", cfg.preset, *row.train, *shlex.split(cfg.train_args), *pose]
 
 
 def _summary(metrics: dict[str, Any]) -> dict[str, Any]:

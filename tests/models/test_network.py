@@ -154,8 +154,9 @@ def test_cpu_preset_has_a_third_of_the_flops_and_uses_the_noisy_vector():
             net(torch.randn(1, 26), torch.tensor([999]), torch.rand(1, 3, 64, 64))
         return fc.get_total_flops()
 
-    paper, cpu = flops("paper"), flops("cpu")
+    paper, cpu, small = flops("paper"), flops("cpu"), flops("small")
     assert paper > 3 * cpu, (paper, cpu)  # measured: 6.43 vs 1.51 GFLOP per forward pass
+    assert cpu > 3 * small, (cpu, small)  # the study preset's network
     net = DirigentNetwork(DirigentConfig.preset("cpu", channels_last=False), 26)
     assert net.encoder_x is None and net.lift is None and count_parameters(net) == 2_914_752
     torch.manual_seed(0)

@@ -10,6 +10,8 @@ Presets (`DirigentConfig.preset(name)`):
   half as fast on CPU (see the benchmark).
 - ``cpu``: for CPUs without AMX: the noisy vector enters by FiLM instead of its own contracting path,
   widths 32/64/128, bottleneck 256, no 32x32 attention (see `network.py`; FLOPs and speed in the README).
+- ``small``: ``cpu`` at half the widths (16/32/64, bottleneck 128): 3x the ``cpu`` preset's training samples
+  per second on the slowest 2-core CPUs (the study's `--study-preset cpu`).
 - ``tiny``: widths 8/16/16 on 32x32 images, for tests and smoke runs.
 
 The ablations of the paper map to fields: ``condition`` (pose 2D / 3D), ``past_frames`` (overlaid past
@@ -165,6 +167,12 @@ PRESETS: dict[str, dict[str, Any]] = {
         "noisy_path": "film",
         "widths": (32, 64, 128),
         "bottleneck_width": 256,
+        "attention_32": False,
+    },
+    "small": {
+        "noisy_path": "film",
+        "widths": (16, 32, 64),
+        "bottleneck_width": 128,
         "attention_32": False,
     },
     "tiny": {
