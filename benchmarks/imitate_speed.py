@@ -61,6 +61,8 @@ def accuracy(data: Path, episode: int, jsonl: Path, skip_s: float) -> dict:
     keep = [r for r in records if r["time_s"] >= skip_s and r["command"] is not None]
     truth = meta.read_column("action").astype(np.float32)[rows[[r["frame"] for r in keep]]]
     out = {"frames": len(keep), "skip_s": skip_s}
+    if not keep:
+        return out  # nothing after skip_s
     with torch.no_grad():
         true_ee = robot.forward_kinematics(torch.from_numpy(truth)).position.numpy()
         for kind in ("raw", "command"):

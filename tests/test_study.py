@@ -138,7 +138,7 @@ def test_study_preset_sets_the_cpu_table_and_flags_override_it():
     parser = argparse.ArgumentParser()
     configure(parser)
     cfg = config_from_args(parser.parse_args(["--study-preset", "cpu", "--seeds", "1"]))
-    assert cfg.preset == "cpu" and cfg.steps_per_row == STUDY_PRESETS["cpu"]["steps_per_row"]
+    assert cfg.preset == "small" and cfg.steps_per_row == STUDY_PRESETS["cpu"]["steps_per_row"]
     assert cfg.seeds == 1 and cfg.batch_size == 16 and "--recipe cpu" in cfg.train_args
     assert cfg.rows == PAPER_DIRI_ROWS and "oracle" not in cfg.rows
     rows, skipped = select_rows(cfg.rows, {"observation.human_keypoints_detected",
@@ -150,6 +150,13 @@ def test_study_preset_sets_the_cpu_table_and_flags_override_it():
         "epochs80",
         "retarget",
     }
+    assert (
+        config_from_args(parser.parse_args(["--study-preset", "cpu", "--max-steps", "7"])).steps_per_row
+        is None
+    )
+    assert (
+        config_from_args(parser.parse_args(["--study-preset", "cpu", "--minutes", "3"])).steps_per_row is None
+    )
     assert config_from_args(parser.parse_args([])).preset == "paper"  # no preset: the defaults
     with pytest.raises(ValueError, match="unknown --study-preset"):
         config_from_args(parser.parse_args(["--study-preset", "gpu9"]))

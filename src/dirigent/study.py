@@ -687,7 +687,10 @@ def config_from_args(args: argparse.Namespace) -> StudyConfig:
         return dataclass_from_args(StudyConfig, args)
     if name not in STUDY_PRESETS:
         raise ValueError(f"unknown --study-preset {name!r}; choose one of {sorted(STUDY_PRESETS)}")
-    return dataclass_from_args(StudyConfig, args, base=StudyConfig(study_preset=name, **STUDY_PRESETS[name]))
+    values = dict(STUDY_PRESETS[name])
+    if "max_steps" in vars(args) or "minutes" in vars(args):  # the step flags given replace the preset's
+        values.pop("steps_per_row", None)
+    return dataclass_from_args(StudyConfig, args, base=StudyConfig(study_preset=name, **values))
 
 
 def run(args: argparse.Namespace) -> int:

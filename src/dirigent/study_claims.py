@@ -167,7 +167,8 @@ def separations(results: dict[str, dict[str, Any]], paper_names: dict[str, str])
             c = compare(results, better, worse, metric)
             ours = _value(results[key], metric) / max(_value(results["fold"], metric), 1e-12)
             out.append({"row": key, "metric": metric, "paper_ratio": ratio, "our_ratio": ours,
-                        "separates": c is not None and c["verdict"] == "holds"})  # fmt: skip
+                        "separates": c is not None and c["verdict"].startswith("holds"),
+                        "one_seed": c is not None and "one seed" in c["verdict"]})  # fmt: skip
     return out
 
 
@@ -179,7 +180,9 @@ def separations_md(rows: list[dict[str, Any]]) -> str:
     for r in rows:
         lines.append(
             f"| {r['row']} | {r['metric']} | {r['paper_ratio']:.2f} | {r['our_ratio']:.2f} | "
-            f"{'yes' if r['separates'] else 'no'} |"
+            + ("yes" if r["separates"] else "no")
+            + (" (one seed: no noise estimate)" if r.get("one_seed") else "")
+            + " |"
         )
     return (
         "\n".join(lines)

@@ -113,6 +113,21 @@ def test_live_retargeting_reaches_the_mirrored_hand_positions(nicol):
     assert not rt.calibrated and np.array_equal(rt(frame(1)), rt.rest_q.astype(np.float32))
 
 
+def test_one_armed_nico_and_a_person_without_world_landmarks():
+    from dirigent.robots import load_robot
+
+    nico = load_robot("nico")
+    qs = _poses(nico)
+    det = FakeDetector([person_from_robot(nico, q) for q in qs] + [np.zeros((17, 3), np.float32)])
+    rt = LiveRetargeter(nico, det, fps=15.0, calibration_frames=2)
+    for _ in range(10):
+        q = rt(frame(1))
+    assert rt.calibrated and set(rt.scale) == {"right"}
+    low, high = (x.numpy() for x in nico.limits)
+    assert (q >= low - 1e-6).all() and (q <= high + 1e-6).all()
+    assert np.array_equal(rt(frame(3)), q) and not rt.last_found  # a score but no world landmarks: nobody
+
+
 def test_one_euro_step_equals_the_sequence_filter():
     xs = np.cumsum(np.random.default_rng(1).normal(size=(40, 3)), axis=0)
     f = OneEuro(1 / 15, min_cutoff=1.0, beta=0.5)

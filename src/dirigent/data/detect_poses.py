@@ -60,9 +60,12 @@ np.savez(sys.argv[2], keypoints=kp, world=world)
 # The same detector kept running for a live stream: frames in on stdin (int32 h, w, then h*w*3 bytes), results
 # out on stdout (2 x 17 x 3 float32: keypoints, world); tracking mode, as a video would use it.
 STREAM_WORKER = r"""
-import sys, struct, numpy as np, mediapipe as mp
+import os, sys, struct
+out = os.fdopen(os.dup(1), "wb")  # the results' own channel: a library's prints on fd 1 go to the log instead
+os.dup2(2, 1)
+import numpy as np, mediapipe as mp
 idx = [int(i) for i in sys.argv[1].split(",")]
-inp, out = sys.stdin.buffer, sys.stdout.buffer
+inp = sys.stdin.buffer
 with mp.solutions.pose.Pose(static_image_mode=False, model_complexity=1) as pose:
     out.write(b"ready"); out.flush()
     while True:
@@ -149,15 +152,15 @@ class StreamDetector:
             stdout=subprocess.PIPE,
             stderr=self._log,
             env=env_vars,
+            start_new_session=True,  # Ctrl-C stops the stream loop, not the worker mid-frame
         )
+        self._closed = False
         if self._read(5) != b"ready":
             raise DatasetError(f"pose detector in {env} did not start: {self._stderr()}")
 
     def _stderr(self) -> str:
-        self._log.seek(0)
-        text = self._log.read().decode(errors="replace").strip()[-800:]
         self.close()
-        return text
+        return self._log_text
 
     def _read(self, n: int) -> bytes:
         assert self._proc.stdout is not None
@@ -179,7 +182,7 @@ class StreamDetector:
         try:
             self._proc.stdin.write(struct.pack("<ii", f.shape[0], f.shape[1]) + f.tobytes())
             self._proc.stdin.flush()
-        except BrokenPipeError:
+        except OSError:
             raise DatasetError(f"pose detector in {self.env} stopped: {self._stderr()}") from None
         raw = self._read(2 * 17 * 3 * 4)
         if len(raw) != 2 * 17 * 3 * 4:
@@ -188,16 +191,23 @@ class StreamDetector:
         return res[0].copy(), res[1].copy()
 
     def close(self) -> None:
-        if self._proc.poll() is None:
-            if self._proc.stdin is not None:
-                self._proc.stdin.close()
+        """Stop the worker (safe to call again); its log is kept for error messages."""
+        if self._closed:
+            return
+        self._closed = True
+        for pipe in (self._proc.stdin, self._proc.stdout):
             try:
-                self._proc.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                self._proc.kill()
-                self._proc.wait()
-        if self._proc.stdout is not None:
-            self._proc.stdout.close()
+                if pipe is not None:
+                    pipe.close()
+            except OSError:  # a worker that died leaves a broken pipe behind
+                pass
+        try:
+            self._proc.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            self._proc.kill()
+            self._proc.wait()
+        self._log.seek(0)
+        self._log_text = self._log.read().decode(errors="replace").strip()[-800:]
         self._log.close()
 
     def __enter__(self) -> StreamDetector:

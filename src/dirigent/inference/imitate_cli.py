@@ -210,9 +210,8 @@ def _run_folder(path: Path, resolve: Any) -> Path:
 def run(args: argparse.Namespace) -> int:
     from dirigent.inference.imitator import Imitator
     from dirigent.inference.safety import SafeCommand
-    from dirigent.inference.stream import SourceError, StreamStats, imitate, open_source
+    from dirigent.inference.stream import SourceError, open_source
     from dirigent.utils.device import default_device
-    from dirigent.utils.progress import progress
 
     def fail(msg: Any) -> int:
         print(f"dirigent imitate: error: {msg}", file=sys.stderr)
@@ -224,6 +223,10 @@ def run(args: argparse.Namespace) -> int:
         return fail(f"--max-frames must be >= 1, got {args.max_frames}")
     if args.samples < 1 or args.resume_frames < 1:
         return fail("--samples and --resume-frames must be >= 1")
+    if args.max_velocity <= 0:
+        return fail("--max-velocity must be > 0 rad/s")
+    if args.calibration_frames < 1:
+        return fail("--calibration-frames must be >= 1")
     sink = None
     if args.method == "retarget":
         given = [
@@ -251,16 +254,12 @@ def run(args: argparse.Namespace) -> int:
             from dirigent.robots import load_robot
 
             robot = load_robot(args.robot)
-            if args.calibration_frames < 1:
-                return fail("--calibration-frames must be >= 1")
             try:
                 detector = StreamDetector(args.pose_env)
             except DatasetError as e:
                 return fail(e)
             imitator = None  # made once the source's frame rate is known (the One-Euro filter's period)
-        elif (
-            args.backend == "onnxruntime"
-        ):  # the exported graphs; the robot model for limits, FK and rendering
+        elif args.backend == "onnxruntime":  # the exported graphs; the robot for limits, FK and rendering
             from dirigent.robots import load_robot
 
             imitator = Imitator.from_pretrained(args.run, backend="onnxruntime")
@@ -285,8 +284,6 @@ def run(args: argparse.Namespace) -> int:
         source = open_source(video=args.video, camera=args.camera, frames=args.frames, fps=args.fps)
         if imitator is None:
             imitator = LiveRetargeter(robot, detector, source.fps, calibration_frames=args.calibration_frames)
-        if args.max_velocity <= 0:
-            return fail("--max-velocity must be > 0 rad/s")
         safe = SafeCommand.for_robot(
             robot,
             max_velocity=args.max_velocity,
@@ -299,10 +296,39 @@ def run(args: argparse.Namespace) -> int:
             from dirigent.inference.sinks import ZmqSink
 
             sink = ZmqSink(args.zmq, warmup_s=args.zmq_warmup)
-    except (FileNotFoundError, ValueError, KeyError, SourceError) as e:
+    except BaseException as e:
         if args.method == "retarget" and "detector" in locals():
-            detector.close()
-        return fail(e)
+            detector.close()  # the worker process goes with any early exit
+        if isinstance(e, (FileNotFoundError, ValueError, KeyError, SourceError)):
+            return fail(e)
+        raise
+    try:
+        return _stream(args, imitator, source, safe, monitor, robot, names, collision, sink)
+    finally:
+        if hasattr(imitator, "close"):
+            imitator.close()
+
+
+def _stream(
+    args: argparse.Namespace,
+    imitator: Any,
+    source: Any,
+    safe: Any,
+    monitor: Any,
+    robot: Any,
+    names: list[str],
+    collision: Any,
+    sink: Any,
+) -> int:
+    """The stream loop and its outputs (commands.jsonl, summary.json, trajectory.png, side_by_side.mp4)."""
+    from dirigent.data.errors import DatasetError
+    from dirigent.inference.stream import SourceError, StreamStats, imitate
+    from dirigent.utils.progress import progress
+
+    def fail(msg: Any) -> int:
+        print(f"dirigent imitate: error: {msg}", file=sys.stderr)
+        return 2
+
     video = None
     if args.out is not None and not args.no_video:
         from dirigent.inference.side_by_side import SideBySideWriter
@@ -362,14 +388,12 @@ def run(args: argparse.Namespace) -> int:
             bar.set_postfix(ms=f"{rec.latency_ms:.1f}", refresh=False)
             if stop["now"]:
                 break
-    except SourceError as e:
+    except (SourceError, DatasetError) as e:  # DatasetError: the pose detector's worker stopped
         return fail(e)
     finally:
         signal.signal(signal.SIGINT, previous)
         bar.close()
         source.close()
-        if hasattr(imitator, "close"):
-            imitator.close()
         if jsonl is not None:
             jsonl.close()
         if video is not None:
@@ -390,13 +414,23 @@ def run(args: argparse.Namespace) -> int:
             "resume_frames": args.resume_frames,
         },
         "collision_check": collision is not None,
-        "backend": args.backend,
+        "backend": None if args.method == "retarget" else args.backend,
         "video": None if video is None else str(video.path),
         "interrupted": stop["now"],
         "max_velocity_rad_s": args.max_velocity,
         "smoothing": args.smoothing,
         "steps": imitator.steps,
         "method": args.method,
+        **(
+            {
+                "robot": robot.name,
+                "calibration_frames": args.calibration_frames,
+                "calibrated": imitator.calibrated,
+                "scale": imitator.scale,
+            }
+            if args.method == "retarget"
+            else {}
+        ),
         "run": None if args.run is None else str(args.run),
     }
     if sink is not None:

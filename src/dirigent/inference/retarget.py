@@ -252,10 +252,12 @@ class LiveRetargeter:
 
     def __call__(self, rgb: np.ndarray) -> np.ndarray:
         kp, world = self.detector(np.asarray(rgb))
-        self.last_found = found = bool(kp[:, 2].max() > 0)
+        # a person without world landmarks cannot be retargeted: treated as nobody
+        self.last_found = found = bool(kp[:, 2].max() > 0 and np.any(world))
         if found and self.scale is None:
-            for arm, length in arm_lengths(world[None]).items():
-                self._lengths[arm].append(float(length[0]))
+            lengths = arm_lengths(world[None])
+            for arm in self.arms:
+                self._lengths[arm].append(float(lengths[arm][0]))
             if len(self._lengths[self.arms[0]]) >= self.calibration_frames:
                 self.scale = {
                     arm: self.robot_length[arm] / max(float(np.median(v)), 1e-3)
