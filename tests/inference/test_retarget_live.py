@@ -91,7 +91,7 @@ def test_arm_lengths_do_not_depend_on_the_pose(nicol):
 def test_live_retargeting_reaches_the_mirrored_hand_positions(nicol):
     qs = _poses(nicol)
     det = FakeDetector([person_from_robot(nicol, q) for q in qs])
-    rt = LiveRetargeter(nicol, det, fps=15.0, calibration_frames=5)
+    rt = LiveRetargeter(nicol, det, fps=15.0, calibration_frames=5, calibration="arm_length")
     low, high = (x.numpy() for x in nicol.limits)
     assert np.array_equal(rt(frame(0)), rt.rest_q.astype(np.float32))  # nobody yet: rest posture
     for _ in range(4):
@@ -113,13 +113,31 @@ def test_live_retargeting_reaches_the_mirrored_hand_positions(nicol):
     assert not rt.calibrated and np.array_equal(rt(frame(1)), rt.rest_q.astype(np.float32))
 
 
+def test_workspace_calibration_maps_the_neutral_pose_to_the_work_box_centre(nicol):
+    from dirigent.sim.demonstration import robot_setup
+
+    qs = _poses(nicol)
+    rt = LiveRetargeter(
+        nicol, FakeDetector([person_from_robot(nicol, q) for q in qs]), fps=15.0, calibration_frames=3
+    )
+    for _ in range(20):  # calibrated on pose 1, then held there
+        q = rt(frame(1))
+    with torch.no_grad():
+        got = nicol.forward_kinematics(torch.from_numpy(q)[None]).position[0].numpy()
+    for i, arm in enumerate(rt.arms):
+        lo, hi = (np.array(b) for b in robot_setup(nicol).boxes[arm])
+        assert np.linalg.norm(got[i] - (lo + hi) / 2) < 0.03
+    with pytest.raises(ValueError, match="calibration must be one of"):
+        LiveRetargeter(nicol, None, fps=15.0, calibration="tpose")
+
+
 def test_one_armed_nico_and_a_person_without_world_landmarks():
     from dirigent.robots import load_robot
 
     nico = load_robot("nico")
     qs = _poses(nico)
     det = FakeDetector([person_from_robot(nico, q) for q in qs] + [np.zeros((17, 3), np.float32)])
-    rt = LiveRetargeter(nico, det, fps=15.0, calibration_frames=2)
+    rt = LiveRetargeter(nico, det, fps=15.0, calibration_frames=2, calibration="arm_length")
     for _ in range(10):
         q = rt(frame(1))
     assert rt.calibrated and set(rt.scale) == {"right"}

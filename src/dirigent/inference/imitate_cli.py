@@ -46,6 +46,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "--pose-env", type=Path, default=Path(".venv-pose"), help="the pose detector's environment (retarget)"
     )
     parser.add_argument(
+        "--calibration",
+        choices=("workspace", "arm_length"),
+        default="workspace",
+        help="retarget: how the person's arms are scaled to the robot's (dirigent.inference.retarget)",
+    )
+    parser.add_argument(
         "--calibration-frames",
         type=int,
         default=15,
@@ -283,7 +289,13 @@ def run(args: argparse.Namespace) -> int:
             collision = SelfCollision(robot) if robot.name in CAPSULES else None
         source = open_source(video=args.video, camera=args.camera, frames=args.frames, fps=args.fps)
         if imitator is None:
-            imitator = LiveRetargeter(robot, detector, source.fps, calibration_frames=args.calibration_frames)
+            imitator = LiveRetargeter(
+                robot,
+                detector,
+                source.fps,
+                calibration_frames=args.calibration_frames,
+                calibration=args.calibration,
+            )
         safe = SafeCommand.for_robot(
             robot,
             max_velocity=args.max_velocity,
@@ -424,9 +436,11 @@ def _stream(
         **(
             {
                 "robot": robot.name,
+                "calibration": args.calibration,
                 "calibration_frames": args.calibration_frames,
                 "calibrated": imitator.calibrated,
                 "scale": imitator.scale,
+                "offset_m": {a: [round(float(x), 4) for x in o] for a, o in imitator.offset.items()},
             }
             if args.method == "retarget"
             else {}

@@ -166,6 +166,9 @@ def evaluate_retarget(
     return metrics
 
 
+CALIBRATIONS = ("workspace", "arm_length")
+
+
 def arm_lengths(world: np.ndarray) -> dict[str, np.ndarray]:
     """Per robot arm, the imitating person's arm length (shoulder-elbow + elbow-wrist, m) [N] from BlazePose
     world landmarks [N, 17, 3]: independent of the pose, so a live stream calibrates without known poses."""
@@ -183,11 +186,17 @@ class LiveRetargeter:
     """Pose detection + retargeting + IK on a live stream (`dirigent imitate --method retarget`), frame by
     frame: `retargeter(rgb)` -> joint values [n] (float32, inside the limits).
 
-    No robot poses are known live, so the calibration is by arm length: over the first `calibration_frames`
-    frames with a person, the person's median arm length per side sets the scale to the robot's arm (its
-    shoulder -> elbow -> wrist -> end effector at joint zero); targets = robot shoulder + scale x the mirrored
-    shoulder-to-wrist vector. Until then, and while nobody is found before that, the robot keeps its rest
-    posture; later frames without a person keep the last target."""
+    No robot poses are known live, so the calibration uses the first `calibration_frames` frames with a
+    person and the robot's geometry only; targets = robot shoulder + scale x the mirrored shoulder-to-wrist
+    vector + offset, per arm:
+    - workspace (default): the person's median reach maps to the distance from the robot's shoulder to the
+      centre of its work box, and their mean arm vector over those frames to that centre (the person starts
+      in a neutral pose);
+    - arm_length: scale = the robot's arm length (shoulder -> elbow -> wrist -> end effector at joint zero)
+      over the person's (shoulder-elbow + elbow-wrist), no offset.
+    Until then, and while nobody is found before that, the robot keeps its rest posture; later frames without
+    a person keep the last target. Each frame's IK starts from the last frame's solution (a few iterations:
+    what makes it live; the first one is a full solve from the rest posture)."""
 
     steps = None  # no denoising steps (the imitate summary reports the model's)
 
@@ -199,12 +208,16 @@ class LiveRetargeter:
         calibration_frames: int = 15,
         min_cutoff: float = 1.0,
         beta: float = 0.5,
+        calibration: str = "workspace",
     ) -> None:
         from dirigent.sim.demonstration import arm_ik, link_origins, robot_setup
 
         if calibration_frames < 1:
             raise ValueError("calibration_frames must be >= 1")
+        if calibration not in CALIBRATIONS:
+            raise ValueError(f"calibration must be one of {CALIBRATIONS}, got {calibration!r}")
         self.robot, self.detector, self.calibration_frames = robot, detector, calibration_frames
+        self.calibration = calibration
         self.action_names = list(robot.action_names)
         self.setup = robot_setup(robot)
         self.arms = list(robot.arms)
@@ -239,12 +252,29 @@ class LiveRetargeter:
     def reset(self) -> None:
         """Forget the person: calibrate again on the next frames."""
         self._lengths: dict[str, list[float]] = {arm: [] for arm in self.arms}
+        self._vectors: dict[str, list[np.ndarray]] = {arm: [] for arm in self.arms}
         self.scale: dict[str, float] | None = None
+        self.offset: dict[str, np.ndarray] = {arm: np.zeros(3) for arm in self.arms}
         self._targets: dict[str, np.ndarray] | None = None
         self._q = self.rest_q.copy()
+        self._tracking = False
         for f in self.filters.values():
             f.reset()
         self.last_found = False
+
+    def _calibrate(self) -> None:
+        scale = {}
+        for arm in self.arms:
+            if self.calibration == "arm_length":
+                scale[arm] = self.robot_length[arm] / max(float(np.median(self._lengths[arm])), 1e-3)
+                continue
+            # workspace: the person's mean reach during calibration -> the centre of the robot's work box
+            lo, hi = (np.array(b) for b in self.setup.boxes[arm])
+            centre = (lo + hi) / 2 - self.shoulder[arm]
+            v = np.stack(self._vectors[arm])
+            scale[arm] = float(np.linalg.norm(centre) / max(np.median(np.linalg.norm(v, axis=1)), 1e-3))
+            self.offset[arm] = centre - scale[arm] * v.mean(axis=0)
+        self.scale = scale
 
     @property
     def calibrated(self) -> bool:
@@ -254,24 +284,27 @@ class LiveRetargeter:
         kp, world = self.detector(np.asarray(rgb))
         # a person without world landmarks cannot be retargeted: treated as nobody
         self.last_found = found = bool(kp[:, 2].max() > 0 and np.any(world))
+        vectors = arm_vectors(world[None])
         if found and self.scale is None:
             lengths = arm_lengths(world[None])
             for arm in self.arms:
                 self._lengths[arm].append(float(lengths[arm][0]))
+                self._vectors[arm].append(vectors[arm][0])
             if len(self._lengths[self.arms[0]]) >= self.calibration_frames:
-                self.scale = {
-                    arm: self.robot_length[arm] / max(float(np.median(v)), 1e-3)
-                    for arm, v in self._lengths.items()
-                }
+                self._calibrate()
         if found and self.scale is not None:
-            vectors = arm_vectors(world[None])
             q = self._q.copy()
             for arm in self.arms:
                 lo, hi = (np.array(b) for b in self.setup.boxes[arm])
-                target = self.shoulder[arm] + self.scale[arm] * vectors[arm][0]
+                target = self.shoulder[arm] + self.scale[arm] * vectors[arm][0] + self.offset[arm]
                 target = np.clip(self.filters[arm].step(target), lo - 0.1, hi + 0.1)
                 rest, rot = self.rest[arm]
-                q[self.iks[arm].idx] = self.iks[arm].solve(target[None], rest, rot)[0][0]
+                ik = self.iks[arm]
+                if self._tracking:  # warm start from the last frame: a few iterations, not a full solve
+                    q[ik.idx] = ik.track(target, q[ik.idx], rest, rot)
+                else:
+                    q[ik.idx] = ik.solve(target[None], rest, rot)[0][0]
+            self._tracking = True
             self._q = np.clip(q, self.low, self.high)
         return self._q.astype(np.float32)
 

@@ -264,6 +264,21 @@ class PostureIK:
         err = (g - self._pose(q)[0]).norm(dim=1)
         return q.numpy(), err.numpy()
 
+    def track(
+        self,
+        goal: np.ndarray,
+        previous: np.ndarray,
+        rest: torch.Tensor,
+        rot: torch.Tensor,
+        iterations: int = 6,
+    ) -> np.ndarray:
+        """Joint values [dof] reaching one goal [3] from the previous frame's solution: the same objective as
+        `solve`, warm-started, a few iterations (live retargeting: a frame's target is near the last one)."""
+        g = torch.as_tensor(goal, dtype=torch.float64).reshape(1, 3)
+        q = torch.as_tensor(previous, dtype=torch.float64).reshape(1, self.dof).clone()
+        q = self._lm(g, rot[None], rest[None], q, iterations, self.orientation_weight, self.posture_weight)
+        return q[0].numpy()
+
 
 @functools.lru_cache(maxsize=8)
 def _posture_ik(robot, arm: str) -> PostureIK:
