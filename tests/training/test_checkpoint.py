@@ -159,6 +159,9 @@ def test_config_from_flags_preset_and_resume(tmp_path: Path):
     assert resumed.max_steps is None and resumed.resume  # session limits are not inherited
     with pytest.raises(ValueError, match="cannot change on --resume"):
         config_from_args(_parse(["--out", str(tmp_path), "--resume", "--model.w-joint", "0"]))
+    # the same model flags again (an interrupted study row resuming) are no change
+    again = config_from_args(_parse(["--out", str(tmp_path), "--resume", "--model.image-size", "32"]))
+    assert again.model.image_size == 32
     with pytest.raises(ValueError, match="--data is required"):
         config_from_args(_parse(["--out", str(tmp_path)])).validate()
 

@@ -50,10 +50,20 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
     kind = getattr(args, "model_kind", None)
     if resume and out is not None and (Path(out) / CONFIG_FILE).exists():
         base = load_train_config(out)
+
+        def differs(key: str) -> bool:  # a model flag given again with the saved value is no change
+            section, field_ = key.split("__", 1)
+            saved = getattr(getattr(base, section, None), field_, None)
+            given = getattr(args, key)
+            norm = lambda v: list(v) if isinstance(v, (list, tuple)) else v  # noqa: E731
+            return norm(given) != norm(saved)
+
         changed = sorted(
             k.replace("__", ".")
             for k in vars(args)
-            if k.startswith(MODEL_PREFIXES) and k.split("__", 1)[1] not in RESUMABLE_MODEL_FIELDS
+            if k.startswith(MODEL_PREFIXES)
+            and k.split("__", 1)[1] not in RESUMABLE_MODEL_FIELDS
+            and differs(k)
         )
         if kind is not None and kind != base.model_kind:
             changed.append(f"--model-kind {kind}")
