@@ -1,6 +1,7 @@
 """`dirigent study`: the paper's Table 1 on a dataset, one command: every row trained, evaluated, tabulated.
 
     dirigent study --data outputs/demo/data --out outputs/study --minutes 10
+    dirigent study --study-preset cpu --data outputs/demo/data --out outputs/study_cpu   # 2-core CPU, < 3 h
 
 Rows (`--rows`, comma-separated keys, default all that the dataset allows), each a `dirigent train` run in
 OUT/runs/<key> (or a re-evaluation of another row's run) with the paper's metrics on its held-out frames:
