@@ -213,15 +213,16 @@ def _run_folder(path: Path, resolve: Any) -> Path:
     return Path(path)
 
 
+def fail(msg: Any) -> int:
+    print(f"dirigent imitate: error: {msg}", file=sys.stderr)
+    return 2
+
+
 def run(args: argparse.Namespace) -> int:
     from dirigent.inference.imitator import Imitator
     from dirigent.inference.safety import SafeCommand
     from dirigent.inference.stream import SourceError, open_source
     from dirigent.utils.device import default_device
-
-    def fail(msg: Any) -> int:
-        print(f"dirigent imitate: error: {msg}", file=sys.stderr)
-        return 2
 
     if args.fps is not None and not args.fps > 0:
         return fail(f"--fps must be > 0 frames/s, got {args.fps}")
@@ -336,10 +337,6 @@ def _stream(
     from dirigent.data.errors import DatasetError
     from dirigent.inference.stream import SourceError, StreamStats, imitate
     from dirigent.utils.progress import progress
-
-    def fail(msg: Any) -> int:
-        print(f"dirigent imitate: error: {msg}", file=sys.stderr)
-        return 2
 
     video = None
     if args.out is not None and not args.no_video:

@@ -255,7 +255,6 @@ class LiveRetargeter:
         self._vectors: dict[str, list[np.ndarray]] = {arm: [] for arm in self.arms}
         self.scale: dict[str, float] | None = None
         self.offset: dict[str, np.ndarray] = {arm: np.zeros(3) for arm in self.arms}
-        self._targets: dict[str, np.ndarray] | None = None
         self._q = self.rest_q.copy()
         self._tracking = False
         for f in self.filters.values():
