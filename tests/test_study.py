@@ -160,3 +160,22 @@ def test_study_preset_sets_the_cpu_table_and_flags_override_it():
     assert config_from_args(parser.parse_args([])).preset == "paper"  # no preset: the defaults
     with pytest.raises(ValueError, match="unknown --study-preset"):
         config_from_args(parser.parse_args(["--study-preset", "gpu9"]))
+
+
+def test_baseline_row_trains_the_same_samples_at_its_own_batch():
+    """The paper's HoRoPose protocol: its default batch (64), the same epochs as DIRIGENt, so fewer steps."""
+    from dirigent.study import StudyConfig, _train_argv
+
+    by_key = {r.key: r for r in ROWS}
+    cfg = StudyConfig(batch_size=16, baseline_batch_size=64)
+
+    def flag(argv: list[str], name: str) -> int:
+        return int(argv[argv.index(name) + 1])
+
+    base = _train_argv(cfg, by_key["horopose"], "participant:9", 0, 300)
+    ours = _train_argv(cfg, by_key["fold"], "participant:9", 0, 300)
+    assert (flag(base, "--batch-size"), flag(base, "--max-steps")) == (64, 75)
+    assert (flag(ours, "--batch-size"), flag(ours, "--max-steps")) == (16, 300)
+    assert flag(base, "--batch-size") * flag(base, "--max-steps") == 16 * 300
+    same = _train_argv(StudyConfig(batch_size=16), by_key["horopose"], "participant:9", 0, 300)
+    assert (flag(same, "--batch-size"), flag(same, "--max-steps")) == (16, 300)  # default: the rows' batch

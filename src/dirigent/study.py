@@ -142,14 +142,15 @@ PAPER_DIRI_ROWS = (
 STUDY_PRESETS: dict[str, dict[str, Any]] = {
     # The whole DIRI table on a 2-core CPU (measured in the README): the `small` network (a third of the
     # `cpu` preset's training time) with the demo's recipe, a fixed step count per row (equal work on any
-    # machine), 2 seeds, 600 evaluation frames per row; the HoRoPose-style row with HoRoPose's own recipe and
-    # its mean-pose start, at the same batch and steps.
+    # machine), 2 seeds, 600 evaluation frames per row; the HoRoPose-style row as the paper ran HoRoPose: its
+    # own recipe, mean-pose start and default batch (64), for the same epochs (training samples) as ours.
     "cpu": {
         "rows": PAPER_DIRI_ROWS,
         "preset": "small",
         "train_args": "--recipe cpu",
         "baseline_preset": "paper",
         "baseline_args": "--recipe horopose --baseline.init mean",
+        "baseline_batch_size": 64,
         "batch_size": 16,
         "steps_per_row": 300,
         "seeds": 2,
@@ -195,6 +196,10 @@ class StudyConfig:
     """More `dirigent train` flags for the DIRIGENt rows, as one shell-quoted string."""
     baseline_args: str = ""
     """More `dirigent train` flags for the HoRoPose row."""
+    baseline_batch_size: int | None = None
+    """The HoRoPose-style row's batch (default: --batch-size). Its steps then give it the same training
+    samples as a DIRIGENt row (steps x batch-size / this), as the paper trained HoRoPose: its default
+    hyperparameters (batch 64) for the same epochs as DIRIGENt (batch 6)."""
     baseline_preset: str = "paper"
     """The HoRoPose-style row's preset: paper (ResNet-18, 128 px: CPU-sized) or horopose (ResNet-50, 256 px,
     refined from the mean pose, with HoRoPose's recipe: clip 5, augmentation, cosine decay; GPU-sized)."""
@@ -244,12 +249,21 @@ def select_rows(
     return sorted(rows.values(), key=lambda r: order[r.key]), skipped
 
 
+def baseline_steps(cfg: StudyConfig, steps: int) -> int:
+    """The HoRoPose-style row's steps: the same training samples (epochs) as a DIRIGENt row at its own batch
+    (the paper's protocol: HoRoPose's default hyperparameters, the same 20 epochs)."""
+    batch = cfg.baseline_batch_size or cfg.batch_size
+    return max(1, round(steps * cfg.batch_size / batch))
+
+
 def _train_argv(cfg: StudyConfig, row: StudyRow, split: str, seed: int, steps: int | None) -> list[str]:
     epochs = cfg.epochs * row.steps_factor
+    batch = (cfg.baseline_batch_size or cfg.batch_size) if row.baseline else cfg.batch_size
     argv = ["--data", str(cfg.data), "--split", split, "--epochs", str(epochs)]
-    argv += ["--batch-size", str(cfg.batch_size), "--seed", str(seed)]
+    argv += ["--batch-size", str(batch), "--seed", str(seed)]
     if steps is not None:
-        argv += ["--max-steps", str(steps * row.steps_factor)]
+        row_steps = baseline_steps(cfg, steps) if row.baseline else steps
+        argv += ["--max-steps", str(row_steps * row.steps_factor)]
     if row.baseline:
         preset = ["--preset", cfg.baseline_preset] + (
             ["--recipe", "horopose"] if cfg.baseline_preset == "horopose" else []
@@ -647,6 +661,11 @@ def study(cfg: StudyConfig) -> dict[str, dict[str, Any]]:
             f" ({calibration['steps_per_minute']:.0f} steps/min measured here x {cfg.minutes:g} min)"
             if calibration
             else ""
+        )
+    if steps is not None and cfg.baseline_batch_size and any(r.baseline for r in rows):
+        budget += (
+            f" at batch {cfg.batch_size} (horopose: {baseline_steps(cfg, steps)} steps at its batch "
+            f"{cfg.baseline_batch_size}, the same training samples)"
         )
     budget += f", {max(cfg.seeds, 1)} seed(s)"
     refs = cfg.out / "rows" / "_references.json"

@@ -3,8 +3,9 @@
 ``dirigent train --recipe NAME`` starts from these values; flags given on the command line override them.
 ``paper`` is the paper's recipe (Adam at a constant 1e-4, batch 6, no augmentation, uniform noise levels).
 ``cpu`` is the best combination measured by `benchmarks/learning_curve.py` on the simulated DIRI task at CPU
-budgets (README, "Learning per CPU minute"); the demo uses it. ``horopose`` is HoRoPose's training (gradient
-clip 5, augmentation, cosine decay) for the `horopose` baseline preset.
+budgets (README, "Learning per CPU minute"); the demo uses it. ``horopose`` is HoRoPose's training (its
+default batch 64, Adam 1e-4 without warm-up, gradient clip 5, augmentation; cosine decay) for the
+HoRoPose-style baseline.
 """
 
 from __future__ import annotations
@@ -26,8 +27,8 @@ RECIPES: dict[str, dict[str, Any]] = {
         "model.top_noise_fraction": 0.25,
     },
     "horopose": {
+        "batch_size": 64,
         "lr": 1e-4,
-        "warmup_steps": 100,
         "lr_schedule": "cosine",
         "grad_clip": 5.0,
         "augment": "standard",
