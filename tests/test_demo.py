@@ -45,3 +45,33 @@ def test_calibration_times_the_chosen_preset_and_recipe():
     plan = calibrate("tiny", "cpu", None, seconds=0.5)
     assert plan["batch_size"] == 16 and plan["samples_per_s"] > 0 and plan["cpu"]["model"]
     assert choose_preset("paper") == "paper" and choose_preset("auto") in ("cpu", "paper")
+
+
+def test_auto_preset_takes_small_where_cpu_gets_too_few_epochs(monkeypatch):
+    """`--preset auto` on a CPU: the cpu preset when its measured rate buys MIN_EPOCHS in the budget, else
+    small (timed too); the plan records both timings and what was asked."""
+    import dirigent.demo as demo
+
+    monkeypatch.setattr("torch.cuda.is_available", lambda: False)
+    timed = []
+
+    def fake_calibrate(preset, recipe, batch_size, seconds=20.0):
+        timed.append(preset)
+        rate = rates[preset]
+        return {"preset": preset, "recipe": recipe, "batch_size": 16, "samples_per_s": rate, "cpu": {}}
+
+    monkeypatch.setattr(demo, "calibrate", fake_calibrate)
+    cfg = demo.DemoConfig(train_minutes=22.0)
+    n_train = 4786
+    rates = {"cpu": 10.5, "small": 29.9}  # a first-generation Zen EPYC (README, "Speed")
+    plan = demo.make_plan(cfg, n_train)
+    assert plan["preset"] == "small" and timed == ["cpu", "small"] and plan["requested"] == "auto"
+    assert plan["tried"][0]["epochs"] < demo.MIN_EPOCHS <= plan["epochs"]
+    assert plan["steps"] == int(0.85 * 29.9 * 60 * 22 / 16)
+    timed.clear()
+    rates = {"cpu": 40.0, "small": 120.0}
+    plan = demo.make_plan(cfg, n_train)
+    assert plan["preset"] == "cpu" and timed == ["cpu"]
+    timed.clear()
+    plan = demo.make_plan(demo.DemoConfig(preset="cpu", train_minutes=1.0), n_train)
+    assert plan["preset"] == "cpu" and timed == ["cpu"]  # a named preset is never swapped

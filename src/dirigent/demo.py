@@ -3,8 +3,9 @@
 Stages, each resumable (a rerun reuses what is finished):
   1. `dirigent sim record`: ten simulated people imitating NICOL, seen by its left-eye camera.
   2. `dirigent train`: DIRIGENt on every person but one (and 90% of their frames), within a time budget:
-     the preset chosen for this machine (`cpu` on CPUs, `paper` on GPUs) and the `cpu` recipe; the step
-     count (the cosine schedule's horizon) comes from timing a few training steps here first.
+     the preset chosen for this machine (`paper` on GPUs; `cpu` on CPUs, `small` on CPUs too slow for 5
+     epochs of `cpu` in the budget) and the `cpu` recipe; the step count (the cosine schedule's horizon)
+     comes from timing a few training steps here first.
   3. `dirigent eval`: the paper's metrics on the held-out frames, split into people seen in training and the
      unseen person.
   4. a report folder: the metrics table beside the paper's numbers, the trajectory figure, and frames
@@ -47,7 +48,8 @@ class DemoConfig:
     epochs: int = 20
     """Upper bound on epochs (the step count from the calibration usually ends training first)."""
     preset: str = "auto"
-    """Model preset: auto (cpu on a CPU, paper on a GPU), paper (the paper's network), cpu (FiLM noisy
+    """Model preset: auto (paper on a GPU; on a CPU cpu, or small where cpu would get fewer than 5 epochs in
+    the budget, from timing both here), small, paper (the paper's network), cpu (FiLM noisy
     path, a quarter of the FLOPs), fast, predecessor or tiny."""
     recipe: str = "cpu"
     """Training recipe (dirigent/training/recipes.py): cpu (the best measured at CPU budgets) or paper."""
@@ -71,14 +73,52 @@ def _cli(argv: list[str]) -> None:
     run_or_exit(argv, "demo")
 
 
-def choose_preset(name: str) -> str:
-    """The preset for this machine: `auto` is paper on a GPU, cpu otherwise (measured per CPU minute in
-    benchmarks/learning_curve.py)."""
+MIN_EPOCHS = 5.0
+"""`--preset auto` on a CPU takes the `cpu` preset when it gets at least this many epochs in the budget, else
+`small` (a third of its cost): on a first-generation Zen EPYC the cpu preset gets 2.5 epochs in 22 minutes."""
+
+
+def auto_candidates(name: str) -> list[str]:
+    """Presets to try in order (the first that fits MIN_EPOCHS wins, else the last): `auto` is paper on a
+    GPU, cpu then small on a CPU."""
     if name != "auto":
-        return name
+        return [name]
     import torch
 
-    return "paper" if torch.cuda.is_available() else "cpu"
+    return ["paper"] if torch.cuda.is_available() else ["cpu", "small"]
+
+
+def choose_preset(name: str) -> str:
+    """The preset `auto` means here before any timing (paper on a GPU, cpu on a CPU)."""
+    return auto_candidates(name)[0]
+
+
+def make_plan(cfg: DemoConfig, n_train: int) -> dict[str, Any]:
+    """Preset, batch and step count for this machine: from `--steps`, or from timing training steps here
+    (85% of the measured rate over the budget: data loading, validation and checkpoints take the rest)."""
+    from dirigent.utils.device import cpu_info
+
+    if cfg.steps:
+        from dirigent.training.config import TrainConfig
+        from dirigent.training.recipes import apply_recipe
+
+        batch = cfg.batch_size or apply_recipe(TrainConfig(), cfg.recipe).batch_size
+        plan = {"preset": choose_preset(cfg.preset), "recipe": cfg.recipe, "batch_size": batch}
+        plan.update(
+            samples_per_s=None, cpu=cpu_info(), steps=int(cfg.steps), epochs=cfg.steps * batch / n_train
+        )
+    else:
+        tried = []
+        for name in auto_candidates(cfg.preset):
+            plan = calibrate(name, cfg.recipe, cfg.batch_size)
+            samples = 0.85 * plan["samples_per_s"] * 60 * cfg.train_minutes
+            plan.update(steps=max(int(samples / plan["batch_size"]), 1), epochs=samples / max(n_train, 1))
+            tried.append({"preset": name, "samples_per_s": plan["samples_per_s"], "epochs": plan["epochs"]})
+            if plan["epochs"] >= MIN_EPOCHS:
+                break
+        plan["tried"] = tried
+    plan["requested"] = cfg.preset
+    return plan
 
 
 def calibrate(preset: str, recipe: str, batch_size: int | None, seconds: float = 20.0) -> dict[str, Any]:
@@ -303,25 +343,17 @@ def demo(cfg: DemoConfig) -> Path:
     meta = load_meta(data)
     unseen = meta.participants[-1]
     split = f"person={unseen}+random"
-    preset = choose_preset(cfg.preset)
+    n_train = int(0.9 * int((meta.frame_participant != unseen).sum()))
     plan_path = cfg.out / "plan.json"  # the step count stays fixed when an interrupted demo continues
     plan = read_json(plan_path) if plan_path.exists() else None
-    if plan is None or (plan["preset"], plan["recipe"]) != (preset, cfg.recipe):
-        if cfg.steps:
-            from dirigent.training.config import TrainConfig
-            from dirigent.training.recipes import apply_recipe
-            from dirigent.utils.device import cpu_info
-
-            batch = cfg.batch_size or apply_recipe(TrainConfig(), cfg.recipe).batch_size
-            plan = {"preset": preset, "recipe": cfg.recipe, "batch_size": batch, "samples_per_s": None}
-            plan.update(cpu=cpu_info(), steps=int(cfg.steps))
-        else:
-            plan = calibrate(preset, cfg.recipe, cfg.batch_size)
-            # 85% of the measured rate: data loading, validation and checkpoints take the rest
-            fit = int(0.85 * plan["samples_per_s"] * 60 * cfg.train_minutes / plan["batch_size"])
-            plan["steps"] = max(fit, 1)
+    if plan is None or (plan.get("requested", plan["preset"]), plan["recipe"]) != (cfg.preset, cfg.recipe):
+        plan = make_plan(cfg, n_train)
         write_json_atomic(plan_path, plan)
+    preset = plan["preset"]
     rate = f"{plan['samples_per_s']:.1f} samples/s measured" if plan["samples_per_s"] else "steps given"
+    rate += f", {plan['epochs']:.1f} epochs" + "".join(
+        f"; {t['preset']}: {t['epochs']:.1f} epochs" for t in plan.get("tried", [])[:-1]
+    )
     print(
         f"demo: preset {preset}, recipe {cfg.recipe}, batch {plan['batch_size']}, {plan['steps']} steps "
         f"({rate} on {plan['cpu']['model']}, {plan['cpu']['isa']})",
