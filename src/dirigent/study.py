@@ -163,8 +163,9 @@ STUDY_PRESETS: dict[str, dict[str, Any]] = {
 class StudyConfig:
     study_preset: str = ""
     """A named study setting (its values, then the flags given): cpu = the paper's whole DIRI table (the rows
-    below but the oracle rows) on a 2-core CPU in under 2 hours: preset small, recipe cpu, batch 16, 300
-    steps per row, 2 seeds, 600 evaluation frames; the pose rows need `dirigent data detect-poses` first."""
+    below but the oracle rows) on a 2-core CPU in about 2 hours: preset small, recipe cpu, batch 16, 300
+    steps per row, 2 seeds, 600 evaluation frames, the HoRoPose-style row at its batch 64 for the same
+    samples; the pose rows need `dirigent data detect-poses` first."""
     data: Path = Path("outputs/demo/data")
     """Dataset folder (`dirigent sim record` or `dirigent data import` output)."""
     out: Path = Path("outputs/study")
