@@ -75,7 +75,7 @@ def _cli(argv: list[str]) -> None:
 
 MIN_EPOCHS = 5.0
 """`--preset auto` on a CPU takes the `cpu` preset when it gets at least this many epochs in the budget, else
-`small` (a third of its cost): on a first-generation Zen EPYC the cpu preset gets 2.5 epochs in 22 minutes."""
+`small` (a third of its cost): on a first-generation Zen EPYC the cpu preset gets 2.9 epochs in 22 minutes."""
 
 
 def auto_candidates(name: str) -> list[str]:
@@ -351,7 +351,7 @@ def demo(cfg: DemoConfig) -> Path:
         write_json_atomic(plan_path, plan)
     preset = plan["preset"]
     rate = f"{plan['samples_per_s']:.1f} samples/s measured" if plan["samples_per_s"] else "steps given"
-    rate += f", {plan['epochs']:.1f} epochs" + "".join(
+    rate += (f", {plan['epochs']:.1f} epochs" if "epochs" in plan else "") + "".join(
         f"; {t['preset']}: {t['epochs']:.1f} epochs" for t in plan.get("tried", [])[:-1]
     )
     print(
