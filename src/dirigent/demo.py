@@ -343,7 +343,7 @@ def demo(cfg: DemoConfig) -> Path:
     meta = load_meta(data)
     unseen = meta.participants[-1]
     split = f"person={unseen}+random"
-    n_train = int(0.9 * int((meta.frame_participant != unseen).sum()))
+    n_train = int(0.9 * int((meta.frame_participant != unseen).sum()))  # the split's +random keeps 90%
     plan_path = cfg.out / "plan.json"  # the step count stays fixed when an interrupted demo continues
     plan = read_json(plan_path) if plan_path.exists() else None
     if plan is None or (plan.get("requested", plan["preset"]), plan["recipe"]) != (cfg.preset, cfg.recipe):

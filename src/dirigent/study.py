@@ -250,16 +250,19 @@ def select_rows(
     return sorted(rows.values(), key=lambda r: order[r.key]), skipped
 
 
+def baseline_batch(cfg: StudyConfig) -> int:
+    return cfg.baseline_batch_size or cfg.batch_size
+
+
 def baseline_steps(cfg: StudyConfig, steps: int) -> int:
     """The HoRoPose-style row's steps: the same training samples (epochs) as a DIRIGENt row at its own batch
     (the paper's protocol: HoRoPose's default hyperparameters, the same 20 epochs)."""
-    batch = cfg.baseline_batch_size or cfg.batch_size
-    return max(1, round(steps * cfg.batch_size / batch))
+    return max(1, round(steps * cfg.batch_size / baseline_batch(cfg)))
 
 
 def _train_argv(cfg: StudyConfig, row: StudyRow, split: str, seed: int, steps: int | None) -> list[str]:
     epochs = cfg.epochs * row.steps_factor
-    batch = (cfg.baseline_batch_size or cfg.batch_size) if row.baseline else cfg.batch_size
+    batch = baseline_batch(cfg) if row.baseline else cfg.batch_size
     argv = ["--data", str(cfg.data), "--split", split, "--epochs", str(epochs)]
     argv += ["--batch-size", str(batch), "--seed", str(seed)]
     if steps is not None:
