@@ -166,3 +166,29 @@ def test_cpu_preset_has_a_third_of_the_flops_and_uses_the_noisy_vector():
     with torch.no_grad():
         a, b = net(torch.zeros(2, 26), t, c), net(torch.ones(2, 26), t, c)
     assert not torch.allclose(a, b)
+
+
+def test_space_to_depth_reads_every_pixel_at_the_cost_of_the_folded_size():
+    from torch.utils.flop_counter import FlopCounterMode
+
+    cfg = DirigentConfig.preset("small128", channels_last=False)
+    assert (cfg.image_size, cfg.space_to_depth) == (128, 2)
+    net = DirigentNetwork(cfg, 26).eval()
+    small = DirigentNetwork(DirigentConfig.preset("small", channels_last=False), 26).eval()
+    t = torch.tensor([999])
+    with FlopCounterMode(display=False) as fc, torch.no_grad():
+        net(torch.zeros(1, 26), t, torch.rand(1, 3, 128, 128))
+    with FlopCounterMode(display=False) as fc_small, torch.no_grad():
+        small(torch.zeros(1, 26), t, torch.rand(1, 3, 64, 64))
+    assert fc.get_total_flops() < 1.1 * fc_small.get_total_flops()  # only the first conv widens
+    # a change of one pixel of a 2 x 2 block (invisible after 2x average pooling) reaches the output
+    torch.manual_seed(0)
+    img = torch.rand(1, 3, 128, 128)
+    other = img.clone()
+    other[0, :, 40, 40], other[0, :, 41, 41] = img[0, :, 41, 41], img[0, :, 40, 40]
+    with torch.no_grad():
+        assert not torch.allclose(net(torch.zeros(1, 26), t, img), net(torch.zeros(1, 26), t, other))
+    with pytest.raises(ValueError, match="space_to_depth"):
+        DirigentConfig(image_size=36, space_to_depth=2)
+    with pytest.raises(ValueError, match=r"\[B, 3, 128, 128\]"):
+        net.encode_condition(torch.rand(1, 3, 64, 64))

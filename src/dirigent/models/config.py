@@ -12,6 +12,8 @@ Presets (`DirigentConfig.preset(name)`):
   widths 32/64/128, bottleneck 256, no 32x32 attention (see `network.py`; FLOPs and speed in the README).
 - ``small``: ``cpu`` at half the widths (16/32/64, bottleneck 128): 3x the ``cpu`` preset's training samples
   per second on the slowest 2-core CPUs (the study's `--study-preset cpu`).
+- ``small128``: ``small`` reading 128 x 128 frames through a 2 x 2 space-to-depth fold (feature maps stay
+  64 x 64): twice the pixels per centimetre of the depth cue at almost the same cost.
 - ``tiny``: widths 8/16/16 on 32x32 images, for tests and smoke runs.
 
 The ablations of the paper map to fields: ``condition`` (pose 2D / 3D), ``past_frames`` (overlaid past
@@ -34,6 +36,10 @@ Precision = Literal["auto", "bf16", "fp32"]
 class DirigentConfig:
     image_size: int = 64
     """Side of the square condition image (and of the lifted action map), pixels."""
+    space_to_depth: int = 1
+    """Fold each f x f block of the condition image into channels (PixelUnshuffle) before the contracting
+    path: the network reads image_size pixels with feature maps of image_size / f (the ``small128`` preset:
+    128 px read at the cost of 64, for the depth cue that 64 px blurs)."""
     widths: tuple[int, int, int] = (64, 128, 128)
     """Channels of the contracting paths at full, 1/2 and 1/4 resolution (the paper: 64, 128, 128)."""
     bottleneck_width: int = 512
@@ -115,6 +121,11 @@ class DirigentConfig:
             errors.append(f"widths must be 3 positive ints, got {self.widths}")
         if self.image_size < 8 or self.image_size % 4:
             errors.append(f"image_size must be a multiple of 4 and >= 8, got {self.image_size}")
+        if self.space_to_depth < 1 or self.image_size % (4 * self.space_to_depth):
+            errors.append(
+                f"space_to_depth must be >= 1 with image_size a multiple of 4 x space_to_depth, got "
+                f"{self.space_to_depth} for image_size {self.image_size}"
+            )
         if (self.attention_32 or self.attention_16) and any(w % self.attention_heads for w in self.widths):
             errors.append(f"widths {self.widths} must be divisible by attention_heads={self.attention_heads}")
         if self.condition != "rgb" and self.past_frames:
@@ -174,6 +185,14 @@ PRESETS: dict[str, dict[str, Any]] = {
         "widths": (16, 32, 64),
         "bottleneck_width": 128,
         "attention_32": False,
+    },
+    "small128": {
+        "noisy_path": "film",
+        "widths": (16, 32, 64),
+        "bottleneck_width": 128,
+        "attention_32": False,
+        "image_size": 128,
+        "space_to_depth": 2,
     },
     "tiny": {
         "image_size": 32,

@@ -41,6 +41,11 @@ features before the bottleneck and both Up blocks. The noisy vector has no spati
 to a 64x64 "image" and convolving it spends most of the paper network's FLOPs on nothing an MLP cannot do;
 with narrower widths (32, 64, 128) the ``cpu`` preset needs 1.51 GFLOP per forward pass, the paper's 6.43.
 
+``space_to_depth=f`` folds each f x f block of the condition image (and of the lifted map) into channels
+before the first DoubleConv (PixelUnshuffle, no information lost): the ``small128`` preset reads 128 x 128
+frames with 64 x 64 feature maps, because the depth cue (the arm's foreshortening, the hand's size) moves
+only 0.1-0.2 px per cm at 64 px.
+
 Noise-level embedding: 256-d sinusoidal [sin(t f_i), cos(t f_i)], f_i = 10000^(-i/128), i = 0..127 (for
 other sizes d: 10000^(-i/(d/2))). ``legacy_time_embedding=True`` reproduces the predecessor's bug,
 f_k = 10000^(-k) for k = 0, 2, .., 254, which leaves the noise level almost invisible.
@@ -202,7 +207,9 @@ class Encoder(nn.Module):
     def __init__(self, cfg: DirigentConfig, emb_dim: int | None):
         super().__init__()
         w0, w1, w2 = cfg.widths
-        self.inc = DoubleConv(3, w0)
+        f = cfg.space_to_depth
+        self.fold = nn.PixelUnshuffle(f) if f > 1 else nn.Identity()  # lossless: f x f pixels -> 3 f^2 ch
+        self.inc = DoubleConv(3 * f * f, w0)
         self.down1 = Down(w0, w1, emb_dim)
         self.sa1 = (
             SelfAttention(w1, cfg.attention_heads, cfg.attention_32_kv_pool)
@@ -213,7 +220,7 @@ class Encoder(nn.Module):
         self.sa2 = SelfAttention(w2, cfg.attention_heads) if cfg.attention_16 else nn.Identity()
 
     def forward(self, x: torch.Tensor, emb: torch.Tensor | None = None) -> list[torch.Tensor]:
-        x1 = self.inc(x)
+        x1 = self.inc(self.fold(x))
         x2 = self.sa1(self.down1(x1, emb))
         x3 = self.sa2(self.down2(x2, emb))
         return [x1, x2, x3]
@@ -260,7 +267,8 @@ class DirigentNetwork(nn.Module):
         )
         self.up2 = Up(w0 + w0, w0, emb, cfg.up_block, film=self.film)
         self.head_conv = nn.Conv2d(w0, cfg.head_channels, 1)
-        self.head = nn.Linear(cfg.head_channels * s * s, vector_dim)
+        fs = s // cfg.space_to_depth  # side of the full-resolution feature maps
+        self.head = nn.Linear(cfg.head_channels * fs * fs, vector_dim)
 
     def _memory_format(self, x: torch.Tensor) -> torch.Tensor:
         return x.contiguous(memory_format=torch.channels_last) if self.cfg.channels_last else x.contiguous()
