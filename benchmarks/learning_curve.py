@@ -48,6 +48,12 @@ VARIANTS: dict[str, tuple[str, str, dict[str, Any]]] = {
     "cpu-constant-lr": ("cpu", "cpu", {"lr_schedule": "constant", "lr": 1e-4, "warmup_steps": 0}),
     "cpu-batch6": ("cpu", "cpu", {"batch_size": 6}),
     "cpu-no-clip": ("cpu", "cpu", {"grad_clip": 0.0}),
+    "small": ("small", "cpu", {}),
+    "small-aux-depth": ("small", "cpu", {"model.aux_depth": 1.0}),
+    "small128": ("small128", "cpu", {}),
+    "small-hue": ("small", "cpu", {"augment": "hue"}),
+    "small-hue-aux-depth": ("small", "cpu", {"augment": "hue", "model.aux_depth": 1.0}),
+    "small128-aux-depth": ("small128", "cpu", {"model.aux_depth": 1.0}),
 }
 
 

@@ -42,8 +42,11 @@ def test_attention_equals_multihead_attention_with_pooled_keys():
 
 
 def test_configs_saved_before_the_block_options_load_as_the_predecessor_wiring():
-    old = {k: v for k, v in to_dict(DirigentConfig.preset("predecessor")).items()
-           if k not in ("attention_32_kv_pool", "decoder_attention", "up_block")}
+    old = {
+        k: v
+        for k, v in to_dict(DirigentConfig.preset("predecessor")).items()
+        if k not in ("attention_32_kv_pool", "decoder_attention", "up_block")
+    }
     cfg = from_dict(DirigentConfig, upgrade_model_dict(old))
     assert cfg == DirigentConfig.preset("predecessor")
     new = to_dict(DirigentConfig.preset("paper"))

@@ -44,6 +44,7 @@ def plain(tiny_data: Path, tmp_path_factory: pytest.TempPathFactory) -> dict[str
     "flags",
     [
         ["--augment", "standard"],
+        ["--augment", "hue"],
         ["--mirror", "true"],
         ["--model.top-noise-fraction", "1.0"],
         ["--normalization", "dataset"],
@@ -150,6 +151,19 @@ def test_augmenter_is_seeded_and_mirrors_half():
     assert a["image"].min() >= 0 and a["image"].max() <= 1
 
 
+def test_hue_augmentation_keeps_grey_and_brightness_order_changes_colour():
+    from dirigent.training.augment import _apply_hue, _hue_matrices
+
+    m = _hue_matrices(64, torch.Generator().manual_seed(0))
+    grey = torch.full((64, 3, 2, 2), 0.4)
+    assert torch.allclose(_apply_hue(grey, m), grey, atol=1e-6)  # no tint: only hue turns
+    red = torch.zeros(64, 3, 1, 1)
+    red[:, 0] = 0.8
+    out = _apply_hue(red, m).flatten(1)
+    assert (out.argmax(1) != 0).sum() > 20  # most frames no longer show red
+    assert 4 <= int((out.std(1) < 1e-6).sum()) <= 24  # about a fifth turned grey
+
+
 def test_top_noise_fraction_biases_the_noise_levels():
     from dirigent.models.diffusion import ActionDiffusion
 
@@ -170,3 +184,21 @@ def test_dataset_normalisation_spans_the_data_within_the_limits():
     policy = DirigentPolicy(DirigentConfig.preset("tiny"), robot, normalization=norm)
     x = policy.normalize_actions(q)
     assert x.abs().max() <= 1.0 and x.abs().max() > 0.85
+
+
+def test_aux_depth_on_data_without_depths_names_the_column(tiny_data: Path, tmp_path: Path, capsys):
+    rc = main(
+        [
+            "train",
+            "--data",
+            str(tiny_data),
+            "--out",
+            str(tmp_path / "r"),
+            *STEPS,
+            *TINY,
+            "--model.aux-depth",
+            "1",
+        ]
+    )
+    assert rc != 0
+    assert "observation.human_keypoints_depth" in capsys.readouterr().err

@@ -74,8 +74,12 @@ class DirigentConfig:
     condition: ConditionKind = "rgb"
     """Condition image: the RGB frame, or an image drawn from COCO-17 keypoints (2D, or coloured by depth)."""
     keypoints: Literal["exact", "detected"] = "exact"
-    """Which keypoints the pose conditions draw: the simulator's exact ones, or a real detector's
-    (`dirigent data detect-poses`: BlazePose)."""
+    """Which keypoints the pose conditions draw and the auxiliary depth loss reads: the simulator's exact
+    ones, or a real detector's (`dirigent data detect-poses`: BlazePose)."""
+    aux_depth: float = 0.0
+    """Training only: weight of an auxiliary loss in which a linear head on the condition path's 1/4
+    features predicts how far the person's elbows and wrists are in front of their shoulders (the
+    keypoints' depths, see ``keypoints``); 0 = off (the paper). Inference never uses the head."""
     past_frames: int = 0
     """Number of past frames blended into the condition image (the paper's 'time' ablation uses 10)."""
     past_opacity: float = 0.5
@@ -152,7 +156,12 @@ class DirigentConfig:
             errors.append("cartesian_consistency needs cartesian_in_diffusion=True")
         if self.inference_steps < 1 or self.inference_steps > self.num_train_timesteps:
             errors.append(f"inference_steps must be in 1..{self.num_train_timesteps}")
-        if min(self.w_joint, self.w_cartesian, self.w_direct_cartesian, self.w_consistency) < 0:
+        if self.keypoints not in ("exact", "detected"):
+            errors.append(f"keypoints must be exact or detected, got {self.keypoints!r}")
+        if (
+            min(self.w_joint, self.w_cartesian, self.w_direct_cartesian, self.w_consistency, self.aux_depth)
+            < 0
+        ):
             errors.append("loss weights must be >= 0")
         if errors:
             raise ValueError("DirigentConfig: " + "; ".join(errors))

@@ -46,6 +46,10 @@ before the first DoubleConv (PixelUnshuffle, no information lost): the ``small12
 frames with 64 x 64 feature maps, because the depth cue (the arm's foreshortening, the hand's size) moves
 only 0.1-0.2 px per cm at 64 px.
 
+``aux_depth > 0`` adds a training-only head, Conv1x1(w2 -> head_channels) + Linear, on the condition's 1/4
+features: the depths of the person's elbows and wrists relative to their shoulders, the cue of the robot's
+x axis that the image shows least (policy.py computes the loss; inference does not run the head).
+
 Noise-level embedding: 256-d sinusoidal [sin(t f_i), cos(t f_i)], f_i = 10000^(-i/128), i = 0..127 (for
 other sizes d: 10000^(-i/(d/2))). ``legacy_time_embedding=True`` reproduces the predecessor's bug,
 f_k = 10000^(-k) for k = 0, 2, .., 254, which leaves the noise level almost invisible.
@@ -269,6 +273,12 @@ class DirigentNetwork(nn.Module):
         self.head_conv = nn.Conv2d(w0, cfg.head_channels, 1)
         fs = s // cfg.space_to_depth  # side of the full-resolution feature maps
         self.head = nn.Linear(cfg.head_channels * fs * fs, vector_dim)
+        self.aux_head: nn.Module | None = None
+        if cfg.aux_depth > 0:  # 4 relative depths (elbows, wrists) from the condition's 1/4 features
+            q = fs // 4
+            self.aux_head = nn.Sequential(
+                nn.Conv2d(w2, cfg.head_channels, 1), nn.Flatten(), nn.Linear(cfg.head_channels * q * q, 4)
+            )
 
     def _memory_format(self, x: torch.Tensor) -> torch.Tensor:
         return x.contiguous(memory_format=torch.channels_last) if self.cfg.channels_last else x.contiguous()
@@ -309,6 +319,13 @@ class DirigentNetwork(nn.Module):
         # The output layer runs in float32 even under autocast: bf16 would quantise actions to ~0.4% of range.
         with torch.autocast(device_type=feats.device.type, enabled=False):
             return self.head(feats.float())
+
+    def predict_aux_depth(self, cond_feats: list[torch.Tensor]) -> torch.Tensor:
+        """[B, 4] relative depths of the left / right elbow and wrist (training's auxiliary head)."""
+        if self.aux_head is None:
+            raise ValueError("this network has no auxiliary depth head (aux_depth = 0)")
+        with torch.autocast(device_type=cond_feats[2].device.type, enabled=False):
+            return self.aux_head(cond_feats[2].float())
 
     def forward(self, x_t: torch.Tensor, t: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
         return self.denoise(x_t, t, self.encode_condition(cond))

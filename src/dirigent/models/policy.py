@@ -11,6 +11,8 @@ Loss and units (what `compute_loss` returns in `info`):
   Cartesian generation, w_direct_cartesian * ``direct_cartesian_mse`` (normalised units: positions mapped to
   [-1, 1] over the workspace box stored in the checkpoint, quaternions as is) and, with the consistency
   ablation, w_consistency * ``consistency_mse`` (m^2, direct positions vs FK of the predicted joints).
+- with ``aux_depth`` > 0 (training only), aux_depth * ``aux_depth_mse``: the auxiliary head's error on the
+  elbows' and wrists' depths relative to the shoulders (units of 0.3 m; `aux_depth_target`).
 
 FK runs in float32 outside autocast; the network runs under bf16 autocast where `precision` allows.
 
@@ -57,6 +59,8 @@ from dirigent.utils.device import use_bf16
 FORMAT = "dirigent-policy"
 KEYPOINT_KEYS = (KEYPOINTS_KEY, DETECTED_KEY, "keypoints")  # [B, 51] COCO-17 (u, v, visibility or score)
 DEPTH_KEYS = (KEYPOINTS_DEPTH_KEY, "keypoints_depth")  # [B, 17] metres, for pose3d
+AUX_DEPTH_SCALE_M = 0.3  # the arm's reach in depth: the auxiliary targets come out within about +-1
+
 __all__ = ["CONFIG_NAME", "FORMAT", "FORMAT_VERSION", "WEIGHTS_NAME", "DirigentPolicy"]
 
 
@@ -289,8 +293,13 @@ class DirigentPolicy(nn.Module):
         gen_device = generator.device if generator is not None else device
         noise = torch.randn(x0.shape, generator=generator, device=gen_device).to(device)
         x_t = self.diffusion.add_noise(x0, noise, t)
+        feats: list[torch.Tensor] = []
         with self.autocast():
-            pred = self.network(x_t, t, cond)
+            if cfg.aux_depth > 0:  # the auxiliary head reads the condition features
+                feats = self.network.encode_condition(cond)
+                pred = self.network.denoise(x_t, t, feats)
+            else:
+                pred = self.network(x_t, t, cond)
         pred = pred.float()
         joint_mse = F.mse_loss(pred[:, :n], x0[:, :n])
         fk_pred = self._fk(self.denormalize_actions(pred[:, :n]))
@@ -309,8 +318,26 @@ class DirigentPolicy(nn.Module):
                 consistency = F.mse_loss(direct_pos, fk_pred.position)
                 loss = loss + cfg.w_consistency * consistency
                 info["consistency_mse"] = float(consistency.detach())
+        if cfg.aux_depth > 0:
+            aux_mse = F.mse_loss(self.network.predict_aux_depth(feats), self.aux_depth_target(batch))
+            loss = loss + cfg.aux_depth * aux_mse
+            info["aux_depth_mse"] = float(aux_mse.detach())
         info["loss"] = float(loss.detach())
         return loss, info
+
+    def aux_depth_target(self, batch: dict[str, Any]) -> torch.Tensor:
+        """[B, 4]: depth of the left / right elbow and wrist minus the shoulders' mean depth, in units of
+        AUX_DEPTH_SCALE_M (towards the camera is negative), from the keypoints that `cfg.keypoints` names."""
+        key = DETECTED_3D_KEY if self.cfg.keypoints == "detected" else KEYPOINTS_DEPTH_KEY
+        if key not in batch:
+            raise ValueError(
+                f"aux_depth needs the dataset column {key!r} (the simulator writes "
+                f"{KEYPOINTS_DEPTH_KEY!r}; `dirigent data detect-poses` writes {DETECTED_3D_KEY!r}); "
+                f"the batch has {sorted(batch)}; train with --model.aux-depth 0 on data without it"
+            )
+        d = torch.as_tensor(batch[key]).to(self.device, torch.float32)
+        d = d.reshape(d.shape[0], 17, 3)[..., 2] if key == DETECTED_3D_KEY else d.reshape(d.shape[0], 17)
+        return (d[:, [7, 8, 9, 10]] - d[:, [5, 6]].mean(1, keepdim=True)) / AUX_DEPTH_SCALE_M
 
     def forward(self, batch: dict[str, Any]) -> tuple[torch.Tensor, dict[str, float]]:
         """Same as `compute_loss` (so wrappers such as DDP / accelerate can call the module)."""

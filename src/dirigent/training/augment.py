@@ -8,12 +8,16 @@
   pixels repeat). The action is unchanged: the person stood a little elsewhere, the robot did not move.
 - ``standard``: shift, and scaled by U(0.9, 1.1). A scale change is also what a step towards the camera looks
   like, so it blurs the depth cue of the robot's x axis (benchmarks/learning_curve.py measures the cost).
+- ``hue``: standard, and per sample the hue rotated by U(-180, 180) degrees about the grey axis and a
+  fifth of the frames turned grey: each simulated person wears one shirt colour, so without it colour alone
+  tells a network who it sees (and lets it learn per-person offsets that a new person does not share).
 - ``mirror``: with probability 1/2, the image is flipped left-right and the robot's arms swapped with the sign
   of each arm joint that a reflection about the robot's sagittal plane (y -> -y) flips. The signs are found
   by forward kinematics (`mirror_map`), not written down: the reflected end-effector positions must match to
   1e-4 m, otherwise the robot is refused. The camera is NICOL's left eye, 3 cm off the sagittal plane, so a
   flipped frame shows the mirrored person about 6 cm further to the side than a real recording would;
-  the per-recording stance varies more than that.
+  the per-recording stance varies more than that. Keypoint columns in the batch (the auxiliary depth's)
+  swap the person's left and right keypoints with the image.
 
 The random draws come from a generator seeded by (seed, step), so a resumed run augments exactly as an
 uninterrupted one.
@@ -28,7 +32,9 @@ from typing import Any
 import torch
 import torch.nn.functional as F
 
-AUGMENT_KINDS = ("none", "colour", "shift", "standard")
+from dirigent.data.keypoints import DETECTED_3D_KEY, KEYPOINTS_DEPTH_KEY
+
+AUGMENT_KINDS = ("none", "colour", "shift", "standard", "hue")
 
 
 def mirror_map(robot: Any, tol: float = 1e-4) -> tuple[torch.Tensor, torch.Tensor]:
@@ -86,6 +92,19 @@ def mirror_actions(q: torch.Tensor, robot: Any) -> torch.Tensor:
     return q[:, perm.to(q.device)] * signs.to(q.device, q.dtype)
 
 
+COCO17_FLIP = (0, 2, 1, 4, 3, 6, 5, 8, 7, 10, 9, 12, 11, 14, 13, 16, 15)  # left <-> right keypoints
+
+
+def _mirror_keypoints(kp: torch.Tensor, width: int, flip: torch.Tensor) -> torch.Tensor:
+    """Per-keypoint values [B, 17 * width] of the mirrored person where `flip` [B] is set (width 3: x, y, z
+    world coordinates, x negated)."""
+    b = kp.shape[0]
+    per = kp.reshape(b, 17, width)[:, list(COCO17_FLIP)]
+    if width == 3:
+        per = per * torch.tensor([-1.0, 1.0, 1.0], dtype=per.dtype, device=per.device)
+    return torch.where(flip.view(-1, 1).to(kp.device), per.reshape(b, -1), kp)
+
+
 def _colour_factors(b: int, gen: torch.Generator) -> list[torch.Tensor]:
     """Saturation, contrast, brightness [B, 1, 1, 1] and tint [B, 3, 1, 1] per sample."""
 
@@ -106,6 +125,27 @@ def _colour(img: torch.Tensor, factors: list[torch.Tensor]) -> torch.Tensor:
     mean = img.mean(dim=(-3, -2, -1), keepdim=True)
     img = mean + (img - mean) * con
     return (img * bri * tint).clamp(0.0, 1.0)
+
+
+def _hue_matrices(b: int, gen: torch.Generator, grey_p: float = 0.2) -> torch.Tensor:
+    """[B, 3, 3] colour matrices: a rotation by U(-pi, pi) about the grey axis (1, 1, 1) / sqrt(3)
+    (Rodrigues), or, with probability `grey_p`, the projection onto it (the luma weights)."""
+    angle = math.pi * (2 * torch.rand(b, generator=gen) - 1)
+    k = torch.full((3,), 1 / math.sqrt(3.0))
+    cross = torch.tensor([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    outer = torch.outer(k, k)
+    c, s = torch.cos(angle).view(b, 1, 1), torch.sin(angle).view(b, 1, 1)
+    rot = c * torch.eye(3) + s * cross + (1 - c) * outer
+    grey = torch.tensor([0.299, 0.587, 0.114]).expand(3, 3)
+    is_grey = (torch.rand(b, generator=gen) < grey_p).view(b, 1, 1)
+    return torch.where(is_grey, grey, rot)
+
+
+def _apply_hue(img: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
+    """[B, 3, H, W] (or [B, K, 3, H, W]) through per-sample colour matrices [B, 3, 3], clamped to [0, 1]."""
+    flat = img.reshape(img.shape[0], -1, 3, *img.shape[-2:])
+    out = torch.einsum("bij,bkjhw->bkihw", m, flat)
+    return out.reshape(img.shape).clamp(0.0, 1.0)
 
 
 def _affine(imgs: list[torch.Tensor], gen: torch.Generator, scale_range: float) -> list[torch.Tensor]:
@@ -158,13 +198,21 @@ class Augmenter:
             q = torch.as_tensor(batch["action"])
             mirrored = mirror_actions(q.float(), self.robot).to(q.dtype)
             out["action"] = torch.where(flip.view(-1, 1).to(q.device), mirrored, q)
+            for key, width in ((KEYPOINTS_DEPTH_KEY, 1), (DETECTED_3D_KEY, 3)):
+                if key in batch:  # the person's left and right swap; a world landmark's x changes sign
+                    out[key] = _mirror_keypoints(torch.as_tensor(batch[key]), width, flip)
         if self.kind != "none":
             factors = _colour_factors(img.shape[0], gen)
             img = _colour(img, factors)
             if past is not None:
                 past = _colour(past, factors)
-        if self.kind in ("shift", "standard"):
-            scale = 0.1 if self.kind == "standard" else 0.0
+        if self.kind == "hue":
+            hue = _hue_matrices(img.shape[0], gen).to(img.device, img.dtype)
+            img = _apply_hue(img, hue)
+            if past is not None:
+                past = _apply_hue(past, hue)
+        if self.kind in ("shift", "standard", "hue"):
+            scale = 0.0 if self.kind == "shift" else 0.1
             if past is not None:
                 img, past = _affine([img, past], gen, scale)
             else:

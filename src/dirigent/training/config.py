@@ -60,7 +60,8 @@ class TrainConfig:
     training_state the raw ones."""
     augment: str = "none"
     """Image augmentation: none, colour (colour and lighting tint), shift (colour + small shift and
-    rotation) or standard (shift + scale); see dirigent/training/augment.py."""
+    rotation), standard (shift + scale) or hue (standard + hue rotation and greyscale, so that clothing
+    colour does not identify the person); see dirigent/training/augment.py."""
     mirror: bool = False
     """Also mirror half the samples: image flipped, arms swapped with FK-checked joint signs."""
     normalization: str = "limits"
@@ -165,22 +166,27 @@ class TrainConfig:
 
     def dataset_kwargs(self) -> dict:
         """What DiriDataset needs for this model: image size, past frames, keypoints (+ depth for pose3d)."""
-        return dataset_kwargs(self.model_config(), self.cache)
+        return dataset_kwargs(self.model_config(), self.cache, training=True)
 
     def model_config(self) -> DirigentConfig | BaselineConfig:
         """The config of the model this run trains (`model` or `baseline`, by `model_kind`)."""
         return self.baseline if self.model_kind == "baseline" else self.model
 
 
-def dataset_kwargs(model: DirigentConfig | BaselineConfig, cache: bool = True) -> dict:
+def dataset_kwargs(
+    model: DirigentConfig | BaselineConfig, cache: bool = True, training: bool = False
+) -> dict:
     """DiriDataset arguments matching a model config (either kind: both have condition, image size, past
-    frames)."""
+    frames); `training` adds the columns of training-only losses (the auxiliary depth)."""
     detected = getattr(model, "keypoints", "exact") == "detected"
     extra = {
         "rgb": (),
         "pose2d": (DETECTED_KEY,) if detected else (KEYPOINTS_KEY,),
         "pose3d": (DETECTED_KEY, DETECTED_3D_KEY) if detected else (KEYPOINTS_KEY, KEYPOINTS_DEPTH_KEY),
     }[model.condition]
+    if training and getattr(model, "aux_depth", 0.0) > 0:
+        aux = DETECTED_3D_KEY if detected else KEYPOINTS_DEPTH_KEY
+        extra = extra if aux in extra else (*extra, aux)
     return {
         "image_size": model.image_size,
         "past_frames": model.past_frames,
