@@ -42,15 +42,15 @@ class DemoConfig:
     seconds: float = 20.0
     """Length of each recording (s); at 15 frames/s this gives about 300 frames per recording."""
     resolution: int = 128
-    """Stored frame size (px); the model sees 64x64."""
+    """Stored frame size (px); the model sees its preset's image size (64 x 64; small128: 128 x 128)."""
     train_minutes: float = 22.0
     """Training time budget (minutes) on this machine."""
     epochs: int = 20
     """Upper bound on epochs (the step count from the calibration usually ends training first)."""
     preset: str = "auto"
     """Model preset: auto (paper on a GPU; on a CPU cpu, or small where cpu would get fewer than 5 epochs in
-    the budget, from timing both here), small, paper (the paper's network), cpu (FiLM noisy
-    path, a quarter of the FLOPs), fast, predecessor or tiny."""
+    the budget, from timing both here), small, small128 (small on 128 px frames), paper (the paper's network),
+    cpu (FiLM noisy path, a quarter of the FLOPs), fast, predecessor or tiny."""
     recipe: str = "cpu"
     """Training recipe (dirigent/training/recipes.py): cpu (the best measured at CPU budgets) or paper."""
     batch_size: int | None = None
