@@ -67,7 +67,10 @@ def test_mirror_swaps_left_and_right_keypoints_with_the_image():
 
 
 def test_aux_depth_changes_training_on_simulated_recordings(tiny_dataset, tmp_path: Path):
-    data, _ = tiny_dataset
+    import shutil
+
+    data = tmp_path / "data"  # a copy: eval writes a frame cache, the session's dataset must stay as recorded
+    shutil.copytree(tiny_dataset[0], data)
     runs = {}
     for name, flags in (("plain", []), ("aux", ["--model.aux-depth", "1.0"])):
         run = tmp_path / name
