@@ -19,7 +19,7 @@ from dirigent.models import DirigentConfig, DirigentPolicy
 from dirigent.robots import load_robot
 from dirigent.training.augment import Augmenter, mirror_actions, mirror_map
 from dirigent.training.config import TrainConfig
-from dirigent.training.loop import learning_rate, validation_split
+from dirigent.training.loop import learning_rate, person_validation_split, validation_split
 from dirigent.training.recipes import RECIPES, apply_recipe
 
 STEPS = ["--epochs", "1", "--batch-size", "8", "--lr", "2e-3", "--max-steps", "4", "--save-every-steps", "0"]
@@ -92,6 +92,25 @@ def test_validation_frames_are_training_people_never_held_out(tiny_data: Path, t
     assert set(meta.frame_participant[sorted(val)]) == {"p1"}
     fit, v = validation_split(np.arange(100), 500)
     assert len(v) == 10 and not set(fit) & set(v) and len(fit) == 90
+
+
+def test_person_validation_holds_back_a_whole_training_person(tiny_data: Path, tmp_path: Path):
+    from dirigent.data import load_meta
+
+    run = tmp_path / "valperson"
+    _train(tiny_data, run, "--split", "random", "--val-person", "auto")
+    record = json.loads((run / "split.json").read_text())
+    meta = load_meta(tiny_data)
+    val, test = set(record["val_indices"]), set(record["test_indices"])
+    train = set(range(meta.n_frames)) - test
+    assert val and not val & test and val <= train
+    assert set(meta.frame_participant[sorted(val)]) == {"p2"}  # the training split's last participant
+    p2_train = {i for i in train if meta.frame_participant[i] == "p2"}
+    assert val == p2_train  # every one of their training frames, so none is fitted
+    with pytest.raises(ValueError, match="val_person"):  # one training person cannot also validate
+        person_validation_split(np.flatnonzero(meta.frame_participant == "p1"), meta, "auto")
+    with pytest.raises(ValueError, match="p7"):
+        person_validation_split(np.arange(meta.n_frames), meta, "p7")
 
 
 def test_learning_rate_schedule():

@@ -79,6 +79,10 @@ class TrainConfig:
     """Frames held back from the training people for the per-epoch validation (evenly spaced over the
     training split, at most a tenth of it; 0 = none). The held-out test frames are never used in training;
     `dirigent eval` measures them."""
+    val_person: str | None = None
+    """Validate on every frame of this training participant instead (`auto`: the training split's last one),
+    who is then not trained on: the validation error of a body the network never saw, which is what the
+    unseen-person test measures and what `--save-best` then selects on; replaces --val-frames."""
     val_batch_size: int = 32
     """Batch size of the validation."""
     save_every_epoch: bool = False

@@ -95,6 +95,22 @@ def validation_split(train_idx: np.ndarray, val_frames: int) -> tuple[np.ndarray
     return np.setdiff1d(train_idx, val), val
 
 
+def person_validation_split(train_idx: np.ndarray, meta: Any, person: str) -> tuple[np.ndarray, np.ndarray]:
+    """(frames to fit, validation frames): every training frame of one participant (`auto`: the training
+    split's last one) held back, so that validation measures a body the network never saw, as the
+    unseen-person test does, without looking at the test split."""
+    owners = np.asarray(meta.frame_participant)[train_idx]
+    people = [p for p in meta.participants if p in set(owners)]
+    name = people[-1] if person == "auto" else person
+    if name not in people or len(people) < 2:
+        raise ValueError(
+            f"val_person {person!r}: needs a participant of the training split other than the only one; "
+            f"the training split has {people}"
+        )
+    keep = owners != name
+    return np.asarray(train_idx)[keep], np.asarray(train_idx)[~keep]
+
+
 def learning_rate(cfg: TrainConfig, step: int, horizon: int) -> float:
     """The learning rate of optimizer step `step` (0-based): linear warm-up, then constant or cosine decay
     to min_lr_ratio * lr at `horizon` steps."""
@@ -337,7 +353,10 @@ def train(cfg: TrainConfig) -> TrainResult:
     if len(test_idx) == 0:
         raise ValueError(f"split {cfg.split!r} holds out no frames of {cfg.data}")
     record = split_record(cfg.split, cfg.seed, train_idx, test_idx, meta)
-    fit_idx, val_idx = validation_split(train_idx, cfg.val_frames)
+    if cfg.val_person:
+        fit_idx, val_idx = person_validation_split(train_idx, meta, cfg.val_person)
+    else:
+        fit_idx, val_idx = validation_split(train_idx, cfg.val_frames)
     record["val_indices"] = [int(i) for i in val_idx]
     if cfg.resume and (run_dir / SPLIT_FILE).exists():
         check_split(read_json(run_dir / SPLIT_FILE), train_idx, test_idx, run_dir / SPLIT_FILE)
@@ -429,7 +448,8 @@ def train(cfg: TrainConfig) -> TrainResult:
     effective = cfg.batch_size * world
     n_params = sum(p.numel() for p in policy.parameters())
     say(
-        f"train: {len(fit_idx)} frames (+ {len(val_idx)} of the same people for validation), "
+        f"train: {len(fit_idx)} frames (+ {len(val_idx)} "
+        f"{'of ' + str(cfg.val_person) + ' ' if cfg.val_person else 'of the same people '}for validation), "
         f"held out ({cfg.split}): {len(test_idx)}; recipe {cfg.recipe}; "
         f"{cfg.model_kind} model, {n_params / 1e6:.2f} M parameters; device {device}, "
         f"{'bf16 autocast' if policy.bf16_enabled() else 'fp32'}; "
