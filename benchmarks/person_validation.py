@@ -1,0 +1,137 @@
+"""Does a validation on a held-back training person predict the unseen person's error, and does the checkpoint
+it selects beat the last one? For a run trained with `--val-person` and `--save-every-epoch`: per epoch the
+validation person's end-effector error (history.json), and the test split's unseen person and seen people per
+axis (each epoch's checkpoint through `evaluate`); then `best` (lowest validation error) against `last`.
+
+    dirigent train --data DATA --split person=participant-09+random --preset small --recipe cpu --epochs 7 \\
+        --batch-size 16 --out RUN --val-person auto --save-every-epoch true --save-best true
+    .venv/bin/python benchmarks/person_validation.py --run RUN
+
+Writes RUN/person_validation.json and .png (validation vs unseen-person error per epoch).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+os.environ.setdefault("DIRIGENT_PROGRESS", "0")
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--run", type=Path, required=True)
+    ap.add_argument(
+        "--max-frames", type=int, default=None, help="held-out frames per evaluation (default all)"
+    )
+    args = ap.parse_args(argv)
+
+    from dirigent.data import load_meta
+    from dirigent.demo import _aggregate
+    from dirigent.evaluation.evaluate import evaluate
+    from dirigent.training.config import load_train_config
+    from dirigent.training.loop import SPLIT_FILE
+    from dirigent.utils.device import cpu_info
+    from dirigent.utils.io import read_json, write_json_atomic
+
+    cfg = load_train_config(args.run)
+    if not cfg.val_person:
+        print(f"person_validation: {args.run} was not trained with --val-person", file=sys.stderr)
+        return 2
+    meta = load_meta(cfg.data)
+    test = np.asarray(read_json(args.run / SPLIT_FILE)["test_indices"], dtype=np.int64)
+    val = np.asarray(read_json(args.run / SPLIT_FILE)["val_indices"], dtype=np.int64)
+    val_person = str(meta.frame_participant[val[0]])
+    unseen = sorted(
+        {str(p) for p in meta.frame_participant[test]}
+        - set(map(str, meta.frame_participant[np.setdiff1d(np.arange(meta.n_frames), test)]))
+    )
+    seen = [p for p in meta.participants if p not in unseen and p != val_person]
+    history = read_json(args.run / "history.json")
+
+    def groups(checkpoint: str) -> dict[str, Any]:
+        m = evaluate(args.run, checkpoint=checkpoint, max_frames=args.max_frames, write=False, figures=False)
+        out = {}
+        for name, people in (("unseen", unseen), ("seen", seen)):
+            g = _aggregate(m["per_participant"], people)
+            out[name] = None if g is None else {a: 1000 * v for a, v in g["axis_error_m"].items()}
+        return out
+
+    epochs = []
+    for row in history:
+        name = f"epoch-{row['epoch'] + 1:03d}"
+        if not (args.run / "checkpoints" / name).exists():
+            continue
+        epochs.append(
+            {
+                "epoch": row["epoch"] + 1,
+                "step": row["step"],
+                "val_ee_error_mm": 1000 * row["val_ee_error_m"],
+                **groups(name),
+            }
+        )
+        u = epochs[-1]["unseen"]
+        print(
+            f"epoch {epochs[-1]['epoch']}: validation ({val_person}) {epochs[-1]['val_ee_error_mm']:.0f} mm, "
+            f"unseen x/y/z {u['x']:.0f} / {u['y']:.0f} / {u['z']:.0f} mm",
+            file=sys.stderr,
+        )
+    result = {
+        "run": str(args.run),
+        "date": time.strftime("%Y-%m-%d"),
+        "cpu": cpu_info(),
+        "validation_person": val_person,
+        "unseen": unseen,
+        "epochs": epochs,
+        "best": {"checkpoint": "best", **groups("best")},
+        "last": {"checkpoint": "last", **groups("last")},
+    }
+    if len(epochs) > 2:
+        v = [e["val_ee_error_mm"] for e in epochs]
+        t = [np.mean(list(e["unseen"].values())) for e in epochs]
+        result["correlation_val_unseen"] = float(np.corrcoef(v, t)[0, 1])
+    write_json_atomic(args.run / "person_validation.json", result)
+    figure(result, args.run / "person_validation.png")
+    for k in ("best", "last"):
+        u = result[k]["unseen"]
+        print(f"{k}: unseen x/y/z {u['x']:.0f} / {u['y']:.0f} / {u['z']:.0f} mm")
+    print(args.run / "person_validation.json")
+    return 0
+
+
+def figure(result: dict[str, Any], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ep = [e["epoch"] for e in result["epochs"]]
+    fig, ax = plt.subplots(figsize=(6.5, 4))
+    ax.plot(
+        ep,
+        [e["val_ee_error_mm"] for e in result["epochs"]],
+        "o-",
+        label=f"validation: {result['validation_person']} (mean of x / y / z)",
+    )
+    for a in "xyz":
+        ax.plot(ep, [e["unseen"][a] for e in result["epochs"]], ".--", label=f"unseen {a}")
+    ax.set_xlabel("epoch")
+    ax.set_ylabel("end-effector error (mm)")
+    ax.set_title(
+        f"held-back person vs unseen person, {result['cpu']['model']} ({result['cpu']['isa']})", fontsize=9
+    )
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
