@@ -45,14 +45,13 @@ def main(argv: list[str] | None = None) -> int:
         print(f"person_validation: {args.run} was not trained with --val-person", file=sys.stderr)
         return 2
     meta = load_meta(cfg.data)
-    test = np.asarray(read_json(args.run / SPLIT_FILE)["test_indices"], dtype=np.int64)
-    val = np.asarray(read_json(args.run / SPLIT_FILE)["val_indices"], dtype=np.int64)
-    val_person = str(meta.frame_participant[val[0]])
-    unseen = sorted(
-        {str(p) for p in meta.frame_participant[test]}
-        - set(map(str, meta.frame_participant[np.setdiff1d(np.arange(meta.n_frames), test)]))
-    )
-    seen = [p for p in meta.participants if p not in unseen and p != val_person]
+    split = read_json(args.run / SPLIT_FILE)
+    owner = np.asarray(meta.frame_participant)
+    test = np.asarray(split["test_indices"], dtype=np.int64)
+    val_person = str(owner[split["val_indices"][0]])
+    trained = set(owner[np.setdiff1d(np.arange(meta.n_frames), test)])
+    unseen = [p for p in meta.participants if p not in trained]
+    seen = [p for p in meta.participants if p in trained and p != val_person]
     history = read_json(args.run / "history.json")
 
     def groups(checkpoint: str) -> dict[str, Any]:

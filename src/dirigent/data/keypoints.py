@@ -35,6 +35,10 @@ COCO17 = (
 # The arm keypoints (what a demonstrator moves) and the rest (fixed to the torso and the head), in COCO order.
 COCO17_ARMS = ("left_shoulder", "right_shoulder", "left_elbow", "right_elbow", "left_wrist", "right_wrist")
 COCO17_TORSO = tuple(name for name in COCO17 if name not in COCO17_ARMS)
+# Index of each keypoint's left/right counterpart (itself for the nose): the keypoints of a mirrored person.
+COCO17_FLIP = tuple(
+    COCO17.index(n.replace("left_", "@").replace("right_", "left_").replace("@", "right_")) for n in COCO17
+)
 COCO17_SKELETON = (
     (15, 13),
     (13, 11),

@@ -34,6 +34,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from dirigent.data.keypoints import (
+    COCO17,
     DETECTED_3D_KEY,
     DETECTED_DEPTH_OFFSET_M,
     DETECTED_KEY,
@@ -60,6 +61,8 @@ FORMAT = "dirigent-policy"
 KEYPOINT_KEYS = (KEYPOINTS_KEY, DETECTED_KEY, "keypoints")  # [B, 51] COCO-17 (u, v, visibility or score)
 DEPTH_KEYS = (KEYPOINTS_DEPTH_KEY, "keypoints_depth")  # [B, 17] metres, for pose3d
 AUX_DEPTH_SCALE_M = 0.3  # the arm's reach in depth: the auxiliary targets come out within about +-1
+AUX_DEPTH_POINTS = tuple(COCO17.index(n) for n in ("left_elbow", "right_elbow", "left_wrist", "right_wrist"))
+SHOULDERS = (COCO17.index("left_shoulder"), COCO17.index("right_shoulder"))
 
 __all__ = ["CONFIG_NAME", "FORMAT", "FORMAT_VERSION", "WEIGHTS_NAME", "DirigentPolicy"]
 
@@ -293,13 +296,9 @@ class DirigentPolicy(nn.Module):
         gen_device = generator.device if generator is not None else device
         noise = torch.randn(x0.shape, generator=generator, device=gen_device).to(device)
         x_t = self.diffusion.add_noise(x0, noise, t)
-        feats: list[torch.Tensor] = []
-        with self.autocast():
-            if cfg.aux_depth > 0:  # the auxiliary head reads the condition features
-                feats = self.network.encode_condition(cond)
-                pred = self.network.denoise(x_t, t, feats)
-            else:
-                pred = self.network(x_t, t, cond)
+        with self.autocast():  # the condition features also feed the auxiliary depth head
+            feats = self.network.encode_condition(cond)
+            pred = self.network.denoise(x_t, t, feats)
         pred = pred.float()
         joint_mse = F.mse_loss(pred[:, :n], x0[:, :n])
         fk_pred = self._fk(self.denormalize_actions(pred[:, :n]))
@@ -337,7 +336,9 @@ class DirigentPolicy(nn.Module):
             )
         d = torch.as_tensor(batch[key]).to(self.device, torch.float32)
         d = d.reshape(d.shape[0], 17, 3)[..., 2] if key == DETECTED_3D_KEY else d.reshape(d.shape[0], 17)
-        return (d[:, [7, 8, 9, 10]] - d[:, [5, 6]].mean(1, keepdim=True)) / AUX_DEPTH_SCALE_M
+        return (
+            d[:, list(AUX_DEPTH_POINTS)] - d[:, list(SHOULDERS)].mean(1, keepdim=True)
+        ) / AUX_DEPTH_SCALE_M
 
     def forward(self, batch: dict[str, Any]) -> tuple[torch.Tensor, dict[str, float]]:
         """Same as `compute_loss` (so wrappers such as DDP / accelerate can call the module)."""

@@ -32,7 +32,7 @@ from typing import Any
 import torch
 import torch.nn.functional as F
 
-from dirigent.data.keypoints import DETECTED_3D_KEY, KEYPOINTS_DEPTH_KEY
+from dirigent.data.keypoints import COCO17_FLIP, DETECTED_3D_KEY, KEYPOINTS_DEPTH_KEY
 
 AUGMENT_KINDS = ("none", "colour", "shift", "standard", "hue")
 
@@ -90,9 +90,6 @@ def mirror_actions(q: torch.Tensor, robot: Any) -> torch.Tensor:
     """Actions [B, n] of the mirrored pose (see `mirror_map`)."""
     perm, signs = mirror_map(robot)
     return q[:, perm.to(q.device)] * signs.to(q.device, q.dtype)
-
-
-COCO17_FLIP = (0, 2, 1, 4, 3, 6, 5, 8, 7, 10, 9, 12, 11, 14, 13, 16, 15)  # left <-> right keypoints
 
 
 def _mirror_keypoints(kp: torch.Tensor, width: int, flip: torch.Tensor) -> torch.Tensor:
