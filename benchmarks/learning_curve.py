@@ -54,6 +54,10 @@ VARIANTS: dict[str, tuple[str, str, dict[str, Any]]] = {
     "small-hue": ("small", "cpu", {"augment": "hue"}),
     "small-hue-aux-depth": ("small", "cpu", {"augment": "hue", "model.aux_depth": 1.0}),
     "small128-aux-depth": ("small128", "cpu", {"model.aux_depth": 1.0}),
+    "small-spatial": ("small-spatial", "cpu", {}),
+    "small-spatial-hue": ("small-spatial", "cpu", {"augment": "hue"}),
+    "small-head-dropout": ("small", "cpu", {"model.head_dropout": 0.5}),
+    "small-adamw": ("small", "cpu", {"optimizer": "adamw", "weight_decay": 0.05}),
 }
 
 

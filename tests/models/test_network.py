@@ -11,7 +11,13 @@ from model_helpers import SIZE, make_batch, tiny_config, tiny_policy
 
 from dirigent.models import DirigentConfig
 from dirigent.models.config import upgrade_model_dict
-from dirigent.models.network import DirigentNetwork, SelfAttention, count_parameters, timestep_embedding
+from dirigent.models.network import (
+    DirigentNetwork,
+    SelfAttention,
+    SpatialSoftmax,
+    count_parameters,
+    timestep_embedding,
+)
 from dirigent.utils.config import from_dict, to_dict
 
 
@@ -83,6 +89,8 @@ VARIANTS = {
     "ddim_50": {"inference_steps": 50, "ddim_eta": 0.1},
     "film_noisy_path": {"noisy_path": "film"},
     "film_direct_cartesian": {"noisy_path": "film", "cartesian_in_diffusion": True},
+    "spatial_head": {"head": "spatial", "spatial_keypoints": 4},
+    "spatial_head_bf16": {"head": "spatial", "spatial_keypoints": 4, "precision": "bf16"},
 }
 
 
@@ -195,3 +203,34 @@ def test_space_to_depth_reads_every_pixel_at_the_cost_of_the_folded_size():
         DirigentConfig(image_size=36, space_to_depth=2)
     with pytest.raises(ValueError, match=r"\[B, 3, 128, 128\]"):
         net.encode_condition(torch.rand(1, 3, 64, 64))
+
+
+def test_spatial_head_reads_where_the_features_are():
+    ss = SpatialSoftmax(channels=1, keypoints=1, size=5)
+    with torch.no_grad():
+        ss.conv.weight.fill_(50.0)  # a sharp softmax: the expectation sits on the brightest pixel
+        ss.conv.bias.zero_()
+    x = torch.zeros(2, 1, 5, 5)
+    x[0, 0, 1, 4] = 1.0  # row 1 (v = -0.5), column 4 (u = 1)
+    x[1, 0, 2, 2] = 1.0  # the centre
+    assert torch.allclose(ss(x), torch.tensor([[1.0, -0.5], [0.0, 0.0]]), atol=1e-4)
+    cfg = DirigentConfig.preset("small-spatial", channels_last=False)
+    assert cfg.head == "spatial"
+    net = DirigentNetwork(cfg, 26)
+    small = DirigentNetwork(DirigentConfig.preset("small", channels_last=False), 26)
+    # the read-out replaces a 24,576 x 26 linear layer over every pixel
+    assert count_parameters(net) < count_parameters(small) - 400_000
+    assert "head_conv.grid" not in net.state_dict()  # a fixed grid, not saved with the weights
+    with pytest.raises(ValueError, match="head"):
+        DirigentConfig(head="pooled")
+
+
+def test_head_dropout_acts_in_training_only():
+    net = DirigentNetwork(tiny_config(head_dropout=0.5), 26)
+    x, t, c = torch.randn(2, 26), torch.tensor([999, 999]), torch.rand(2, 3, SIZE, SIZE)
+    with torch.no_grad():
+        assert not torch.allclose(net(x, t, c), net(x, t, c))  # train mode: a new mask each call
+        net.eval()
+        assert torch.equal(net(x, t, c), net(x, t, c))
+    with pytest.raises(ValueError, match="head_dropout"):
+        DirigentConfig(head_dropout=1.0)

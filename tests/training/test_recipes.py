@@ -51,6 +51,8 @@ def plain(tiny_data: Path, tmp_path_factory: pytest.TempPathFactory) -> dict[str
         ["--lr-schedule", "cosine", "--schedule-steps", "4"],
         ["--grad-clip", "1e-3"],
         ["--ema-decay", "0.9"],
+        ["--model.head-dropout", "0.5"],
+        ["--optimizer", "adamw", "--weight-decay", "0.1"],
     ],
     ids=lambda f: f[0].lstrip("-"),
 )

@@ -14,6 +14,8 @@ Presets (`DirigentConfig.preset(name)`):
   per second on the slowest 2-core CPUs (the study's `--study-preset cpu`).
 - ``small128``: ``small`` reading 128 x 128 frames through a 2 x 2 space-to-depth fold (feature maps stay
   64 x 64): twice the pixels per centimetre of the depth cue at almost the same cost.
+- ``small-spatial``: ``small`` with the spatial-softmax read-out (``head="spatial"``) instead of the linear
+  layer over every pixel of the 64 x 64 features.
 - ``tiny``: widths 8/16/16 on 32x32 images, for tests and smoke runs.
 
 The ablations of the paper map to fields: ``condition`` (pose 2D / 3D), ``past_frames`` (overlaid past
@@ -46,6 +48,16 @@ class DirigentConfig:
     """Channels inside the bottleneck double convolutions (16x16 in the paper configuration)."""
     head_channels: int = 6
     """Channels of the 1x1 convolution before the linear head to the action vector."""
+    head: Literal["linear", "spatial"] = "linear"
+    """Read-out of the full-resolution features: linear = Conv1x1(head_channels) + one Linear over every
+    pixel (the paper); spatial = a spatial softmax giving the expected image coordinates of
+    ``spatial_keypoints`` learned feature maps, then an MLP with the noise-level embedding (Levine et al.
+    2016; Diffusion Policy's image encoder): a read-out of where things are, not of which pixels."""
+    head_dropout: float = 0.0
+    """Training only: dropout on the read-out's input features (the 6 x 64 x 64 values of the linear head,
+    which can memorise the training people pixel by pixel); 0 = off (the paper)."""
+    spatial_keypoints: int = 32
+    """Learned keypoints of the spatial-softmax read-out (head = spatial)."""
     attention_heads: int = 4
     """Heads of every multi-head self-attention block."""
     attention_32: bool = True
@@ -156,6 +168,10 @@ class DirigentConfig:
             errors.append("cartesian_consistency needs cartesian_in_diffusion=True")
         if self.inference_steps < 1 or self.inference_steps > self.num_train_timesteps:
             errors.append(f"inference_steps must be in 1..{self.num_train_timesteps}")
+        if not 0.0 <= self.head_dropout < 1.0:
+            errors.append(f"head_dropout must be in [0, 1), got {self.head_dropout}")
+        if self.head not in ("linear", "spatial") or self.spatial_keypoints < 1:
+            errors.append(f"head must be linear or spatial with spatial_keypoints >= 1, got {self.head!r}")
         if self.keypoints not in ("exact", "detected"):
             errors.append(f"keypoints must be exact or detected, got {self.keypoints!r}")
         if (
@@ -202,6 +218,13 @@ PRESETS: dict[str, dict[str, Any]] = {
         "attention_32": False,
         "image_size": 128,
         "space_to_depth": 2,
+    },
+    "small-spatial": {
+        "noisy_path": "film",
+        "widths": (16, 32, 64),
+        "bottleneck_width": 128,
+        "attention_32": False,
+        "head": "spatial",
     },
     "tiny": {
         "image_size": 32,

@@ -50,6 +50,12 @@ only 0.1-0.2 px per cm at 64 px.
 features: the depths of the person's elbows and wrists relative to their shoulders, the cue of the robot's
 x axis that the image shows least (policy.py computes the loss; inference does not run the head).
 
+``head="spatial"`` (the ``small-spatial`` preset) replaces the linear read-out over all 64 x 64 x 6 values with
+a spatial softmax: Conv1x1(w0 -> K) maps, a softmax over each map's pixels with a learned temperature, and their
+expected (u, v) coordinates; an MLP maps the 2K coordinates and the noise-level embedding to x0 (Levine et al.
+2016, and Diffusion Policy's image encoder). The linear head can tie an output to particular pixels, which a
+new body of other proportions does not light up; coordinates are what a model of a pose reads.
+
 Noise-level embedding: 256-d sinusoidal [sin(t f_i), cos(t f_i)], f_i = 10000^(-i/128), i = 0..127 (for
 other sizes d: 10000^(-i/(d/2))). ``legacy_time_embedding=True`` reproduces the predecessor's bug,
 f_k = 10000^(-k) for k = 0, 2, .., 254, which leaves the noise level almost invisible.
@@ -205,6 +211,23 @@ class Up(nn.Module):
         return x + self.emb(emb)[:, :, None, None].to(x.dtype)
 
 
+class SpatialSoftmax(nn.Module):
+    """[B, C, H, W] -> [B, 2K]: the expected (u, v) in [-1, 1] of K learned maps (softmax over pixels)."""
+
+    def __init__(self, channels: int, keypoints: int, size: int):
+        super().__init__()
+        self.conv = nn.Conv2d(channels, keypoints, 1)
+        # sharp from the start: at temperature 1 a softmax over 4096 pixels is flat, its expectation the centre
+        self.log_temperature = nn.Parameter(torch.full((), math.log(0.1)))
+        lin = torch.linspace(-1.0, 1.0, size)
+        gv, gu = torch.meshgrid(lin, lin, indexing="ij")
+        self.register_buffer("grid", torch.stack([gu.flatten(), gv.flatten()], dim=1), persistent=False)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        logits = self.conv(x).float().flatten(2) / self.log_temperature.float().exp()  # [B, K, H*W]
+        return (torch.softmax(logits, dim=-1) @ self.grid.float()).flatten(1)  # fp32 also in a bf16 copy
+
+
 class Encoder(nn.Module):
     """Contracting path: full -> 1/2 -> 1/4 resolution, self-attention after each Down."""
 
@@ -270,9 +293,17 @@ class DirigentNetwork(nn.Module):
             else nn.Identity()
         )
         self.up2 = Up(w0 + w0, w0, emb, cfg.up_block, film=self.film)
-        self.head_conv = nn.Conv2d(w0, cfg.head_channels, 1)
         fs = s // cfg.space_to_depth  # side of the full-resolution feature maps
-        self.head = nn.Linear(cfg.head_channels * fs * fs, vector_dim)
+        self.head_dropout = nn.Dropout(cfg.head_dropout) if cfg.head_dropout > 0 else nn.Identity()
+        self.head_conv: nn.Module
+        if cfg.head == "spatial":
+            self.head_conv = SpatialSoftmax(w0, cfg.spatial_keypoints, fs)
+            self.head = nn.Sequential(
+                nn.Linear(2 * cfg.spatial_keypoints + emb, 2 * emb), nn.SiLU(), nn.Linear(2 * emb, vector_dim)
+            )
+        else:
+            self.head_conv = nn.Conv2d(w0, cfg.head_channels, 1)
+            self.head = nn.Linear(cfg.head_channels * fs * fs, vector_dim)
         self.aux_head: nn.Module | None = None
         if cfg.aux_depth > 0:  # 4 relative depths (elbows, wrists) from the condition's 1/4 features
             q = fs // 4
@@ -315,10 +346,13 @@ class DirigentNetwork(nn.Module):
             h = self.bottleneck(torch.cat([x3, c3.to(x3.dtype)], dim=1))
         h = self.sa_up(self.up1(h, c2, emb))
         h = self.up2(h, c1, emb)
-        feats = self.head_conv(h).flatten(1)
-        # The output layer runs in float32 even under autocast: bf16 would quantise actions to ~0.4% of range.
-        with torch.autocast(device_type=feats.device.type, enabled=False):
-            return self.head(feats.float())
+        spatial = self.cfg.head == "spatial"
+        feats = self.head_conv(h) if spatial else self.head_conv(h).flatten(1)
+        # The output layers run in float32 even under autocast: bf16 would quantise actions to ~0.4% of range.
+        with torch.autocast(device_type=h.device.type, enabled=False):
+            if spatial:
+                feats = torch.cat([feats, emb.float()], dim=1)
+            return self.head(self.head_dropout(feats.float()))
 
     def predict_aux_depth(self, cond_feats: list[torch.Tensor]) -> torch.Tensor:
         """[B, 4] relative depths of the left / right elbow and wrist (training's auxiliary head)."""

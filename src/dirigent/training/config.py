@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Literal
 
 from dirigent.data.keypoints import DETECTED_3D_KEY, DETECTED_KEY, KEYPOINTS_DEPTH_KEY, KEYPOINTS_KEY
 from dirigent.models import PRESETS, BaselineConfig, DirigentConfig
@@ -39,7 +40,9 @@ class TrainConfig:
     lr: float = 1e-4
     """Adam learning rate."""
     weight_decay: float = 0.0
-    """Adam weight decay (L2)."""
+    """Weight decay: an L2 term in the gradient with adam, decoupled (Loshchilov and Hutter) with adamw."""
+    optimizer: Literal["adam", "adamw"] = "adam"
+    """Optimizer: adam (the paper) or adamw (decoupled weight decay)."""
     recipe: str = "paper"
     """Named set of the optimisation defaults below (explicit flags override it): paper (Adam 1e-4
     constant, batch 6, no augmentation, as in the paper) or cpu (the best measured on CPU budgets:
@@ -128,6 +131,8 @@ class TrainConfig:
         for name in ("warmup_steps", "val_frames", "num_workers", "save_every_steps"):
             if getattr(self, name) < 0:
                 errors.append(f"{name} must be >= 0, got {getattr(self, name)}")
+        if self.optimizer not in ("adam", "adamw"):
+            errors.append(f"optimizer must be adam or adamw, got {self.optimizer!r}")
         if self.grad_clip < 0 or self.weight_decay < 0:
             errors.append("grad_clip and weight_decay must be >= 0")
         if self.lr_schedule not in ("constant", "cosine"):

@@ -393,7 +393,8 @@ def train(cfg: TrainConfig) -> TrainResult:
     policy.robot.to(device)
     policy.train()
     # fused Adam: one kernel for all parameters (~15% more samples/s on the 2-core CPU, same numbers).
-    optimizer = torch.optim.Adam(policy.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay, fused=True)
+    opt_class = torch.optim.AdamW if cfg.optimizer == "adamw" else torch.optim.Adam
+    optimizer = opt_class(policy.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay, fused=True)
     seed_everything(cfg.seed + rank)
     if cfg.resume:
         optimizer.load_state_dict(opt_state)
