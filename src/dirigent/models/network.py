@@ -50,11 +50,11 @@ only 0.1-0.2 px per cm at 64 px.
 features: the depths of the person's elbows and wrists relative to their shoulders, the cue of the robot's
 x axis that the image shows least (policy.py computes the loss; inference does not run the head).
 
-``head="spatial"`` (the ``small-spatial`` preset) replaces the linear read-out over all 64 x 64 x 6 values with
-a spatial softmax: Conv1x1(w0 -> K) maps, a softmax over each map's pixels with a learned temperature, and their
-expected (u, v) coordinates; an MLP maps the 2K coordinates and the noise-level embedding to x0 (Levine et al.
-2016, and Diffusion Policy's image encoder). The linear head can tie an output to particular pixels, which a
-new body of other proportions does not light up; coordinates are what a model of a pose reads.
+``head="spatial"`` (the ``small-spatial`` preset) replaces the linear read-out over all 64 x 64 x 6 values
+with a spatial softmax: Conv1x1(w0 -> K) maps, a softmax over each map's pixels with a learned temperature,
+and their expected (u, v) coordinates; an MLP maps the 2K coordinates and the noise-level embedding to x0
+(Levine et al. 2016, and Diffusion Policy's image encoder). The linear head can tie an output to particular
+pixels, which a new body of other proportions does not light up; coordinates are what a model of a pose reads.
 
 Noise-level embedding: 256-d sinusoidal [sin(t f_i), cos(t f_i)], f_i = 10000^(-i/128), i = 0..127 (for
 other sizes d: 10000^(-i/(d/2))). ``legacy_time_embedding=True`` reproduces the predecessor's bug,
@@ -217,7 +217,7 @@ class SpatialSoftmax(nn.Module):
     def __init__(self, channels: int, keypoints: int, size: int):
         super().__init__()
         self.conv = nn.Conv2d(channels, keypoints, 1)
-        # sharp from the start: at temperature 1 a softmax over 4096 pixels is flat, its expectation the centre
+        # sharp from the start: at temperature 1 a softmax over 4096 pixels is flat (expectation: the centre)
         self.log_temperature = nn.Parameter(torch.full((), math.log(0.1)))
         lin = torch.linspace(-1.0, 1.0, size)
         gv, gu = torch.meshgrid(lin, lin, indexing="ij")
