@@ -17,7 +17,9 @@ def test_loss_terms_have_the_documented_units(nicol, monkeypatch):
     policy = tiny_policy(nicol)
     batch = make_batch(nicol, batch=4)
     # A network that always answers "the middle of every joint range" (0 in normalised units).
-    monkeypatch.setattr(policy.network, "denoise", lambda x, t, feats: torch.zeros_like(x))
+    monkeypatch.setattr(
+        policy.network, "denoise_with_keypoints", lambda x, t, feats: (torch.zeros_like(x), None)
+    )
     loss, info = policy.compute_loss(batch)
     q = batch["action"]
     low, high = nicol.limits
@@ -32,7 +34,9 @@ def test_loss_terms_have_the_documented_units(nicol, monkeypatch):
 
 def test_loss_weights(nicol, monkeypatch):
     policy = tiny_policy(nicol, w_joint=0.5, w_cartesian=3.0)
-    monkeypatch.setattr(policy.network, "denoise", lambda x, t, feats: torch.zeros_like(x))
+    monkeypatch.setattr(
+        policy.network, "denoise_with_keypoints", lambda x, t, feats: (torch.zeros_like(x), None)
+    )
     _, info = policy.compute_loss(make_batch(nicol))
     assert info["loss"] == pytest.approx(0.5 * info["joint_mse"] + 3.0 * info["cartesian_mse"], rel=1e-6)
 

@@ -58,6 +58,10 @@ class DirigentConfig:
     which can memorise the training people pixel by pixel); 0 = off (the paper)."""
     spatial_keypoints: int = 32
     """Learned keypoints of the spatial-softmax read-out (head = spatial)."""
+    aux_keypoints: float = 0.0
+    """Training only (head = spatial): weight of an auxiliary loss pulling the read-out's first six
+    keypoints to the person's shoulders, elbows and wrists in the image (MSE in [-1, 1] image units; the
+    keypoints that ``keypoints`` names); 0 = off. Inference needs no keypoints."""
     attention_heads: int = 4
     """Heads of every multi-head self-attention block."""
     attention_32: bool = True
@@ -172,12 +176,12 @@ class DirigentConfig:
             errors.append(f"head_dropout must be in [0, 1), got {self.head_dropout}")
         if self.head not in ("linear", "spatial") or self.spatial_keypoints < 1:
             errors.append(f"head must be linear or spatial with spatial_keypoints >= 1, got {self.head!r}")
+        if self.aux_keypoints > 0 and (self.head != "spatial" or self.spatial_keypoints < 6):
+            errors.append("aux_keypoints needs head='spatial' with spatial_keypoints >= 6")
         if self.keypoints not in ("exact", "detected"):
             errors.append(f"keypoints must be exact or detected, got {self.keypoints!r}")
-        if (
-            min(self.w_joint, self.w_cartesian, self.w_direct_cartesian, self.w_consistency, self.aux_depth)
-            < 0
-        ):
+        weights = (self.w_joint, self.w_cartesian, self.w_direct_cartesian, self.w_consistency)
+        if min(*weights, self.aux_depth, self.aux_keypoints) < 0:
             errors.append("loss weights must be >= 0")
         if errors:
             raise ValueError("DirigentConfig: " + "; ".join(errors))

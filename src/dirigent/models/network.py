@@ -55,6 +55,8 @@ with a spatial softmax: Conv1x1(w0 -> K) maps, a softmax over each map's pixels 
 and their expected (u, v) coordinates; an MLP maps the 2K coordinates and the noise-level embedding to x0
 (Levine et al. 2016, and Diffusion Policy's image encoder). The linear head can tie an output to particular
 pixels, which a new body of other proportions does not light up; coordinates are what a model of a pose reads.
+With ``aux_keypoints > 0`` (training only) the first six of them are pulled towards the person's shoulders,
+elbows and wrists in the image (policy.py), so the read-out starts from where the arms are.
 
 Noise-level embedding: 256-d sinusoidal [sin(t f_i), cos(t f_i)], f_i = 10000^(-i/128), i = 0..127 (for
 other sizes d: 10000^(-i/(d/2))). ``legacy_time_embedding=True`` reproduces the predecessor's bug,
@@ -333,6 +335,13 @@ class DirigentNetwork(nn.Module):
 
     def denoise(self, x_t: torch.Tensor, t: torch.Tensor, cond_feats: list[torch.Tensor]) -> torch.Tensor:
         """Predict x0 [B, D] from the noisy vector x_t [B, D], noise levels t [B] and condition features."""
+        return self.denoise_with_keypoints(x_t, t, cond_feats)[0]
+
+    def denoise_with_keypoints(
+        self, x_t: torch.Tensor, t: torch.Tensor, cond_feats: list[torch.Tensor]
+    ) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """`denoise`, and the spatial read-out's keypoints [B, K, 2] (u, v in [-1, 1]; None for the linear
+        head), which the auxiliary keypoint loss supervises."""
         if x_t.ndim != 2 or x_t.shape[1] != self.vector_dim:
             raise ValueError(f"noisy input must be [B, {self.vector_dim}], got {list(x_t.shape)}")
         emb = timestep_embedding(t, self.cfg.time_embedding_dim, self.cfg.legacy_time_embedding)
@@ -348,11 +357,12 @@ class DirigentNetwork(nn.Module):
         h = self.up2(h, c1, emb)
         spatial = self.cfg.head == "spatial"
         feats = self.head_conv(h) if spatial else self.head_conv(h).flatten(1)
+        keypoints = feats.unflatten(1, (-1, 2)) if spatial else None
         # The output layers run in float32 even under autocast: bf16 would quantise actions to ~0.4% of range.
         with torch.autocast(device_type=h.device.type, enabled=False):
             if spatial:
                 feats = torch.cat([feats, emb.float()], dim=1)
-            return self.head(self.head_dropout(feats.float()))
+            return self.head(self.head_dropout(feats.float())), keypoints
 
     def predict_aux_depth(self, cond_feats: list[torch.Tensor]) -> torch.Tensor:
         """[B, 4] relative depths of the left / right elbow and wrist (training's auxiliary head)."""

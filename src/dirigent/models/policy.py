@@ -13,6 +13,9 @@ Loss and units (what `compute_loss` returns in `info`):
   ablation, w_consistency * ``consistency_mse`` (m^2, direct positions vs FK of the predicted joints).
 - with ``aux_depth`` > 0 (training only), aux_depth * ``aux_depth_mse``: the auxiliary head's error on the
   elbows' and wrists' depths relative to the shoulders (units of 0.3 m; `aux_depth_target`).
+- with ``aux_keypoints`` > 0 (training only), aux_keypoints * ``aux_keypoints_mse``: the spatial read-out's
+  first six keypoints against the person's shoulders, elbows and wrists in the (augmented) image, in [-1, 1]
+  image units, over the keypoints in view (`aux_keypoint_target`).
 
 FK runs in float32 outside autocast; the network runs under bf16 autocast where `precision` allows.
 
@@ -35,6 +38,7 @@ from torch import nn
 
 from dirigent.data.keypoints import (
     COCO17,
+    COCO17_ARMS,
     DETECTED_3D_KEY,
     DETECTED_DEPTH_OFFSET_M,
     DETECTED_KEY,
@@ -63,6 +67,8 @@ DEPTH_KEYS = (KEYPOINTS_DEPTH_KEY, "keypoints_depth")  # [B, 17] metres, for pos
 AUX_DEPTH_SCALE_M = 0.3  # the arm's reach in depth: the auxiliary targets come out within about +-1
 AUX_DEPTH_POINTS = tuple(COCO17.index(n) for n in ("left_elbow", "right_elbow", "left_wrist", "right_wrist"))
 SHOULDERS = (COCO17.index("left_shoulder"), COCO17.index("right_shoulder"))
+ARM_POINTS = tuple(COCO17.index(n) for n in COCO17_ARMS)
+AUX_MIN_SCORE = 0.5  # keypoints scored (or visible) below this are left out of the auxiliary keypoint loss
 
 __all__ = ["CONFIG_NAME", "FORMAT", "FORMAT_VERSION", "WEIGHTS_NAME", "DirigentPolicy"]
 
@@ -298,7 +304,7 @@ class DirigentPolicy(nn.Module):
         x_t = self.diffusion.add_noise(x0, noise, t)
         with self.autocast():  # the condition features also feed the auxiliary depth head
             feats = self.network.encode_condition(cond)
-            pred = self.network.denoise(x_t, t, feats)
+            pred, keypoints = self.network.denoise_with_keypoints(x_t, t, feats)
         pred = pred.float()
         joint_mse = F.mse_loss(pred[:, :n], x0[:, :n])
         fk_pred = self._fk(self.denormalize_actions(pred[:, :n]))
@@ -321,8 +327,29 @@ class DirigentPolicy(nn.Module):
             aux_mse = F.mse_loss(self.network.predict_aux_depth(feats), self.aux_depth_target(batch))
             loss = loss + cfg.aux_depth * aux_mse
             info["aux_depth_mse"] = float(aux_mse.detach())
+        if cfg.aux_keypoints > 0 and keypoints is not None:
+            target, seen = self.aux_keypoint_target(batch)
+            err = ((keypoints[:, : len(ARM_POINTS)].float() - target) ** 2).sum(-1)  # [B, 6]
+            kp_mse = (err * seen).sum() / (2 * seen.sum()).clamp(min=1.0)
+            loss = loss + cfg.aux_keypoints * kp_mse
+            info["aux_keypoints_mse"] = float(kp_mse.detach())
         info["loss"] = float(loss.detach())
         return loss, info
+
+    def aux_keypoint_target(self, batch: dict[str, Any]) -> tuple[torch.Tensor, torch.Tensor]:
+        """[B, 6, 2] image positions in [-1, 1] of the shoulders, elbows and wrists (COCO17_ARMS order) and
+        [B, 6] 1 where the keypoint is in view (detected: scored >= AUX_MIN_SCORE), from `cfg.keypoints`."""
+        key = DETECTED_KEY if self.cfg.keypoints == "detected" else KEYPOINTS_KEY
+        if key not in batch:
+            raise ValueError(
+                f"aux_keypoints needs the dataset column {key!r} (the simulator writes {KEYPOINTS_KEY!r}; "
+                f"`dirigent data detect-poses` writes {DETECTED_KEY!r}); the batch has {sorted(batch)}; "
+                "train with --model.aux-keypoints 0 on data without it"
+            )
+        kp = torch.as_tensor(batch[key]).to(self.device, torch.float32)
+        kp = kp.reshape(kp.shape[0], 17, 3)[:, list(ARM_POINTS)]
+        seen = kp[..., 2] >= AUX_MIN_SCORE  # the simulator's visibility is 0 or 1
+        return 2.0 * kp[..., :2] - 1.0, seen.float()
 
     def aux_depth_target(self, batch: dict[str, Any]) -> torch.Tensor:
         """[B, 4]: depth of the left / right elbow and wrist minus the shoulders' mean depth, in units of

@@ -16,8 +16,9 @@
   by forward kinematics (`mirror_map`), not written down: the reflected end-effector positions must match to
   1e-4 m, otherwise the robot is refused. The camera is NICOL's left eye, 3 cm off the sagittal plane, so a
   flipped frame shows the mirrored person about 6 cm further to the side than a real recording would;
-  the per-recording stance varies more than that. Keypoint columns in the batch (the auxiliary depth's)
-  swap the person's left and right keypoints with the image.
+  the per-recording stance varies more than that. Keypoint columns in the batch (the auxiliary losses')
+  swap the person's left and right keypoints with the image; image keypoints (u, v) also follow the flip
+  and the shift / scale / rotation.
 
 The random draws come from a generator seeded by (seed, step), so a resumed run augments exactly as an
 uninterrupted one.
@@ -32,7 +33,13 @@ from typing import Any
 import torch
 import torch.nn.functional as F
 
-from dirigent.data.keypoints import COCO17_FLIP, DETECTED_3D_KEY, KEYPOINTS_DEPTH_KEY
+from dirigent.data.keypoints import (
+    COCO17_FLIP,
+    DETECTED_3D_KEY,
+    DETECTED_KEY,
+    KEYPOINTS_DEPTH_KEY,
+    KEYPOINTS_KEY,
+)
 
 AUGMENT_KINDS = ("none", "colour", "shift", "standard", "hue")
 
@@ -102,6 +109,27 @@ def _mirror_keypoints(kp: torch.Tensor, width: int, flip: torch.Tensor) -> torch
     return torch.where(flip.view(-1, 1).to(kp.device), per.reshape(b, -1), kp)
 
 
+def _mirror_uv(kp: torch.Tensor, flip: torch.Tensor) -> torch.Tensor:
+    """Image keypoints [B, 17 * 3] (u, v in [0, 1], visibility / score) of the left-right flipped frame."""
+    b = kp.shape[0]
+    per = kp.reshape(b, 17, 3)[:, list(COCO17_FLIP)].clone()
+    per[..., 0] = 1.0 - per[..., 0]
+    return torch.where(flip.view(-1, 1).to(kp.device), per.reshape(b, -1), kp)
+
+
+def _affine_uv(kp: torch.Tensor, theta: torch.Tensor) -> torch.Tensor:
+    """Image keypoints [B, 17 * 3] moved with the frame that `theta` [B, 2, 3] resampled: the grid maps an
+    output point p to the input point A p + t, so a keypoint k lands at A^-1 (k - t) (coordinates in
+    [-1, 1])."""
+    b = kp.shape[0]
+    per = kp.reshape(b, 17, 3).clone()
+    theta = theta.to(per.device, per.dtype)
+    k = 2.0 * per[..., :2] - 1.0
+    p = torch.linalg.solve(theta[:, :, :2].unsqueeze(1), (k - theta[:, None, :, 2]).unsqueeze(-1)).squeeze(-1)
+    per[..., :2] = (p + 1.0) / 2.0
+    return per.reshape(b, -1)
+
+
 def _colour_factors(b: int, gen: torch.Generator) -> list[torch.Tensor]:
     """Saturation, contrast, brightness [B, 1, 1, 1] and tint [B, 3, 1, 1] per sample."""
 
@@ -145,9 +173,11 @@ def _apply_hue(img: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
     return out.reshape(img.shape).clamp(0.0, 1.0)
 
 
-def _affine(imgs: list[torch.Tensor], gen: torch.Generator, scale_range: float) -> list[torch.Tensor]:
+def _affine(
+    imgs: list[torch.Tensor], gen: torch.Generator, scale_range: float
+) -> tuple[list[torch.Tensor], torch.Tensor]:
     """The same random similarity transform per sample for every image tensor [B, C, H, W] in `imgs`
-    (scale in 1 +- scale_range)."""
+    (scale in 1 +- scale_range), and its sampling matrices theta [B, 2, 3]."""
     b = imgs[0].shape[0]
     scale = 1 - scale_range + 2 * scale_range * torch.rand(b, generator=gen)
     angle = math.radians(5.0) * (2 * torch.rand(b, generator=gen) - 1)
@@ -162,7 +192,7 @@ def _affine(imgs: list[torch.Tensor], gen: torch.Generator, scale_range: float) 
         grid = F.affine_grid(theta.to(flat.device, flat.dtype), list(flat.shape), align_corners=False)
         warped = F.grid_sample(flat, grid, mode="bilinear", padding_mode="border", align_corners=False)
         out.append(warped.reshape(img.shape))
-    return out
+    return out, theta
 
 
 class Augmenter:
@@ -198,6 +228,9 @@ class Augmenter:
             for key, width in ((KEYPOINTS_DEPTH_KEY, 1), (DETECTED_3D_KEY, 3)):
                 if key in batch:  # the person's left and right swap; a world landmark's x changes sign
                     out[key] = _mirror_keypoints(torch.as_tensor(batch[key]), width, flip)
+            for key in (KEYPOINTS_KEY, DETECTED_KEY):
+                if key in batch:
+                    out[key] = _mirror_uv(torch.as_tensor(batch[key]).float(), flip)
         if self.kind != "none":
             factors = _colour_factors(img.shape[0], gen)
             img = _colour(img, factors)
@@ -211,9 +244,12 @@ class Augmenter:
         if self.kind in ("shift", "standard", "hue"):
             scale = 0.0 if self.kind == "shift" else 0.1
             if past is not None:
-                img, past = _affine([img, past], gen, scale)
+                (img, past), theta = _affine([img, past], gen, scale)
             else:
-                (img,) = _affine([img], gen, scale)
+                (img,), theta = _affine([img], gen, scale)
+            for key in (KEYPOINTS_KEY, DETECTED_KEY):
+                if key in out:
+                    out[key] = _affine_uv(torch.as_tensor(out[key]).float(), theta)
         out["image"] = img
         if past is not None:
             out["past_images"] = past

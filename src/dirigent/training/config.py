@@ -186,7 +186,7 @@ def dataset_kwargs(
     model: DirigentConfig | BaselineConfig, cache: bool = True, training: bool = False
 ) -> dict:
     """DiriDataset arguments matching a model config (either kind: both have condition, image size, past
-    frames); `training` adds the columns of training-only losses (the auxiliary depth)."""
+    frames); `training` adds the columns of training-only losses (the auxiliary depth and keypoints)."""
     detected = getattr(model, "keypoints", "exact") == "detected"
     extra = {
         "rgb": (),
@@ -195,6 +195,9 @@ def dataset_kwargs(
     }[model.condition]
     if training and getattr(model, "aux_depth", 0.0) > 0:
         aux = DETECTED_3D_KEY if detected else KEYPOINTS_DEPTH_KEY
+        extra = extra if aux in extra else (*extra, aux)
+    if training and getattr(model, "aux_keypoints", 0.0) > 0:
+        aux = DETECTED_KEY if detected else KEYPOINTS_KEY
         extra = extra if aux in extra else (*extra, aux)
     return {
         "image_size": model.image_size,
