@@ -55,7 +55,6 @@ VARIANTS: dict[str, tuple[str, str, dict[str, Any]]] = {
     "small-hue-aux-depth": ("small", "cpu", {"augment": "hue", "model.aux_depth": 1.0}),
     "small128-aux-depth": ("small128", "cpu", {"model.aux_depth": 1.0}),
     "small-spatial": ("small-spatial", "cpu", {}),
-    "small-spatial-hue": ("small-spatial", "cpu", {"augment": "hue"}),
     "small-spatial-keypoints": ("small-spatial", "cpu", {"model.aux_keypoints": 1.0}),
     "small-head-dropout": ("small", "cpu", {"model.head_dropout": 0.5}),
     "small-adamw": ("small", "cpu", {"optimizer": "adamw", "weight_decay": 0.05}),

@@ -7,22 +7,13 @@ from pathlib import Path
 
 import pytest
 import torch
-from safetensors.torch import load_file
+from aux_training import train_with_and_without
 
-from dirigent.cli import main
-from dirigent.data.keypoints import KEYPOINTS_DEPTH_KEY
+from dirigent.data.keypoints import DETECTED_3D_KEY, KEYPOINTS_DEPTH_KEY
 from dirigent.models import DirigentConfig, DirigentPolicy
 from dirigent.models.policy import AUX_DEPTH_SCALE_M
 from dirigent.training.augment import Augmenter
 from dirigent.training.config import dataset_kwargs
-
-TINY = [
-    "--preset", "tiny", "--model.image-size", "16", "--model.attention-32", "false",
-    "--model.precision", "fp32", "--model.channels-last", "false", "--num-workers", "0", "--cache", "false",
-    "--val-frames", "0", "--epochs", "1", "--batch-size", "8", "--lr", "2e-3", "--max-steps", "3",
-    "--save-every-steps", "0", "--seed", "0",
-]  # fmt: skip
-WEIGHTS = "checkpoints/last/pretrained_model/model.safetensors"
 
 
 def _policy(**kw) -> DirigentPolicy:
@@ -58,28 +49,23 @@ def test_mirror_swaps_left_and_right_keypoints_with_the_image():
 
     robot = load_robot("nicol")
     depth = torch.arange(17.0).repeat(64, 1)
-    batch = {"image": torch.rand(64, 3, 8, 8), "action": robot.sample(64), KEYPOINTS_DEPTH_KEY: depth}
+    world = torch.arange(51.0).repeat(64, 1)  # [17 x (x, y, z)]: keypoint i holds 3i, 3i + 1, 3i + 2
+    batch = {
+        "image": torch.rand(64, 3, 8, 8),
+        "action": robot.sample(64),
+        KEYPOINTS_DEPTH_KEY: depth,
+        DETECTED_3D_KEY: world,
+    }
     out = Augmenter("none", True, robot, seed=0)(batch, 0)
     flipped = (out["action"] != batch["action"]).any(1)
     assert 0 < int(flipped.sum()) < 64
     assert torch.equal(out[KEYPOINTS_DEPTH_KEY][~flipped], depth[~flipped])
     assert out[KEYPOINTS_DEPTH_KEY][flipped][0, [5, 6, 9, 10]].tolist() == [6.0, 5.0, 10.0, 9.0]
+    # a world landmark's x changes sign: the left shoulder (5) is now the right one's (6) mirrored
+    assert out[DETECTED_3D_KEY][flipped][0, 15:18].tolist() == [-18.0, 19.0, 20.0]
+    assert torch.equal(out[DETECTED_3D_KEY][~flipped], world[~flipped])
 
 
 def test_aux_depth_changes_training_on_simulated_recordings(tiny_dataset, tmp_path: Path):
-    import shutil
-
-    data = tmp_path / "data"  # a copy: eval writes a frame cache, the session's dataset must stay as recorded
-    shutil.copytree(tiny_dataset[0], data)
-    runs = {}
-    for name, flags in (("plain", []), ("aux", ["--model.aux-depth", "1.0"])):
-        run = tmp_path / name
-        assert main(["train", "--data", str(data), "--out", str(run), *TINY, *flags]) == 0
-        runs[name] = load_file(str(run / WEIGHTS))
-    aux_keys = [k for k in runs["aux"] if "aux_head" in k]
-    assert aux_keys and not any("aux_head" in k for k in runs["plain"])
-    shared = [k for k in runs["plain"] if "encoder_c" in k]
-    assert any(
-        not torch.equal(runs["plain"][k], runs["aux"][k]) for k in shared
-    )  # the loss reached the encoder
-    assert main(["eval", "--run", str(tmp_path / "aux"), "--max-frames", "8"]) == 0
+    runs = train_with_and_without(tiny_dataset[0], tmp_path, ["--model.aux-depth", "1.0"])
+    assert any("aux_head" in k for k in runs["aux"]) and not any("aux_head" in k for k in runs["plain"])

@@ -4,27 +4,18 @@ clear error."""
 
 from __future__ import annotations
 
-import shutil
 from pathlib import Path
 
 import pytest
 import torch
-from safetensors.torch import load_file
+from aux_training import train_with_and_without
 
-from dirigent.cli import main
 from dirigent.data.keypoints import COCO17, COCO17_ARMS, KEYPOINTS_KEY
 from dirigent.models import DirigentConfig, DirigentPolicy
 from dirigent.robots import load_robot
 from dirigent.training.augment import Augmenter
 from dirigent.training.config import dataset_kwargs
 
-TINY = [
-    "--preset", "tiny", "--model.image-size", "16", "--model.attention-32", "false",
-    "--model.precision", "fp32", "--model.channels-last", "false", "--num-workers", "0", "--cache", "false",
-    "--val-frames", "0", "--epochs", "1", "--batch-size", "8", "--lr", "2e-3", "--max-steps", "3",
-    "--save-every-steps", "0", "--seed", "0", "--model.head", "spatial", "--model.spatial-keypoints", "6",
-]  # fmt: skip
-WEIGHTS = "checkpoints/last/pretrained_model/model.safetensors"
 WRISTS = (COCO17.index("left_wrist"), COCO17.index("right_wrist"))
 
 
@@ -77,12 +68,5 @@ def test_target_is_the_arm_keypoints_in_view():
 
 
 def test_aux_keypoints_change_training_on_simulated_recordings(tiny_dataset, tmp_path: Path):
-    data = tmp_path / "data"  # a copy: eval writes a frame cache, the session's dataset must stay as recorded
-    shutil.copytree(tiny_dataset[0], data)
-    runs = {}
-    for name, flags in (("plain", []), ("aux", ["--model.aux-keypoints", "1.0"])):
-        run = tmp_path / name
-        assert main(["train", "--data", str(data), "--out", str(run), *TINY, *flags]) == 0
-        runs[name] = load_file(str(run / WEIGHTS))
-    assert any(not torch.equal(runs["plain"][k], runs["aux"][k]) for k in runs["plain"] if "encoder_c" in k)
-    assert main(["eval", "--run", str(tmp_path / "aux"), "--max-frames", "8"]) == 0
+    spatial = ("--model.head", "spatial", "--model.spatial-keypoints", "6")
+    train_with_and_without(tiny_dataset[0], tmp_path, ["--model.aux-keypoints", "1.0"], base=spatial)

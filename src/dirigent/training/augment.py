@@ -42,6 +42,13 @@ from dirigent.data.keypoints import (
 )
 
 AUGMENT_KINDS = ("none", "colour", "shift", "standard", "hue")
+IMAGE_KEYPOINTS = (KEYPOINTS_KEY, DETECTED_KEY)  # [17 * 3] u, v in [0, 1], visibility / score
+# (column, values per keypoint, reflection of the first value) of the keypoint columns the mirror changes
+MIRRORED_KEYPOINTS = (
+    (KEYPOINTS_DEPTH_KEY, 1, None),
+    (DETECTED_3D_KEY, 3, 0.0),
+    *((key, 3, 1.0) for key in IMAGE_KEYPOINTS),
+)
 
 
 def mirror_map(robot: Any, tol: float = 1e-4) -> tuple[torch.Tensor, torch.Tensor]:
@@ -99,21 +106,16 @@ def mirror_actions(q: torch.Tensor, robot: Any) -> torch.Tensor:
     return q[:, perm.to(q.device)] * signs.to(q.device, q.dtype)
 
 
-def _mirror_keypoints(kp: torch.Tensor, width: int, flip: torch.Tensor) -> torch.Tensor:
-    """Per-keypoint values [B, 17 * width] of the mirrored person where `flip` [B] is set (width 3: x, y, z
-    world coordinates, x negated)."""
+def _mirror_keypoints(
+    kp: torch.Tensor, width: int, flip: torch.Tensor, reflect: float | None
+) -> torch.Tensor:
+    """Per-keypoint values [B, 17 * width] of the mirrored person where `flip` [B] is set: left and right
+    swapped, and with `reflect` the first value x -> reflect - x (world landmarks: 0, x negated; image
+    keypoints: 1, u -> 1 - u)."""
     b = kp.shape[0]
-    per = kp.reshape(b, 17, width)[:, list(COCO17_FLIP)]
-    if width == 3:
-        per = per * torch.tensor([-1.0, 1.0, 1.0], dtype=per.dtype, device=per.device)
-    return torch.where(flip.view(-1, 1).to(kp.device), per.reshape(b, -1), kp)
-
-
-def _mirror_uv(kp: torch.Tensor, flip: torch.Tensor) -> torch.Tensor:
-    """Image keypoints [B, 17 * 3] (u, v in [0, 1], visibility / score) of the left-right flipped frame."""
-    b = kp.shape[0]
-    per = kp.reshape(b, 17, 3)[:, list(COCO17_FLIP)].clone()
-    per[..., 0] = 1.0 - per[..., 0]
+    per = kp.reshape(b, 17, width)[:, list(COCO17_FLIP)].clone()
+    if reflect is not None:
+        per[..., 0] = reflect - per[..., 0]
     return torch.where(flip.view(-1, 1).to(kp.device), per.reshape(b, -1), kp)
 
 
@@ -225,12 +227,9 @@ class Augmenter:
             q = torch.as_tensor(batch["action"])
             mirrored = mirror_actions(q.float(), self.robot).to(q.dtype)
             out["action"] = torch.where(flip.view(-1, 1).to(q.device), mirrored, q)
-            for key, width in ((KEYPOINTS_DEPTH_KEY, 1), (DETECTED_3D_KEY, 3)):
-                if key in batch:  # the person's left and right swap; a world landmark's x changes sign
-                    out[key] = _mirror_keypoints(torch.as_tensor(batch[key]), width, flip)
-            for key in (KEYPOINTS_KEY, DETECTED_KEY):
+            for key, width, reflect in MIRRORED_KEYPOINTS:
                 if key in batch:
-                    out[key] = _mirror_uv(torch.as_tensor(batch[key]).float(), flip)
+                    out[key] = _mirror_keypoints(torch.as_tensor(batch[key]).float(), width, flip, reflect)
         if self.kind != "none":
             factors = _colour_factors(img.shape[0], gen)
             img = _colour(img, factors)
@@ -247,7 +246,7 @@ class Augmenter:
                 (img, past), theta = _affine([img, past], gen, scale)
             else:
                 (img,), theta = _affine([img], gen, scale)
-            for key in (KEYPOINTS_KEY, DETECTED_KEY):
+            for key in IMAGE_KEYPOINTS:
                 if key in out:
                     out[key] = _affine_uv(torch.as_tensor(out[key]).float(), theta)
         out["image"] = img
