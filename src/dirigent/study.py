@@ -445,7 +445,7 @@ def _table(results: dict[str, dict[str, Any]], rows: list[StudyRow]) -> list[lis
         paper = (
             ["-"] * 5
             if p is None
-            else [f"{p.joint_loss:g}", f"{p.cartesian_loss:g}", f"{p.x:g}", f"{p.y:g}", f"{p.z:g}"]
+            else [f"{p.joint_loss:g}", f"{p.cartesian_loss:g}", *(f"{v:g}" for v in p.base_frame)]
         )
         out.append([row.key, row.paper if p is not None else f"({row.paper})", *ours, *paper])
     return out
@@ -453,8 +453,8 @@ def _table(results: dict[str, dict[str, Any]], rows: list[StudyRow]) -> list[lis
 
 AXES_NOTE = (
     "Axes: ours are NICOL's base frame (x forward from the robot, the depth its eye sees; y lateral; z up). "
-    "The paper's text calls its x the up-down axis, y the reach and z the depth lost in 2D images, so its x "
-    "column is our z and its z column our x; the table keeps both as printed."
+    "The paper's text calls its x the up-down axis, y the reach and z the depth lost in 2D images, so its "
+    "DIRI numbers are shown in our axes: its x column as our z and its z column as our x."
 )
 HEADER = ["row", "Table 1", "joint", "cart. (m²)", "cart. 7 values", "x (m)", "y (m)", "z (m)"]
 HEADER += ["paper joint", "paper cart.", "paper x", "paper y", "paper z"]
@@ -472,7 +472,7 @@ def write_outputs(cfg: StudyConfig, rows: list[StudyRow], results: dict, info: d
         f"{info['budget']}; preset {cfg.preset}, seed {cfg.seed}. Ours: joint MSE of normalised actions, "
         "Cartesian MSE in m² (positions) and over the 7 values of section 3.3 (position in m + unit "
         "quaternion, mixed units), mean absolute end-effector distance per axis in m. "
-        "Paper: Table 1 as printed."
+        "Paper: Table 1, DIRI rows in our axes (its x and z swapped)."
     )
     skipped = "".join(f"\n- {k}: skipped ({why})" for k, why in info["skipped"])
     refs = info.get("references") or {}

@@ -7,6 +7,7 @@ import pytest
 
 from dirigent.evaluation.metrics import EvalCollector, compute_metrics
 from dirigent.evaluation.paper_numbers import ROWS, TABLE1, rows_for
+from dirigent.evaluation.report import comparison_rows
 
 # 3 frames, 2 normalised actions, 2 arms.
 PRED_N = np.array([[0.0, 0.0], [1.0, 1.0], [0.5, -0.5]])
@@ -84,6 +85,17 @@ def test_paper_rows_by_split_kind():
     assert [r.name for r in rows_for("train-task=lift", robot="nico")] == ["EMIL Average from all tasks"]
     assert rows_for("task=lift", robot="nico") == [] and rows_for("task=lift") == []
     assert ROWS["DIRI fold 10"].cartesian_loss == 0.111 and ROWS["HoRoPose DIRI fold 10"].x == 0.226
+
+
+def test_paper_diri_axes_in_the_base_frame():
+    """The paper's x is up-down and its z the depth: beside ours (x forward, z up) they swap, EMIL stays."""
+    assert ROWS["DIRI fold 10"].base_frame == (0.041, 0.060, 0.043)
+    assert ROWS["DIRI fold 10 Pose 2D"].base_frame == (0.057, 0.064, 0.068)
+    assert ROWS["EMIL Random 90:10"].base_frame == (0.003, 0.004, 0.004)
+    ours = {"split": "person=p3", "steps": 1, "joint_mse": 0.0, "cartesian_mse": 0.0}
+    ours["axis_error_m"] = {"x": 0.1, "y": 0.2, "z": 0.3}
+    rows = dict(comparison_rows(ours))
+    assert rows["paper: DIRI fold 10"][2:] == [0.041, 0.060, 0.043]
 
 
 def test_pose7_mse_sign_invariant():

@@ -20,7 +20,9 @@ NOTE = (
     "Joint loss: MSE of normalised actions (ours: min-max to [-1, 1] per joint; the paper does not state "
     "its normalisation). Cartesian loss: MSE of end-effector positions (ours in m^2; the paper's unit is not "
     "stated, so compare that column with care). X/Y/Z: mean absolute end-effector distance along each axis "
-    "in metres, averaged over both arms."
+    "in metres, averaged over both arms, in the robot's base frame (x forward = depth, y lateral, z up); the "
+    "paper's DIRI rows are shown in the same axes (its text names its x up-down and its z the depth, so its "
+    "x and z are swapped here)."
 )
 
 
@@ -43,7 +45,7 @@ def _our_values(metrics: dict[str, Any]) -> list[float]:
 
 
 def _paper_values(row: PaperRow) -> list[float]:
-    return [row.joint_loss, row.cartesian_loss, row.x, row.y, row.z]
+    return [row.joint_loss, row.cartesian_loss, *row.base_frame]
 
 
 def comparison_rows(metrics: dict[str, Any]) -> list[tuple[str, list[float]]]:

@@ -38,12 +38,14 @@ class RobotSetup:
     """Hand motor value of the relaxed hand (all motors)."""
 
 
-# Boxes of 40 x 50 x 30 cm (the paper's range) inside CycleIK's workspace; every corner was checked reachable.
+# The paper's range of motion: 40 cm on its x-axis, 50 on y, 30 on z, where its x is up-down and its z the depth
+# lost in 2D images (section 5). In NICOL's base frame (x forward, z up) that is 30 cm deep x 50 cm wide x 40 cm
+# high, inside CycleIK's workspace; every corner is reached (tests/sim/test_demonstration.py).
 SETUPS = {
     "nicol": RobotSetup(
         boxes={
-            "right": ((0.25, -0.70, 0.97), (0.65, -0.20, 1.27)),
-            "left": ((0.25, 0.20, 0.97), (0.65, 0.70, 1.27)),
+            "right": ((0.30, -0.70, 0.92), (0.60, -0.20, 1.32)),
+            "left": ((0.30, 0.20, 0.92), (0.60, 0.70, 1.32)),
         },
         shoulder_link={"right": "r_link2", "left": "l_link2"},
         mirror={"right": "l", "left": "r"},

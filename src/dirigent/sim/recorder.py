@@ -32,7 +32,8 @@ from .participants import Participant, check_traits, load_participants
 from .scene import SceneRenderer, SceneStyle, scene_style
 
 # 2: CycleIK-like robot posture, held hands, whole-arm imitation with anticipation, sensor noise.
-SIMULATOR_VERSION = 2
+# 3: the paper's range on the paper's axes: NICOL's boxes 30 cm deep and 40 cm high (were 40 deep, 30 high).
+SIMULATOR_VERSION = 3
 
 
 @dataclasses.dataclass
