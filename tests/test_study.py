@@ -84,7 +84,10 @@ def test_study_trains_evaluates_tabulates_and_resumes(tmp_path, capsys):
     assert "| steps50 | DIRI fold 10 + 50 iterative denoising steps |" in md and "0.009" in md
     assert " ± " in md and "### Work per row" in md and "### The paper's claims" in md
     assert "The unseen person is harder than the random split | random vs fold" in md
-    assert "its x column is our z" in md
+    assert "its x column as our z" in md
+    # the paper's fold 10 (printed x 0.043, z 0.041) in our axes: x is depth, z up
+    fold_line = next(line for line in md.splitlines() if line.startswith("| fold | DIRI fold 10 |"))
+    assert fold_line.endswith("| 0.01 | 0.111 | 0.041 | 0.06 | 0.043 |")
     assert "<table>" in (out / "study.html").read_text()
     assert "Wall time of the whole study:" in md and result["info"]["wall_minutes_total"] > 0
     assert all(r["wall_seconds"] > 0 for r in result["rows"].values())

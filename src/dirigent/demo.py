@@ -305,11 +305,11 @@ td,th{{border:1px solid #ccc;padding:4px 8px;text-align:right}}</style></head><b
 Cartesian MSE: mean squared end-effector position error in m². x, y, z: mean absolute end-effector
 distance per axis in metres, averaged over both arms, in NICOL's base frame (x forward: the depth the
 camera sees; y lateral; z up). The paper's rows are from its Table 1 (real DIRI data, 20 epochs on a GPU),
-its x (up-down) and z (depth) swapped into our axes; ours come from a small simulated dataset and a short CPU training, so they
-show the pipeline, not the paper's scale. The reference rows answer the training frames' mean pose for
-every image: a model that learned from the images must beat them. The pose-oracle floor rows are what a
-small model on the simulator's exact keypoints of the person reaches on the same split (`dirigent sim
-difficulty`): perfect perception, the human imitation error left in.</p>
+its x (up-down) and z (depth) swapped into our axes; ours come from a small simulated dataset and a short
+CPU training, so they show the pipeline, not the paper's scale. The reference rows answer the training
+frames' mean pose for every image: a model that learned from the images must beat them. The pose-oracle
+floor rows are what a small model on the simulator's exact keypoints of the person reaches on the same
+split (`dirigent sim difficulty`): perfect perception, the human imitation error left in.</p>
 {figures}
 </body></html>
 """

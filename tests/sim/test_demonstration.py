@@ -124,7 +124,9 @@ def test_nicol_boxes_have_the_papers_range_and_every_corner_is_reached(robot):
         lo, hi = (np.array(c) for c in setup.boxes[arm])
         np.testing.assert_allclose(hi - lo, [0.30, 0.50, 0.40], atol=1e-9)
         ik = arm_ik(robot, arm)
-        corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+        corners = np.array(
+            [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
+        )
         rest, rot = ik.recording_posture(np.zeros(ik.dof), np.zeros(3))
         _, err = ik.solve(corners, rest, rot)
         assert err.max() < 1e-3, f"{arm} arm misses a box corner by {err.max() * 1000:.1f} mm"

@@ -3,8 +3,8 @@
 Units as printed in the paper: joint loss and Cartesian loss are MSEs (the paper does not state the joint
 normalisation or the Cartesian unit), the axis columns are mean absolute end-effector distances in metres.
 
-Axes: the rows keep the paper's x / y / z as printed. For DIRI the paper's x is up-down, y the lateral reach and
-z the depth lost in 2D images (section 5: "the x-axis is the easiest ... the up-down movement range", "the
+Axes: the rows keep the paper's x / y / z as printed. For DIRI the paper's x is up-down, y the lateral reach
+and z the depth lost in 2D images (section 5: "the x-axis is the easiest ... the up-down movement range", "the
 z-axis is the hardest, presumably because much of the depth dimension is lost"; the pose ablation blames z on
 "distance-dependent hand sizes"). Ours are NICOL's base frame (x forward = depth, y lateral, z up), so
 `PaperRow.base_frame` swaps the DIRI rows' x and z before they are shown beside ours. The paper states no axis

@@ -38,9 +38,9 @@ class RobotSetup:
     """Hand motor value of the relaxed hand (all motors)."""
 
 
-# The paper's range of motion: 40 cm on its x-axis, 50 on y, 30 on z, where its x is up-down and its z the depth
-# lost in 2D images (section 5). In NICOL's base frame (x forward, z up) that is 30 cm deep x 50 cm wide x 40 cm
-# high, inside CycleIK's workspace; every corner is reached (tests/sim/test_demonstration.py).
+# The paper's range of motion: 40 cm on its x-axis, 50 on y, 30 on z, where its x is up-down and its z
+# the depth lost in 2D images (section 5). In NICOL's base frame (x forward, z up) that is 30 cm deep x
+# 50 cm wide x 40 cm high, inside CycleIK's workspace; every corner is reached (tests/sim/test_demonstration).
 SETUPS = {
     "nicol": RobotSetup(
         boxes={

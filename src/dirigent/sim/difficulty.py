@@ -273,7 +273,7 @@ def measure(
     return result
 
 
-# The paper's DIRIGENt on real images (Table 1) in our axes: its x is up-down (our z), its z the depth (our x).
+# The paper's DIRIGENt on real images (Table 1) in our axes: its x is up-down (our z), its z the depth (x).
 PAPER_FOLD10 = {"x_mm": 41.0, "y_mm": 60.0, "z_mm": 43.0, "joint_mse": 0.010}
 PAPER_RANDOM = {"x_mm": 2.0, "y_mm": 3.0, "z_mm": 2.0, "joint_mse": 0.0001}
 
