@@ -87,5 +87,7 @@ def test_cli_on_a_recorded_dataset(tiny_dataset, tmp_path, capsys):
     assert (out / "difficulty.png").stat().st_size > 1000
     text = (out / "difficulty.md").read_text()
     assert "pose oracle, MLP (2D + depth)" in text and "paper, DIRI fold 10" in text
+    # the paper's fold 10 in our axes (printed 43 / 60 / 41: its x is up-down, its z the depth)
+    assert "| paper, DIRI fold 10 | DIRIGENt on real images | | 41 | 60 | 43 |" in text
     assert main(["sim", "difficulty", str(root), "--holdout", "nobody", "--out", str(out)]) == 2
     assert "not a participant" in capsys.readouterr().err

@@ -25,6 +25,7 @@ import numpy as np
 import torch
 
 from dirigent.data.keypoints import COCO17, COCO17_ARMS, KEYPOINTS_DEPTH_KEY, KEYPOINTS_KEY
+from dirigent.evaluation.paper_numbers import ROWS
 
 ARM_KP = [COCO17.index(n) for n in COCO17_ARMS]
 
@@ -273,9 +274,15 @@ def measure(
     return result
 
 
-# The paper's DIRIGENt on real images (Table 1) in our axes: its x is up-down (our z), its z the depth (x).
-PAPER_FOLD10 = {"x_mm": 41.0, "y_mm": 60.0, "z_mm": 43.0, "joint_mse": 0.010}
-PAPER_RANDOM = {"x_mm": 2.0, "y_mm": 3.0, "z_mm": 2.0, "joint_mse": 0.0001}
+def _paper(name: str) -> dict[str, float]:
+    """A Table 1 row of the paper's DIRIGENt on real images, in mm and in our axes (`PaperRow.base_frame`)."""
+    row = ROWS[name]
+    mm = {f"{a}_mm": round(v * 1000, 1) for a, v in zip("xyz", row.base_frame, strict=True)}
+    return {**mm, "joint_mse": row.joint_loss}
+
+
+PAPER_FOLD10 = _paper("DIRI fold 10")
+PAPER_RANDOM = _paper("DIRI random 90:10")
 
 
 def table(result: dict[str, Any]) -> str:
