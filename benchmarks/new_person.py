@@ -5,9 +5,10 @@
 
 Builds `--count` people with `dirigent sim build-participants --seed SEED` (body shape, colours, stance and
 imitation habits all drawn from that seed), records them imitating NICOL with the run's recording settings
-(`--recordings` x `--seconds`, 128 px), predicts every frame with `Imitator.from_pretrained(RUN)` (what a user
-runs, one frame at a time) and compares the end-effector error per axis with the mean-pose reference (the
-run's training frames' mean end-effector positions). Writes OUT/new_person.json and prints the table.
+(`--recordings` x `--seconds` at `--camera-fps`, 128 px), predicts every frame with
+`Imitator.from_pretrained(RUN)` (what a user runs, one frame at a time) and compares the end-effector error
+per axis with the mean-pose reference (the run's training frames' mean end-effector positions). Writes
+OUT/new_person.json and prints the table.
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--count", type=int, default=2)
     ap.add_argument("--recordings", type=int, default=2)
     ap.add_argument("--seconds", type=float, default=20.0)
+    ap.add_argument("--camera-fps", type=float, default=15.0, help="camera rate (Hz)")
     args = ap.parse_args(argv)
 
     import torch
@@ -52,7 +54,8 @@ def main(argv: list[str] | None = None) -> int:
             return rc
     rc = cli(["sim", "record", "--out", str(data), "--participants", str(args.count), "--participants-dir",
               str(people), "--recordings", str(args.recordings), "--seconds", str(args.seconds),
-              "--resolution", "128", "--seed", str(args.seed)])  # fmt: skip
+              "--camera-fps", str(args.camera_fps), "--resolution", "128",
+              "--seed", str(args.seed)])  # fmt: skip
     if rc:
         return rc
     meta = load_meta(data)

@@ -10,9 +10,10 @@ from dirigent.cli import main
 def test_demo_writes_the_report_and_resumes(tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("DIRIGENT_PROGRESS", "0")
     out = tmp_path / "demo"
-    argv = ["demo", "--out", str(out), "--participants", "2", "--seconds", "4", "--resolution", "64",
+    argv = ["demo", "--out", str(out), "--participants", "2", "--recordings", "2", "--seconds", "4",
+            "--camera-fps", "10", "--resolution", "64",
             "--preset", "tiny", "--epochs", "1", "--train-minutes", "5", "--report-frames", "2",
-            "--steps", "12"]
+            "--steps", "12"]  # fmt: skip
     assert main(argv) == 0
     report = out / "report"
     for name in ("index.html", "metrics.md", "metrics.json", "frames.png", "trajectory.png"):
@@ -26,6 +27,8 @@ def test_demo_writes_the_report_and_resumes(tmp_path, monkeypatch, capsys):
     page = (report / "index.html").read_text()
     assert "unseen person (participant-01)" in page and "paper: DIRI fold 10" in page
     assert "report:" in capsys.readouterr().out
+    recorded = json.loads((out / "data/meta/sim_record.json").read_text())
+    assert (recorded["recordings"], recorded["streams"]["camera_fps"]) == (2, 10.0)
     plan = json.loads((out / "plan.json").read_text())
     assert (plan["preset"], plan["recipe"], plan["steps"]) == ("tiny", "cpu", 12) and plan["cpu"]["isa"]
     state = json.loads((out / "run/checkpoints/last/training_state/training_state.json").read_text())

@@ -41,6 +41,9 @@ class DemoConfig:
     better to the unseen person than one of 40 s, benchmarks/learning_curve.py)."""
     seconds: float = 20.0
     """Length of each recording (s); at 15 frames/s this gives about 300 frames per recording."""
+    camera_fps: float = 15.0
+    """Camera frame rate (Hz) of the recordings (fewer frames per second of robot motion: 3 x 60 s at 3.33 Hz
+    holds the same frames as 2 x 20 s at 15 Hz; README, "Sparser frames, more motion")."""
     resolution: int = 128
     """Stored frame size (px); the model sees its preset's image size (64 x 64; small128: 128 x 128)."""
     train_minutes: float = 22.0
@@ -334,6 +337,8 @@ def demo(cfg: DemoConfig) -> Path:
             str(cfg.seconds),
             "--resolution",
             str(cfg.resolution),
+            "--camera-fps",
+            str(cfg.camera_fps),
             "--seed",
             str(cfg.seed),
         ]

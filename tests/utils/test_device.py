@@ -14,6 +14,17 @@ def test_cpu_info_names_model_and_isa(monkeypatch: pytest.MonkeyPatch):
     assert device.cpu_has_amx_bf16() == (info["isa"] == "AMX-BF16")
 
 
+def test_cpuinfo_model_names_family_and_model_number():
+    text = (
+        "processor\t: 0\nvendor_id\t: AuthenticAMD\ncpu family\t: 25\nmodel\t\t: 1\n"
+        "model name\t: AMD EPYC\nflags\t\t: fpu avx2 fma\n\nprocessor\t: 1\ncpu family\t: 25\n"
+        "model\t\t: 1\nmodel name\t: AMD EPYC\nflags\t\t: fpu avx2 fma\n"
+    )
+    flags, model = device.parse_cpuinfo(text)
+    assert model == "AMD EPYC (family 25, model 1)" and "avx2" in flags and "amx_bf16" not in flags
+    assert device.parse_cpuinfo("model name\t: Some Xeon\n")[1] == "Some Xeon"
+
+
 def test_onednn_cap_turns_an_amx_machine_into_an_avx2_one(monkeypatch: pytest.MonkeyPatch):
     flags = frozenset({"avx2", "avx512f", "amx_bf16"})
     monkeypatch.setattr(device, "_cpu_flags_and_model", lambda: (flags, "Some Xeon"))
