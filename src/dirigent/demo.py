@@ -78,7 +78,8 @@ def _cli(argv: list[str]) -> None:
 
 MIN_EPOCHS = 5.0
 """`--preset auto` on a CPU takes the `cpu` preset when it gets at least this many epochs in the budget, else
-`small` (a third of its cost): on a first-generation Zen EPYC the cpu preset gets 2.9 epochs in 22 minutes."""
+`small` (a third of its cost): on a first-generation Zen EPYC the cpu preset gets 2.9 epochs in 22 minutes, on
+a Zen 3 EPYC 5.7 (README, "What `make demo` measured")."""
 
 
 def auto_candidates(name: str) -> list[str]:
