@@ -13,19 +13,14 @@ def parse_cpuinfo(text: str) -> tuple[frozenset[str], str]:
     """Flags and model of the first CPU in /proc/cpuinfo text; the model names its family and model number
     ("AMD EPYC (family 25, model 1)"), since VMs often report a bare "AMD EPYC" for generations that differ
     2-3x in speed."""
-    flags: set[str] = set()
     fields: dict[str, str] = {}
     for line in text.splitlines():
         key, _, value = line.partition(":")
-        key = key.strip()
-        if key == "flags" and not flags:
-            flags = set(value.split())
-        elif key in ("model name", "cpu family", "model") and key not in fields:
-            fields[key] = value.strip()
+        fields.setdefault(key.strip(), value.strip())
     model = fields.get("model name", "")
     if model and "cpu family" in fields and "model" in fields:
         model = f"{model} (family {fields['cpu family']}, model {fields['model']})"
-    return frozenset(flags), model
+    return frozenset(fields.get("flags", "").split()), model
 
 
 @functools.cache
