@@ -5,6 +5,11 @@ what perfect 2D perception of that person allows.
 
     .venv/bin/python benchmarks/oracle_per_arm.py --data outputs/demo/data --participant participant-09
 
+With `--test-data DIR` the oracles train on DATA's people other than `--participant` (what a run trained on
+that split saw) and are scored on every person of DIR instead, e.g. the new people that
+`benchmarks/new_person.py` records (`--test-data outputs/new_person/data`): the floor for a body from
+another phenotype seed.
+
 Writes OUT/oracle_per_arm.json and prints it.
 """
 
@@ -24,40 +29,32 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--data", type=Path, default=Path("outputs/demo/data"))
     ap.add_argument("--participant", default="participant-09", help="the person left out")
     ap.add_argument("--out", type=Path, default=Path("outputs/oracle_per_arm"))
+    ap.add_argument("--test-data", type=Path, default=None, help="score on every person of this dataset")
     args = ap.parse_args(argv)
 
     from dirigent.data.meta import load_meta
     from dirigent.robots import load_robot
-    from dirigent.sim.difficulty import OracleConfig, features, fit_predict, load_labels
+    from dirigent.sim.difficulty import OracleConfig, load_labels
     from dirigent.utils.device import cpu_info
 
     robot = load_robot(load_meta(args.data).robot)
     labels = load_labels(args.data, robot)
-    test = np.flatnonzero(labels.participant == args.participant)
     train = np.flatnonzero(labels.participant != args.participant)
-    if not len(test):
+    if len(train) == len(labels.participant) and args.test_data is None:
         ap.error(
             f"{args.data}: no frames of {args.participant!r}; participants: {sorted(set(labels.participant))}"
         )
+    if args.test_data is None:
+        tests = {args.participant: (labels, np.flatnonzero(labels.participant == args.participant))}
+    else:
+        other = load_labels(args.test_data, robot)
+        tests = {p: (other, np.flatnonzero(other.participant == p)) for p in sorted(set(other.participant))}
     cfg = OracleConfig()
-    preds = {"mean_pose": np.broadcast_to(labels.ee[train].mean(0), labels.ee[test].shape)}
-    for depth, name in ((False, "oracle_2d"), (True, "oracle_2d_depth")):
-        x, xt = features(labels, train, depth), features(labels, test, depth)
-        flat = fit_predict(x, labels.ee[train].reshape(len(train), -1), xt, cfg)
-        preds[name] = flat.reshape(len(test), -1, 3)
-    result: dict = {"data": str(args.data), "participant": args.participant, "frames": int(len(test))}
-    for name, pred in preds.items():
-        err = (pred - labels.ee[test]) * 1000
-        result[name] = {
-            arm: {
-                "mae_mm": dict(zip("xyz", np.abs(err[:, i]).mean(0).round(1).tolist(), strict=True)),
-                "bias_mm": dict(zip("xyz", err[:, i].mean(0).round(1).tolist(), strict=True)),
-            }
-            for i, arm in enumerate(robot.arms)
-        }
-        result[name]["both_arms_mae_mm"] = dict(
-            zip("xyz", np.abs(err).mean((0, 1)).round(1).tolist(), strict=True)
-        )
+    result: dict = {"data": str(args.data), "trained_without": args.participant, "people": {}}
+    if args.test_data is not None:
+        result["test_data"] = str(args.test_data)
+    for person, (held, test) in tests.items():
+        result["people"][person] = score(labels, train, held, test, robot.arms, cfg)
     result["cpu"], result["date"] = cpu_info(), time.strftime("%Y-%m-%d")
     args.out.mkdir(parents=True, exist_ok=True)
     path = args.out / "oracle_per_arm.json"
@@ -65,6 +62,31 @@ def main(argv: list[str] | None = None) -> int:
     print(json.dumps(result, indent=1))
     print(path)
     return 0
+
+
+def score(labels, train: np.ndarray, held, test: np.ndarray, arms, cfg) -> dict:
+    """Per-arm mean absolute error and bias (mm) of the mean pose and both oracles on `held`'s `test` rows."""
+    from dirigent.sim.difficulty import features, fit_predict
+
+    truth = held.ee[test]
+    preds = {"mean_pose": np.broadcast_to(labels.ee[train].mean(0), truth.shape)}
+    for depth, name in ((False, "oracle_2d"), (True, "oracle_2d_depth")):
+        x, xt = features(labels, train, depth), features(held, test, depth)
+        preds[name] = fit_predict(x, labels.ee[train].reshape(len(train), -1), xt, cfg).reshape(truth.shape)
+    out: dict = {"frames": int(len(test))}
+    for name, pred in preds.items():
+        err = (pred - truth) * 1000
+        out[name] = {
+            arm: {
+                "mae_mm": dict(zip("xyz", np.abs(err[:, i]).mean(0).round(1).tolist(), strict=True)),
+                "bias_mm": dict(zip("xyz", err[:, i].mean(0).round(1).tolist(), strict=True)),
+            }
+            for i, arm in enumerate(arms)
+        }
+        out[name]["both_arms_mae_mm"] = dict(
+            zip("xyz", np.abs(err).mean((0, 1)).round(1).tolist(), strict=True)
+        )
+    return out
 
 
 if __name__ == "__main__":

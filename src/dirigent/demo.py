@@ -322,6 +322,8 @@ split (`dirigent sim difficulty`): perfect perception, the human imitation error
 
 def demo(cfg: DemoConfig) -> Path:
     """Run the demo; returns the report folder."""
+    from dirigent.utils.device import cpu_label
+
     t0 = time.time()
     data, run, report = cfg.out / "data", cfg.out / "run", cfg.out / "report"
     _cli(
@@ -427,9 +429,8 @@ def demo(cfg: DemoConfig) -> Path:
         f"{meta.n_frames} simulated frames of {len(meta.participants)} people; trained on {len(seen_people)} "
         f"of them (split {split}, preset {preset}, recipe {cfg.recipe}, "
         f"{metrics['checkpoint']['step']} steps of batch {plan['batch_size']}, budget {cfg.train_minutes:g} "
-        "min), evaluated with "
-        f"{metrics['steps']} denoising step(s). Machine: {plan['cpu']['model']} ({plan['cpu']['isa']}, "
-        f"{plan['cpu']['cores']} cores). Whole demo: {minutes:.1f} min."
+        f"min), evaluated with {metrics['steps']} denoising step(s). Machine: {cpu_label(plan['cpu'])}. "
+        f"Whole demo: {minutes:.1f} min."
     )
     _index_html(report, table, {"summary": summary, "figures": figures})
     print("\n" + table)

@@ -678,7 +678,7 @@ def study(cfg: StudyConfig) -> dict[str, dict[str, Any]]:
         write_json_atomic(refs, reference_rows(cfg, meta, None if emil else people[k]))
         write_json_atomic(cfg.out / "rows" / "_references_time.json", {"wall_seconds": time.time() - t_ref})
     ref_time = cfg.out / "rows" / "_references_time.json"
-    from dirigent.utils.device import cpu_info
+    from dirigent.utils.device import cpu_info, cpu_label
 
     cpu = cpu_info()
     wall = sum(r.get("wall_seconds") or 0.0 for r in results.values())
@@ -695,7 +695,7 @@ def study(cfg: StudyConfig) -> dict[str, dict[str, Any]]:
         "skipped": skipped,
         "minutes": round((time.time() - t0) / 60, 2),
         "wall_minutes_total": round(wall / 60, 2),
-        "cpu": f"{cpu['model']} ({cpu['isa']}, {cpu.get('cores', '?')} cores)",
+        "cpu": cpu_label(cpu),
         "study_preset": cfg.study_preset or None,
     }
     write_outputs(cfg, rows, results, info)

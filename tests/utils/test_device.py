@@ -35,3 +35,8 @@ def test_onednn_cap_turns_an_amx_machine_into_an_avx2_one(monkeypatch: pytest.Mo
     assert device.cpu_info()["isa"] == "AVX2 (ONEDNN_MAX_CPU_ISA=AVX2; the CPU has AMX-BF16)"
     monkeypatch.setenv("ONEDNN_MAX_CPU_ISA", "AVX512_CORE_AMX")
     assert device.cpu_has_amx_bf16()
+
+
+def test_cpu_label_is_one_line_without_nested_brackets():
+    cpu = {"model": "AMD EPYC (family 25, model 1)", "isa": "AVX2", "cores": "2"}
+    assert device.cpu_label(cpu) == "AMD EPYC (family 25, model 1); AVX2; 2 cores"

@@ -73,6 +73,11 @@ def cpu_info() -> dict[str, str]:
     }
 
 
+def cpu_label(cpu: dict[str, str]) -> str:
+    """One line for reports: 'AMD EPYC (family 25, model 1); AVX2; 2 cores'."""
+    return f"{cpu.get('model', '?')}; {cpu.get('isa', '?')}; {cpu.get('cores', '?')} cores"
+
+
 def default_device() -> torch.device:
     return torch.device("cuda" if torch.cuda.is_available() else "cpu")
 
