@@ -7,7 +7,9 @@ axis (each epoch's checkpoint through `evaluate`); then `best` (lowest validatio
         --batch-size 16 --out RUN --val-person auto --save-every-epoch true --save-best true
     .venv/bin/python benchmarks/person_validation.py --run RUN
 
-Writes RUN/person_validation.json and .png (validation vs unseen-person error per epoch).
+Writes RUN/person_validation.json and .png (validation vs unseen-person error per epoch). A run trained
+without `--val-person` gets the same curve, its validation on held-back frames of the training people, with
+the unseen person's mean-pose reference as lines.
 """
 
 from __future__ import annotations
@@ -33,7 +35,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
 
     from dirigent.data import load_meta
-    from dirigent.demo import _aggregate
+    from dirigent.demo import _aggregate, _mean_pose_groups
     from dirigent.evaluation.evaluate import evaluate
     from dirigent.training.config import load_train_config
     from dirigent.training.loop import SPLIT_FILE
@@ -41,18 +43,22 @@ def main(argv: list[str] | None = None) -> int:
     from dirigent.utils.io import read_json, write_json_atomic
 
     cfg = load_train_config(args.run)
-    if not cfg.val_person:
-        print(f"person_validation: {args.run} was not trained with --val-person", file=sys.stderr)
-        return 2
     meta = load_meta(cfg.data)
     split = read_json(args.run / SPLIT_FILE)
     owner = np.asarray(meta.frame_participant)
     test = np.asarray(split["test_indices"], dtype=np.int64)
-    val_person = str(owner[split["val_indices"][0]])
+    val_person = str(owner[split["val_indices"][0]]) if cfg.val_person else None
     trained = set(owner[np.setdiff1d(np.arange(meta.n_frames), test)])
     unseen = [p for p in meta.participants if p not in trained]
     seen = [p for p in meta.participants if p in trained and p != val_person]
     history = read_json(args.run / "history.json")
+    if not unseen:
+        print(f"person_validation: {args.run}'s test split holds no unseen person", file=sys.stderr)
+        return 2
+    mean_pose = {
+        k.split(": ", 1)[1]: {a: 1000 * v for a, v in g["axis_error_m"].items()}
+        for k, g in _mean_pose_groups(meta, args.run, unseen[0]).items()
+    }
 
     def groups(checkpoint: str) -> dict[str, Any]:
         m = evaluate(args.run, checkpoint=checkpoint, max_frames=args.max_frames, write=False, figures=False)
@@ -77,7 +83,8 @@ def main(argv: list[str] | None = None) -> int:
         )
         u = epochs[-1]["unseen"]
         print(
-            f"epoch {epochs[-1]['epoch']}: validation ({val_person}) {epochs[-1]['val_ee_error_mm']:.0f} mm, "
+            f"epoch {epochs[-1]['epoch']}: validation ({val_person or 'held-back frames'}) "
+            f"{epochs[-1]['val_ee_error_mm']:.0f} mm, "
             f"unseen x/y/z {u['x']:.0f} / {u['y']:.0f} / {u['z']:.0f} mm",
             file=sys.stderr,
         )
@@ -87,10 +94,12 @@ def main(argv: list[str] | None = None) -> int:
         "cpu": cpu_info(),
         "validation_person": val_person,
         "unseen": unseen,
+        "mean_pose_mm": mean_pose,
         "epochs": epochs,
-        "best": {"checkpoint": "best", **groups("best")},
-        "last": {"checkpoint": "last", **groups("last")},
     }
+    for k in ("best", "last"):
+        if (args.run / "checkpoints" / k).exists():
+            result[k] = {"checkpoint": k, **groups(k)}
     if len(epochs) > 2:
         v = [e["val_ee_error_mm"] for e in epochs]
         t = [np.mean(list(e["unseen"].values())) for e in epochs]
@@ -98,6 +107,8 @@ def main(argv: list[str] | None = None) -> int:
     write_json_atomic(args.run / "person_validation.json", result)
     figure(result, args.run / "person_validation.png")
     for k in ("best", "last"):
+        if k not in result:
+            continue
         u = result[k]["unseen"]
         print(f"{k}: unseen x/y/z {u['x']:.0f} / {u['y']:.0f} / {u['z']:.0f} mm")
     print(args.run / "person_validation.json")
@@ -116,15 +127,19 @@ def figure(result: dict[str, Any], path: Path) -> None:
         ep,
         [e["val_ee_error_mm"] for e in result["epochs"]],
         "o-",
-        label=f"validation: {result['validation_person']} (mean of x / y / z)",
+        label=f"validation: {result['validation_person'] or 'held-back frames of the seen people'} (mean)",
     )
-    for a in "xyz":
-        ax.plot(ep, [e["unseen"][a] for e in result["epochs"]], ".--", label=f"unseen {a}")
+    ref = next((v for k, v in result.get("mean_pose_mm", {}).items() if k.startswith("unseen")), None)
+    for a, colour in zip("xyz", ("C1", "C2", "C3"), strict=True):
+        ax.plot(ep, [e["unseen"][a] for e in result["epochs"]], ".--", color=colour, label=f"unseen {a}")
+        if ref is not None:
+            ax.axhline(ref[a], color=colour, lw=0.8, alpha=0.5, label=f"unseen {a}: mean pose")
+    if ref is not None:
+        ax.axhline(0.6 * ref["x"], color="C1", lw=0.8, ls=":", label="unseen x: 0.6x the mean pose")
     ax.set_xlabel("epoch")
     ax.set_ylabel("end-effector error (mm)")
-    ax.set_title(
-        f"held-back person vs unseen person, {result['cpu']['model']} ({result['cpu']['isa']})", fontsize=9
-    )
+    what = "held-back person" if result["validation_person"] else "validation"
+    ax.set_title(f"{what} vs unseen person, {result['cpu']['model']}, {result['cpu']['isa']}", fontsize=9)
     ax.legend(fontsize=7)
     ax.grid(alpha=0.3)
     fig.tight_layout()
