@@ -5,7 +5,7 @@
 
 Builds `--count` people with `dirigent sim build-participants --seed SEED` (body shape, colours, stance and
 imitation habits all drawn from that seed), records them imitating NICOL with the run's recording settings
-(`--recordings` x `--seconds` at `--camera-fps`, 128 px), predicts every frame with
+(`--recordings` x `--seconds` at `--camera-fps`, 128 px, `--shadows`), predicts every frame with
 `Imitator.from_pretrained(RUN)` (what a user runs, one frame at a time) and compares the end-effector error
 per axis with the mean-pose reference (the run's training frames' mean end-effector positions). Writes
 OUT/new_person.json and prints the table.
@@ -34,6 +34,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--recordings", type=int, default=2)
     ap.add_argument("--seconds", type=float, default=20.0)
     ap.add_argument("--camera-fps", type=float, default=15.0, help="camera rate (Hz)")
+    ap.add_argument(
+        "--shadows",
+        choices=("true", "false"),
+        default=None,
+        help="render shadows (default: as in the run's data)",
+    )
     args = ap.parse_args(argv)
 
     import torch
@@ -47,6 +53,10 @@ def main(argv: list[str] | None = None) -> int:
     from dirigent.utils.io import read_json, write_json_atomic
 
     people, data = args.out / "participants", args.out / "data"
+    run_cfg = load_train_config(args.run)
+    if args.shadows is None:  # a run trained on shadowed frames is scored on shadowed frames
+        rec = Path(run_cfg.data) / "meta" / "sim_record.json"
+        args.shadows = str(bool(rec.exists() and read_json(rec).get("shadows", False))).lower()
     if not any(people.glob("*.npz")):
         rc = cli(["sim", "build-participants", "--out", str(people), "--count", str(args.count),
                   "--seed", str(args.seed), "--prefix", f"newperson-s{args.seed}"])  # fmt: skip
@@ -55,7 +65,7 @@ def main(argv: list[str] | None = None) -> int:
     rc = cli(["sim", "record", "--out", str(data), "--participants", str(args.count), "--participants-dir",
               str(people), "--recordings", str(args.recordings), "--seconds", str(args.seconds),
               "--camera-fps", str(args.camera_fps), "--resolution", "128",
-              "--seed", str(args.seed)])  # fmt: skip
+              "--seed", str(args.seed), "--shadows", args.shadows])  # fmt: skip
     if rc:
         return rc
     meta = load_meta(data)
@@ -70,7 +80,6 @@ def main(argv: list[str] | None = None) -> int:
         p_pred = fk(torch.from_numpy(preds).float()).position.numpy()
         p_true = fk(torch.from_numpy(true)).position.numpy()
     # The mean-pose reference: the run's own training frames' mean end-effector positions.
-    run_cfg = load_train_config(args.run)
     train_meta = load_meta(run_cfg.data)
     test = np.asarray(read_json(args.run / SPLIT_FILE)["test_indices"])
     train_idx = np.setdiff1d(np.arange(train_meta.n_frames), test)
