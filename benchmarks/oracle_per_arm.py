@@ -44,17 +44,20 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(
             f"{args.data}: no frames of {args.participant!r}; participants: {sorted(set(labels.participant))}"
         )
-    if args.test_data is None:
-        tests = {args.participant: (labels, np.flatnonzero(labels.participant == args.participant))}
-    else:
-        other = load_labels(args.test_data, robot)
-        tests = {p: (other, np.flatnonzero(other.participant == p)) for p in sorted(set(other.participant))}
-    cfg = OracleConfig()
+    held = labels if args.test_data is None else load_labels(args.test_data, robot)
+    people = [args.participant] if args.test_data is None else sorted(set(held.participant))
+    test = np.flatnonzero(np.isin(held.participant, people))
+    preds = predict(labels, train, held, test, OracleConfig())  # each oracle fitted once for every person
     result: dict = {"data": str(args.data), "trained_without": args.participant, "people": {}}
     if args.test_data is not None:
         result["test_data"] = str(args.test_data)
-    for person, (held, test) in tests.items():
-        result["people"][person] = score(labels, train, held, test, robot.arms, cfg)
+    for person in people:
+        rows = held.participant[test] == person
+        truth = held.ee[test][rows]
+        result["people"][person] = {
+            "frames": int(rows.sum()),
+            **{name: arm_errors(pred[rows] - truth, robot.arms) for name, pred in preds.items()},
+        }
     result["cpu"], result["date"] = cpu_info(), time.strftime("%Y-%m-%d")
     args.out.mkdir(parents=True, exist_ok=True)
     path = args.out / "oracle_per_arm.json"
@@ -64,28 +67,30 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def score(labels, train: np.ndarray, held, test: np.ndarray, arms, cfg) -> dict:
-    """Per-arm mean absolute error and bias (mm) of the mean pose and both oracles on `held`'s `test` rows."""
+def predict(labels, train: np.ndarray, held, test: np.ndarray, cfg) -> dict[str, np.ndarray]:
+    """End-effector positions [N, arms, 3] of `held`'s `test` rows: the mean pose of `train` and the two
+    oracles fitted on `train` (2D keypoints; 2D + depth)."""
     from dirigent.sim.difficulty import features, fit_predict
 
-    truth = held.ee[test]
-    preds = {"mean_pose": np.broadcast_to(labels.ee[train].mean(0), truth.shape)}
+    shape = held.ee[test].shape
+    preds = {"mean_pose": np.broadcast_to(labels.ee[train].mean(0), shape)}
     for depth, name in ((False, "oracle_2d"), (True, "oracle_2d_depth")):
         x, xt = features(labels, train, depth), features(held, test, depth)
-        preds[name] = fit_predict(x, labels.ee[train].reshape(len(train), -1), xt, cfg).reshape(truth.shape)
-    out: dict = {"frames": int(len(test))}
-    for name, pred in preds.items():
-        err = (pred - truth) * 1000
-        out[name] = {
-            arm: {
-                "mae_mm": dict(zip("xyz", np.abs(err[:, i]).mean(0).round(1).tolist(), strict=True)),
-                "bias_mm": dict(zip("xyz", err[:, i].mean(0).round(1).tolist(), strict=True)),
-            }
-            for i, arm in enumerate(arms)
+        preds[name] = fit_predict(x, labels.ee[train].reshape(len(train), -1), xt, cfg).reshape(shape)
+    return preds
+
+
+def arm_errors(err_m: np.ndarray, arms) -> dict:
+    """Per-arm mean absolute error and bias (mm) of signed errors [N, arms, 3] in metres."""
+    err = err_m * 1000
+    out: dict = {
+        arm: {
+            "mae_mm": dict(zip("xyz", np.abs(err[:, i]).mean(0).round(1).tolist(), strict=True)),
+            "bias_mm": dict(zip("xyz", err[:, i].mean(0).round(1).tolist(), strict=True)),
         }
-        out[name]["both_arms_mae_mm"] = dict(
-            zip("xyz", np.abs(err).mean((0, 1)).round(1).tolist(), strict=True)
-        )
+        for i, arm in enumerate(arms)
+    }
+    out["both_arms_mae_mm"] = dict(zip("xyz", np.abs(err).mean((0, 1)).round(1).tolist(), strict=True))
     return out
 
 

@@ -118,6 +118,8 @@ def main(argv: list[str] | None = None) -> int:
 def figure(result: dict[str, Any], path: Path) -> None:
     import matplotlib
 
+    from dirigent.utils.device import cpu_label
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
@@ -139,7 +141,7 @@ def figure(result: dict[str, Any], path: Path) -> None:
     ax.set_xlabel("epoch")
     ax.set_ylabel("end-effector error (mm)")
     what = "held-back person" if result["validation_person"] else "validation"
-    ax.set_title(f"{what} vs unseen person, {result['cpu']['model']}, {result['cpu']['isa']}", fontsize=9)
+    ax.set_title(f"{what} vs unseen person, {cpu_label(result['cpu'])}", fontsize=9)
     ax.legend(fontsize=7)
     ax.grid(alpha=0.3)
     fig.tight_layout()

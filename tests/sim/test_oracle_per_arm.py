@@ -1,0 +1,27 @@
+"""benchmarks/oracle_per_arm.py on a recorded dataset: one person left out, or every person of another."""
+
+from __future__ import annotations
+
+import json
+import runpy
+from pathlib import Path
+
+BENCH = Path(__file__).resolve().parents[2] / "benchmarks" / "oracle_per_arm.py"
+
+
+def test_test_data_scores_every_person_with_the_same_oracles(tiny_dataset, tmp_path):
+    root, _ = tiny_dataset
+    main = runpy.run_path(str(BENCH))["main"]
+    one, every = tmp_path / "one", tmp_path / "every"
+    assert main(["--data", str(root), "--participant", "participant-01", "--out", str(one)]) == 0
+    assert main(["--data", str(root), "--participant", "participant-01", "--test-data", str(root),
+                 "--out", str(every)]) == 0  # fmt: skip
+    a = json.loads((one / "oracle_per_arm.json").read_text())
+    b = json.loads((every / "oracle_per_arm.json").read_text())
+    assert list(a["people"]) == ["participant-01"] and b["test_data"] == str(root)
+    assert sorted(b["people"]) == ["participant-00", "participant-01"]
+    # both modes fit the oracles on the same people: the person left out gets the same scores either way
+    assert b["people"]["participant-01"] == a["people"]["participant-01"]
+    r = a["people"]["participant-01"]
+    assert r["frames"] > 0 and set(r) == {"frames", "mean_pose", "oracle_2d", "oracle_2d_depth"}
+    assert set(r["oracle_2d_depth"]) == {"left", "right", "both_arms_mae_mm"}
