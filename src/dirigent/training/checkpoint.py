@@ -267,3 +267,30 @@ def load_training_state(
         payload["train_weights"], _ = _read_safetensors(sdir / RAW_WEIGHTS_FILE)
     rng = load_rng_file(sdir / RNG_FILE, rank)
     return state, opt_state, rng, payload
+
+
+def init_policy_from(source: str | Path, model_cfg: Any, robot: Any) -> Any:
+    """A DirigentPolicy with `model_cfg`, the action normalisation and diffusion schedule of the run (or
+    checkpoint, or pretrained_model folder) `source`, and its saved weights: the start of a fine-tuning run.
+    Training-only fields (loss weights, noise sampling) may differ from that run's; the network may not."""
+    from dirigent.models import DirigentPolicy
+    from dirigent.models.checkpoint import check_robot, load_weights, read_meta
+    from dirigent.models.policy import FORMAT
+
+    src = Path(source)
+    if (src / PRETRAINED).is_dir():
+        directory = src / PRETRAINED
+    elif (src / "config.json").is_file() and not (src / "checkpoints").is_dir():
+        directory = src
+    else:
+        directory = resolve_checkpoint(src, "last") / PRETRAINED
+    config_path, meta = read_meta(directory, (FORMAT,))
+    check_robot(config_path, meta["robot"], robot)
+    norm, scheduler = meta["normalization"], meta.get("scheduler")
+    policy = DirigentPolicy(model_cfg, robot, normalization=norm, scheduler=scheduler)
+    try:
+        load_weights(directory, meta, policy.network)
+    except ValueError as e:
+        hint = "train with the preset and model flags of that run"
+        raise ValueError(f"--init-from {source}: {e}; {hint}") from None
+    return policy

@@ -74,6 +74,10 @@ class TrainConfig:
     """Seed of the split, the weight init, the sampler and the diffusion noise."""
     resume: bool = False
     """Continue the run in --out from checkpoints/last (with its saved config; flags given now override)."""
+    init_from: str | None = None
+    """Fine-tune: start from the saved (EMA) weights and the action normalisation of this run (RUN, or a
+    checkpoint folder of it) instead of a random init, e.g. a run trained on many simulated people before a
+    lab's own recordings. The network must match that run's (same preset and model flags that shape it)."""
     max_steps: int | None = None
     """Stop once the run has made this many optimizer steps in total (this invocation only; not inherited)."""
     time_budget: float | None = None
@@ -143,6 +147,8 @@ class TrainConfig:
             errors.append(f"min_lr_ratio must be in [0, 1], got {self.min_lr_ratio}")
         if not 0.0 <= self.ema_decay < 1.0:
             errors.append(f"ema_decay must be in [0, 1), got {self.ema_decay}")
+        if self.init_from is not None and self.model_kind != "dirigent":
+            errors.append("init_from starts a DIRIGENt network from a DIRIGENt run (model_kind dirigent)")
         if self.augment not in AUGMENT_KINDS:
             errors.append(f"augment must be one of {list(AUGMENT_KINDS)}, got {self.augment!r}")
         elif (self.augment != "none" or self.mirror) and self.model_config().condition != "rgb":

@@ -34,6 +34,7 @@ from dirigent.training.checkpoint import (
     PRETRAINED,
     TrainingState,
     capture_rng,
+    init_policy_from,
     load_training_state,
     resolve_checkpoint,
     restore_rng,
@@ -377,6 +378,8 @@ def train(cfg: TrainConfig) -> TrainResult:
             ema = EMA(policy.network, cfg.ema_decay, updates=int(extra.get("ema_updates", 0)))
         if raw is not None:  # continue from the trained weights (also when EMA is switched off now)
             policy.network.load_state_dict(raw)
+    elif cfg.init_from:
+        policy = init_policy_from(cfg.init_from, model_cfg, robot)
     elif cfg.normalization == "dataset":
         actions = torch.tensor(np.stack(meta.read_column("action"))[fit_idx], dtype=torch.float32)
         norm = DirigentPolicy.dataset_normalization(robot, model_cfg, actions)
