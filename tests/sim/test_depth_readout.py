@@ -20,7 +20,8 @@ def test_reads_the_persons_own_depths_against_two_references(tiny_dataset, tmp_p
     shutil.copytree(tiny_dataset[0], data)
     run = tmp_path / "run"
     split = ["--split", "person=participant-01+random"]
-    assert main(["train", "--data", str(data), "--out", str(run), *TINY, *split, "--model.aux-depth", "1"]) == 0
+    aux = ["--model.aux-depth", "1"]
+    assert main(["train", "--data", str(data), "--out", str(run), *TINY, *split, *aux]) == 0
     bench = runpy.run_path(str(BENCH))["main"]
     assert bench(["--run", str(run), "--frames", "40"]) == 0
     res = json.loads((run / "depth_readout.json").read_text())
