@@ -101,20 +101,20 @@ def main(argv: list[str] | None = None) -> int:
         "seen people (held-out frames)": test[meta.frame_participant[test] != person],
         f"unseen ({person})": np.flatnonzero(meta.frame_participant == person),
     }
+    groups = {k: evenly_spaced(v, args.frames) for k, v in groups.items() if len(v)}
     y_train = relative_depth(labels, train)
-    oracle_2d = OracleConfig()
+    every = np.concatenate(list(groups.values()))  # the 2D oracle is fitted once and predicts every group
+    mlp = fit_predict(features(labels, train, False), y_train, features(labels, every, False), OracleConfig())
     result: dict = {}
+    start = 0
     for name, idx in groups.items():
-        idx = evenly_spaced(idx, args.frames) if len(idx) > args.frames else idx
-        if not len(idx):
-            continue
-        true = relative_depth(labels, idx)
-        mlp = fit_predict(features(labels, train, False), y_train, features(labels, idx, False), oracle_2d)
+        true, pred_2d = relative_depth(labels, idx), mlp[start : start + len(idx)]
+        start += len(idx)
         result[name] = {
             "frames": int(len(idx)),
             "true_sd_mm": dict(zip(POINTS, (true.std(0) * 1000).round(1).tolist(), strict=True)),
             "image network (aux head)": scores(aux_readout(policy, meta.root, idx), true),
-            "MLP on exact 2D keypoints": scores(mlp, true),
+            "MLP on exact 2D keypoints": scores(pred_2d, true),
             "constant (training mean)": scores(np.broadcast_to(y_train.mean(0), true.shape), true),
         }
     print("| frames | read by | mean abs. error (mm) | r | " + " | ".join(POINTS) + " |")

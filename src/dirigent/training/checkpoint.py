@@ -280,7 +280,7 @@ def init_policy_from(source: str | Path, model_cfg: Any, robot: Any) -> Any:
     src = Path(source)
     if (src / PRETRAINED).is_dir():
         directory = src / PRETRAINED
-    elif (src / "config.json").is_file() and not (src / "checkpoints").is_dir():
+    elif (src / "config.json").is_file():  # a pretrained_model folder itself (a run has train_config.json)
         directory = src
     else:
         directory = resolve_checkpoint(src, "last") / PRETRAINED
