@@ -10,8 +10,9 @@ from dirigent.utils import device
 def test_cpu_info_names_model_and_isa(monkeypatch: pytest.MonkeyPatch):
     monkeypatch.delenv("ONEDNN_MAX_CPU_ISA", raising=False)
     info = device.cpu_info()
-    assert info["model"] and info["isa"] in ("AMX-BF16", "AVX-512", "AVX2", "older than AVX2")
+    assert info["model"] and info["isa"] in device.ISA_ORDER
     assert device.cpu_has_amx_bf16() == (info["isa"] == "AMX-BF16")
+    assert device.cpu_has_fast_bf16() == (info["isa"] in ("AMX-BF16", "AVX-512 BF16"))
 
 
 def test_cpuinfo_model_names_family_and_model_number():
@@ -40,3 +41,24 @@ def test_onednn_cap_turns_an_amx_machine_into_an_avx2_one(monkeypatch: pytest.Mo
 def test_cpu_label_is_one_line_without_nested_brackets():
     cpu = {"model": "AMD EPYC (family 25, model 1)", "isa": "AVX2", "cores": "2"}
     assert device.cpu_label(cpu) == "AMD EPYC (family 25, model 1); AVX2; 2 cores"
+
+
+def test_avx512_bf16_cpus_get_bf16_autocast_unless_capped(monkeypatch: pytest.MonkeyPatch):
+    import torch
+
+    cpu = torch.device("cpu")
+    zen4 = frozenset({"avx2", "avx512f", "avx512_bf16"})
+    monkeypatch.setattr(device, "_cpu_flags_and_model", lambda: (zen4, "AMD EPYC (family 25, model 17)"))
+    monkeypatch.delenv("ONEDNN_MAX_CPU_ISA", raising=False)
+    assert device.cpu_info()["isa"] == "AVX-512 BF16" and not device.cpu_has_amx_bf16()
+    assert device.cpu_has_fast_bf16() and device.use_bf16(cpu)
+    for cap, isa in [("AVX2", "AVX2"), ("AVX512_CORE", "AVX-512")]:
+        monkeypatch.setenv("ONEDNN_MAX_CPU_ISA", cap)
+        assert not device.use_bf16(cpu)
+        assert device.cpu_info()["isa"] == f"{isa} (ONEDNN_MAX_CPU_ISA={cap}; the CPU has AVX-512 BF16)"
+    monkeypatch.setenv("ONEDNN_MAX_CPU_ISA", "AVX512_CORE_BF16")
+    assert device.use_bf16(cpu) and device.cpu_info()["isa"] == "AVX-512 BF16"
+    plain = frozenset({"avx2", "avx512f"})
+    monkeypatch.setattr(device, "_cpu_flags_and_model", lambda: (plain, "Some Skylake Xeon"))
+    monkeypatch.delenv("ONEDNN_MAX_CPU_ISA", raising=False)
+    assert device.cpu_info()["isa"] == "AVX-512" and not device.use_bf16(cpu)

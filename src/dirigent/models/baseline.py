@@ -61,7 +61,8 @@ class BaselineConfig:
     channels_last: bool = True
     """channels_last memory format for the backbone."""
     precision: Literal["auto", "bf16", "fp32"] = "auto"
-    """auto: bf16 autocast on GPUs and AMX CPUs, fp32 elsewhere; or force bf16 / fp32."""
+    """auto: bf16 autocast on GPUs and on CPUs with AMX-BF16 or AVX-512 BF16, fp32 elsewhere; or force bf16 /
+    fp32."""
     init: Literal["middle", "mean"] = "middle"
     """Where the iterative refinement starts: the middle of the joint ranges, or the training frames' mean
     pose (HoRoPose)."""

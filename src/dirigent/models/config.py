@@ -132,7 +132,8 @@ class DirigentConfig:
     channels_last: bool = True
     """Run convolutions in channels_last memory format (faster with oneDNN and on GPUs)."""
     precision: Precision = "auto"
-    """auto: bf16 autocast on GPUs and AMX CPUs, fp32 elsewhere; or force bf16 / fp32."""
+    """auto: bf16 autocast on GPUs and on CPUs with AMX-BF16 or AVX-512 BF16, fp32 elsewhere; or force bf16 /
+    fp32."""
 
     def __post_init__(self) -> None:
         self.widths = tuple(int(w) for w in self.widths)  # type: ignore[assignment]

@@ -38,33 +38,62 @@ def _onednn_cap() -> str:
     return os.environ.get("ONEDNN_MAX_CPU_ISA", "").strip().upper()
 
 
+ISA_ORDER = ["older than AVX2", "AVX2", "AVX-512", "AVX-512 BF16", "AMX-BF16"]
+"""The instruction-set kinds recorded with speed figures, slowest first."""
+
+
+def _isa_of_flags(flags: frozenset[str]) -> str:
+    if "amx_bf16" in flags:
+        return "AMX-BF16"
+    if "avx512_bf16" in flags:
+        return "AVX-512 BF16"
+    if "avx512f" in flags:
+        return "AVX-512"
+    return "AVX2" if "avx2" in flags else "older than AVX2"
+
+
+def _isa_of_cap(cap: str) -> str | None:
+    """The kind a ONEDNN_MAX_CPU_ISA value allows at most (None: no cap)."""
+    if not cap or cap in ("ALL", "DEFAULT"):
+        return None
+    if "AMX" in cap:
+        return "AMX-BF16"
+    if "BF16" in cap or "FP16" in cap or cap.startswith("AVX10"):
+        return "AVX-512 BF16"
+    if cap.startswith("AVX512"):
+        return "AVX-512"
+    return "AVX2" if cap.startswith("AVX2") else cap
+
+
+def _effective_isa() -> str:
+    isa = _isa_of_flags(_cpu_flags_and_model()[0])
+    capped = _isa_of_cap(_onednn_cap())
+    if capped in ISA_ORDER and ISA_ORDER.index(capped) < ISA_ORDER.index(isa):
+        return capped
+    return isa
+
+
 def cpu_has_amx_bf16() -> bool:
     """True on CPUs with AMX-BF16 (Sapphire Rapids and later), where bf16 matmuls are several times faster,
     unless ONEDNN_MAX_CPU_ISA caps oneDNN below AMX."""
-    cap = _onednn_cap()
-    if cap and cap not in ("ALL", "DEFAULT") and "AMX" not in cap:
-        return False
-    return "amx_bf16" in _cpu_flags_and_model()[0]
+    return _effective_isa() == "AMX-BF16"
+
+
+def cpu_has_fast_bf16() -> bool:
+    """True where oneDNN has native bf16 kernels: AMX-BF16, or AVX-512 BF16 (AMD Zen 4 and later, Intel
+    Cooper Lake). On a 2-core Zen 4 EPYC bf16 autocast trains the `small` and `cpu` presets 1.6-1.8x faster
+    than fp32 (README, "Speed"); on AVX2 and plain AVX-512 bf16 is emulated and slower."""
+    return _effective_isa() in ("AVX-512 BF16", "AMX-BF16")
 
 
 def cpu_info() -> dict[str, str]:
-    """The CPU model and the instruction set the kernels use: AMX-BF16, AVX-512, AVX2 or older, with a
-    ONEDNN_MAX_CPU_ISA cap applied (recorded with every speed figure)."""
+    """The CPU model and the instruction set the kernels use: AMX-BF16, AVX-512 BF16, AVX-512, AVX2 or older,
+    with a ONEDNN_MAX_CPU_ISA cap applied (recorded with every speed figure)."""
     flags, model = _cpu_flags_and_model()
-    if "amx_bf16" in flags:
-        isa = "AMX-BF16"
-    elif "avx512f" in flags:
-        isa = "AVX-512"
-    elif "avx2" in flags:
-        isa = "AVX2"
-    else:
-        isa = "older than AVX2"
-    cap = _onednn_cap()
-    if cap and cap not in ("ALL", "DEFAULT"):
-        capped = "AVX2" if cap.startswith("AVX2") else "AVX-512" if cap.startswith("AVX512") else cap
-        order = ["older than AVX2", "AVX2", "AVX-512", "AMX-BF16"]
-        if capped in order and order.index(capped) < order.index(isa):
-            isa = f"{capped} (ONEDNN_MAX_CPU_ISA={cap}; the CPU has {isa})"
+    isa = _isa_of_flags(flags)
+    effective = _effective_isa()
+    if effective != isa:
+        isa = f"{effective} (ONEDNN_MAX_CPU_ISA={_onednn_cap()}; the CPU has {isa})"
     return {
         "model": model,
         "isa": isa,
@@ -83,7 +112,8 @@ def default_device() -> torch.device:
 
 
 def use_bf16(device: torch.device) -> bool:
-    """bf16 autocast on GPUs with bf16 support and on AMX CPUs; fp32 elsewhere."""
+    """bf16 autocast on GPUs with bf16 support and on CPUs with native bf16 kernels (AMX-BF16, AVX-512 BF16);
+    fp32 elsewhere."""
     if device.type == "cuda":
         return torch.cuda.is_bf16_supported()
-    return device.type == "cpu" and cpu_has_amx_bf16()
+    return device.type == "cpu" and cpu_has_fast_bf16()
