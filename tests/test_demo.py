@@ -41,6 +41,15 @@ def test_demo_writes_the_report_and_resumes(tmp_path, monkeypatch, capsys):
     assert main(argv) == 0
     assert weights.stat().st_mtime == mtime
 
+    # --init-from: a demo fine-tunes that run; `auto` then means the run's preset (tiny), not a timed one.
+    tuned = tmp_path / "tuned"
+    argv2 = [a for a in argv if a not in ("--preset", "tiny")]
+    argv2[argv2.index(str(out))] = str(tuned)
+    argv2[argv2.index("--steps") + 1] = "2"
+    assert main([*argv2, "--init-from", str(out / "run")]) == 0
+    assert json.loads((tuned / "plan.json").read_text())["preset"] == "tiny"
+    assert json.loads((tuned / "run/train_config.json").read_text())["init_from"] == str(out / "run")
+
 
 def test_calibration_times_the_chosen_preset_and_recipe():
     from dirigent.demo import calibrate, choose_preset

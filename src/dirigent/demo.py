@@ -19,7 +19,7 @@ import html
 import shutil
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -62,6 +62,10 @@ class DemoConfig:
     """Optimizer steps (default: what fits the time budget, from timing a few steps on this machine)."""
     seed: int = 0
     """Seed of the recording, split and training."""
+    init_from: str | None = None
+    """Fine-tune from this run's weights and action normalisation (`dirigent train --init-from`), e.g. a
+    network pretrained on simulated people of other phenotype seeds (README, "Pretraining on other bodies");
+    `--preset auto` then means that run's preset."""
     report_frames: int = 6
     """Frames shown in the report (half from seen people, half from the unseen person)."""
 
@@ -123,6 +127,17 @@ def make_plan(cfg: DemoConfig, n_train: int) -> dict[str, Any]:
         plan["tried"] = tried
     plan["requested"] = cfg.preset
     return plan
+
+
+def _run_preset(run: Path) -> str:
+    """The model preset a training run was made with (its train_config.json), for `--init-from`."""
+    cfg_path = run / "train_config.json"
+    if not cfg_path.exists():
+        raise FileNotFoundError(f"{cfg_path}: not found; --init-from takes a `dirigent train` run folder")
+    preset = read_json(cfg_path).get("preset")
+    if not preset:
+        raise ValueError(f"{cfg_path}: names no preset; give the demo --preset explicitly")
+    return str(preset)
 
 
 def calibrate(preset: str, recipe: str, batch_size: int | None, seconds: float = 20.0) -> dict[str, Any]:
@@ -353,6 +368,8 @@ def demo(cfg: DemoConfig) -> Path:
     unseen = meta.participants[-1]
     split = f"person={unseen}+random"
     n_train = int(0.9 * int((meta.frame_participant != unseen).sum()))  # the split's +random keeps 90%
+    if cfg.init_from and cfg.preset == "auto":
+        cfg = replace(cfg, preset=_run_preset(Path(cfg.init_from)))
     plan_path = cfg.out / "plan.json"  # the step count stays fixed when an interrupted demo continues
     plan = read_json(plan_path) if plan_path.exists() else None
     if plan is None or (plan.get("requested", plan["preset"]), plan["recipe"]) != (cfg.preset, cfg.recipe):
@@ -387,7 +404,7 @@ def demo(cfg: DemoConfig) -> Path:
         str(plan["steps"]),
         "--seed",
         str(cfg.seed),
-    ]
+    ] + (["--init-from", str(cfg.init_from)] if cfg.init_from else [])
     # An interrupted demo continues with what is left of its time budget; a spent budget is done.
     train_within_budget(train, run, cfg.train_minutes, _cli)
     _cli(["eval", "--run", str(run)])
