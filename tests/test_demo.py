@@ -87,3 +87,13 @@ def test_auto_preset_takes_small_where_cpu_gets_too_few_epochs(monkeypatch):
     timed.clear()
     plan = demo.make_plan(demo.DemoConfig(preset="cpu", train_minutes=1.0), n_train)
     assert plan["preset"] == "cpu" and timed == ["cpu"]  # a named preset is never swapped
+
+
+def test_init_from_a_folder_without_a_preset_fails_before_recording(tmp_path):
+    import pytest
+
+    from dirigent.demo import DemoConfig, demo
+
+    with pytest.raises(FileNotFoundError, match="train_config.json: not found.*--preset"):
+        demo(DemoConfig(out=tmp_path / "demo", init_from=str(tmp_path / "nothing")))
+    assert not (tmp_path / "demo" / "data").exists()

@@ -133,7 +133,10 @@ def _run_preset(run: Path) -> str:
     """The model preset a training run was made with (its train_config.json), for `--init-from`."""
     cfg_path = run / "train_config.json"
     if not cfg_path.exists():
-        raise FileNotFoundError(f"{cfg_path}: not found; --init-from takes a `dirigent train` run folder")
+        raise FileNotFoundError(
+            f"{cfg_path}: not found; with --init-from a folder that is not a `dirigent train` run, give the "
+            "demo --preset (the network's)"
+        )
     preset = read_json(cfg_path).get("preset")
     if not preset:
         raise ValueError(f"{cfg_path}: names no preset; give the demo --preset explicitly")
@@ -340,6 +343,8 @@ def demo(cfg: DemoConfig) -> Path:
     from dirigent.utils.device import cpu_label
 
     t0 = time.time()
+    if cfg.init_from and cfg.preset == "auto":  # before recording: a wrong folder fails at once
+        cfg = replace(cfg, preset=_run_preset(Path(cfg.init_from)))
     data, run, report = cfg.out / "data", cfg.out / "run", cfg.out / "report"
     _cli(
         [
@@ -368,8 +373,6 @@ def demo(cfg: DemoConfig) -> Path:
     unseen = meta.participants[-1]
     split = f"person={unseen}+random"
     n_train = int(0.9 * int((meta.frame_participant != unseen).sum()))  # the split's +random keeps 90%
-    if cfg.init_from and cfg.preset == "auto":
-        cfg = replace(cfg, preset=_run_preset(Path(cfg.init_from)))
     plan_path = cfg.out / "plan.json"  # the step count stays fixed when an interrupted demo continues
     plan = read_json(plan_path) if plan_path.exists() else None
     if plan is None or (plan.get("requested", plan["preset"]), plan["recipe"]) != (cfg.preset, cfg.recipe):
