@@ -28,12 +28,13 @@ TEST_SEEDS = (0, 7, 8, 9)
 
 def commands(args: argparse.Namespace) -> list[list[str]]:
     """The `dirigent` command lines this pretraining runs, in order."""
-    bodies = args.bodies_dir or args.out / "bodies"
+    bodies = Path(args.bodies_dir or args.out / "bodies")
+    have = len(list(bodies.glob("*.npz")))
     cmds = []
-    if args.bodies_dir is None and len(list(Path(bodies).glob("*.npz"))) < args.bodies:
+    if args.bodies_dir is None and have < args.bodies:
         cmds.append(["sim", "build-participants", "--out", str(bodies), "--count", str(args.bodies),
                      "--seed", str(args.body_seed), "--prefix", f"body-s{args.body_seed}"])  # fmt: skip
-    n = args.bodies if args.bodies_dir is None else len(list(Path(bodies).glob("*.npz")))
+    n = args.bodies if args.bodies_dir is None else have
     cmds.append(["sim", "record", "--out", str(args.out / "data"), "--participants", str(n),
                  "--participants-dir", str(bodies), "--recordings", str(args.recordings),
                  "--seconds", str(args.seconds), "--resolution", "128",

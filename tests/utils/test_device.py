@@ -56,6 +56,8 @@ def test_avx512_bf16_cpus_get_bf16_autocast_unless_capped(monkeypatch: pytest.Mo
         monkeypatch.setenv("ONEDNN_MAX_CPU_ISA", cap)
         assert not device.use_bf16(cpu)
         assert device.cpu_info()["isa"] == f"{isa} (ONEDNN_MAX_CPU_ISA={cap}; the CPU has AVX-512 BF16)"
+    monkeypatch.setenv("ONEDNN_MAX_CPU_ISA", "SSE41")
+    assert device.cpu_info()["isa"].startswith("older than AVX2 (") and not device.use_bf16(cpu)
     monkeypatch.setenv("ONEDNN_MAX_CPU_ISA", "AVX512_CORE_BF16")
     assert device.use_bf16(cpu) and device.cpu_info()["isa"] == "AVX-512 BF16"
     plain = frozenset({"avx2", "avx512f"})

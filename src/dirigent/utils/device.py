@@ -62,7 +62,7 @@ def _isa_of_cap(cap: str) -> str | None:
         return "AVX-512 BF16"
     if cap.startswith("AVX512"):
         return "AVX-512"
-    return "AVX2" if cap.startswith("AVX2") else cap
+    return "AVX2" if cap.startswith("AVX2") else "older than AVX2"  # SSE41, AVX
 
 
 def _effective_isa() -> str:
@@ -81,8 +81,8 @@ def cpu_has_amx_bf16() -> bool:
 
 def cpu_has_fast_bf16() -> bool:
     """True where oneDNN has native bf16 kernels: AMX-BF16, or AVX-512 BF16 (AMD Zen 4 and later, Intel
-    Cooper Lake). On a 2-core Zen 4 EPYC bf16 autocast trains the `small` and `cpu` presets 1.6-1.8x faster
-    than fp32 (README, "Speed"); on AVX2 and plain AVX-512 bf16 is emulated and slower."""
+    Cooper Lake). On a 2-core Zen 4 EPYC bf16 autocast trains the `small` and `cpu` presets 1.7x and 2.1x
+    faster than fp32 at batch 16 (README, "Speed"); on AVX2 and plain AVX-512 bf16 is emulated and slower."""
     return _effective_isa() in ("AVX-512 BF16", "AMX-BF16")
 
 
