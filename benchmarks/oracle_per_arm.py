@@ -8,7 +8,11 @@ what perfect 2D perception of that person allows.
 With `--test-data DIR` the oracles train on DATA's people other than `--participant` (what a run trained on
 that split saw) and are scored on every person of DIR instead, e.g. the new people that
 `benchmarks/new_person.py` records (`--test-data outputs/new_person/data`): the floor for a body from
-another phenotype seed.
+another phenotype seed. `--test-data` may be given more than once.
+
+With `--extra-train DIR` (repeatable) every frame of DIR joins the oracles' training frames, e.g. the 150
+bodies of `benchmarks/pretrain_bodies.py` (`--extra-train outputs/pretrain/data`): what perfect perception
+reaches once many bodies were seen. The mean pose stays that of DATA's training people (the demo's reference).
 
 Writes OUT/oracle_per_arm.json and prints it.
 """
@@ -29,7 +33,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--data", type=Path, default=Path("outputs/demo/data"))
     ap.add_argument("--participant", default="participant-09", help="the person left out")
     ap.add_argument("--out", type=Path, default=Path("outputs/oracle_per_arm"))
-    ap.add_argument("--test-data", type=Path, default=None, help="score on every person of this dataset")
+    ap.add_argument("--test-data", type=Path, action="append", default=None,
+                    help="score on every person of this dataset (repeatable)")  # fmt: skip
+    ap.add_argument("--extra-train", type=Path, action="append", default=[],
+                    help="also train the oracles on every frame of this dataset (repeatable)")  # fmt: skip
     args = ap.parse_args(argv)
 
     from dirigent.data.meta import load_meta
@@ -41,16 +48,22 @@ def main(argv: list[str] | None = None) -> int:
     labels = load_labels(args.data, robot)
     train = np.flatnonzero(labels.participant != args.participant)
     if len(train) == len(labels.participant) and args.test_data is None:
-        ap.error(
-            f"{args.data}: no frames of {args.participant!r}; participants: {sorted(set(labels.participant))}"
-        )
-    held = labels if args.test_data is None else load_labels(args.test_data, robot)
+        names = sorted(set(labels.participant.tolist()))
+        ap.error(f"{args.data}: no frames of {args.participant!r}; participants: {names}")
+    held = labels if args.test_data is None else concat([load_labels(d, robot) for d in args.test_data])
     people = [args.participant] if args.test_data is None else sorted(set(held.participant))
     test = np.flatnonzero(np.isin(held.participant, people))
-    preds = predict(labels, train, held, test, OracleConfig())  # each oracle fitted once for every person
+    mean_pose = labels.ee[train].mean(0)
+    if args.extra_train:
+        labels = concat([labels] + [load_labels(d, robot) for d in args.extra_train])
+        train = np.flatnonzero(labels.participant != args.participant)
+    preds = predict(labels, train, held, test, OracleConfig(), mean_pose)  # each oracle fitted once
     result: dict = {"data": str(args.data), "trained_without": args.participant, "people": {}}
+    if args.extra_train:
+        result["extra_train"] = [str(d) for d in args.extra_train]
+        result["train_people"] = len(set(labels.participant[train].tolist()))
     if args.test_data is not None:
-        result["test_data"] = str(args.test_data)
+        result["test_data"] = [str(d) for d in args.test_data]
     for person in people:
         rows = held.participant[test] == person
         truth = held.ee[test][rows]
@@ -67,13 +80,32 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def predict(labels, train: np.ndarray, held, test: np.ndarray, cfg) -> dict[str, np.ndarray]:
-    """End-effector positions [N, arms, 3] of `held`'s `test` rows: the mean pose of `train` and the two
-    oracles fitted on `train` (2D keypoints; 2D + depth)."""
+def concat(parts: list) -> object:
+    """One Labels of several datasets' (participant names must differ between them)."""
+    from dirigent.sim.difficulty import Labels
+
+    if len(parts) == 1:
+        return parts[0]
+    names = [set(p.participant.tolist()) for p in parts]
+    for i, a in enumerate(names):
+        for b in names[i + 1 :]:
+            if a & b:
+                raise SystemExit(
+                    f"the datasets share participant names {sorted(a & b)[:3]}: cannot tell them apart"
+                )
+    fields = ("keypoints", "depth", "ee", "joints", "participant")
+    arrays = {f: np.concatenate([getattr(p, f) for p in parts]) for f in fields}
+    return Labels(**arrays, arm_idx=parts[0].arm_idx, hand_idx=parts[0].hand_idx)
+
+
+def predict(labels, train: np.ndarray, held, test: np.ndarray, cfg, mean_pose=None) -> dict[str, np.ndarray]:
+    """End-effector positions [N, arms, 3] of `held`'s `test` rows: the mean pose (of `train`, unless given)
+    and the two oracles fitted on `train` (2D keypoints; 2D + depth)."""
     from dirigent.sim.difficulty import features, fit_predict
 
     shape = held.ee[test].shape
-    preds = {"mean_pose": np.broadcast_to(labels.ee[train].mean(0), shape)}
+    mean_pose = labels.ee[train].mean(0) if mean_pose is None else mean_pose
+    preds = {"mean_pose": np.broadcast_to(mean_pose, shape)}
     for depth, name in ((False, "oracle_2d"), (True, "oracle_2d_depth")):
         x, xt = features(labels, train, depth), features(held, test, depth)
         preds[name] = fit_predict(x, labels.ee[train].reshape(len(train), -1), xt, cfg).reshape(shape)
