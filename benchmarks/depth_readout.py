@@ -10,6 +10,10 @@ are the targets). This separates perception from imitation: the robot's depth x 
 passed through their imitation error, so if the pixels do not give a new body's own hand depth, no read-out
 of x from them can. Writes OUT/depth_readout.json and prints a table (mm: mean absolute error; r:
 correlation of read and true depth).
+
+With `--test-data DIR` (repeatable) the unseen people are instead every person of DIR the run did not train on
+(e.g. the demo's data or the people of `benchmarks/new_person.py`), so that a run trained on other bodies only
+(`--split random` over `benchmarks/pretrain_bodies.py`'s people) can be read on people it never saw.
 """
 
 from __future__ import annotations
@@ -73,6 +77,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--participant", default=None, help="the unseen person (default: the split's)")
     ap.add_argument("--frames", type=int, default=600, help="frames per group at most (evenly spaced)")
     ap.add_argument("--out", type=Path, default=None, help="default: RUN")
+    ap.add_argument("--test-data", type=Path, action="append", default=None,
+                    help="read every person of this dataset as unseen (repeatable)")  # fmt: skip
     args = ap.parse_args(argv)
 
     from dirigent.data import load_meta, make_split
@@ -93,27 +99,44 @@ def main(argv: list[str] | None = None) -> int:
     labels = load_labels(meta.root, policy.robot)
     train, test = make_split(meta, cfg.split, cfg.seed)
     seen = set(meta.frame_participant[train])
-    person = args.participant or next((p for p in meta.participants if p not in seen), None)
-    if person is None:
-        print(f"depth_readout: every person of {meta.root} is in the run's training frames", file=sys.stderr)
-        return 2
-    groups = {
-        "seen people (held-out frames)": test[meta.frame_participant[test] != person],
-        f"unseen ({person})": np.flatnonzero(meta.frame_participant == person),
-    }
-    groups = {k: evenly_spaced(v, args.frames) for k, v in groups.items() if len(v)}
+    # (name, labels, dataset root, rows): the seen people's held-out frames, then the unseen people
+    groups: list[tuple[str, object, Path, np.ndarray]] = []
+    if args.test_data is None:
+        person = args.participant or next((p for p in meta.participants if p not in seen), None)
+        if person is None:
+            print(f"depth_readout: every person of {meta.root} is in the run's training frames; give "
+                  "--participant or --test-data", file=sys.stderr)  # fmt: skip
+            return 2
+        groups.append(
+            ("seen people (held-out frames)", labels, meta.root, test[meta.frame_participant[test] != person])
+        )
+        groups.append(
+            (f"unseen ({person})", labels, meta.root, np.flatnonzero(meta.frame_participant == person))
+        )
+    else:
+        held = test[np.isin(meta.frame_participant[test], sorted(seen))]
+        groups.append(("seen people (held-out frames)", labels, meta.root, held))
+        for d in args.test_data:
+            other = load_labels(d, policy.robot)
+            for p in sorted(set(other.participant.tolist())):
+                if p in seen:
+                    print(
+                        f"depth_readout: {d}: skipping {p}, who is in the run's training frames",
+                        file=sys.stderr,
+                    )
+                    continue
+                groups.append((f"unseen ({p})", other, Path(d), np.flatnonzero(other.participant == p)))
+    groups = [(k, lab, root, evenly_spaced(v, args.frames)) for k, lab, root, v in groups if len(v)]
     y_train = relative_depth(labels, train)
-    every = np.concatenate(list(groups.values()))  # the 2D oracle is fitted once and predicts every group
-    mlp = fit_predict(features(labels, train, False), y_train, features(labels, every, False), OracleConfig())
+    fit = features(labels, train, False)
     result: dict = {}
-    start = 0
-    for name, idx in groups.items():
-        true, pred_2d = relative_depth(labels, idx), mlp[start : start + len(idx)]
-        start += len(idx)
+    for name, lab, root, idx in groups:
+        true = relative_depth(lab, idx)
+        pred_2d = fit_predict(fit, y_train, features(lab, idx, False), OracleConfig())  # same seed: same MLP
         result[name] = {
             "frames": int(len(idx)),
             "true_sd_mm": dict(zip(POINTS, (true.std(0) * 1000).round(1).tolist(), strict=True)),
-            "image network (aux head)": scores(aux_readout(policy, meta.root, idx), true),
+            "image network (aux head)": scores(aux_readout(policy, root, idx), true),
             "MLP on exact 2D keypoints": scores(pred_2d, true),
             "constant (training mean)": scores(np.broadcast_to(y_train.mean(0), true.shape), true),
         }
@@ -125,7 +148,8 @@ def main(argv: list[str] | None = None) -> int:
             cells = " | ".join(f"{s['mae_mm'][p]:.0f}" for p in POINTS)
             print(f"| {name} | {how} | {s['mean_mae_mm']:.1f} | {s['mean_r']:.2f} | {cells} |")
     out = args.out or args.run
-    doc = {"run": str(args.run), "data": str(meta.root), "participant": person, "groups": result,
+    unseen = [k[len("unseen (") : -1] for k in result if k.startswith("unseen (")]
+    doc = {"run": str(args.run), "data": str(meta.root), "unseen": unseen, "groups": result,
            "cpu": cpu_info(), "date": time.strftime("%Y-%m-%d")}  # fmt: skip
     write_json_atomic(out / "depth_readout.json", doc)
     print(f"{out / 'depth_readout.json'}")
