@@ -6,6 +6,8 @@ protocol under their own recording seed, and one `dirigent train` run on all of 
     .venv/bin/python benchmarks/pretrain_bodies.py --out outputs/pretrain --bodies 150 --body-seed 11
     dirigent demo --out outputs/demo_ft --init-from outputs/pretrain/run
 
+Flags after `--` go to `dirigent train` as they are (e.g. `-- --model.aux-depth 3`).
+
 Writes OUT/bodies (`dirigent sim build-participants`; or give `--bodies-dir`), OUT/data (`dirigent sim
 record`) and OUT/run (`dirigent train`, split `random`). Every step resumes where it stopped. The demo's
 unseen person, participant-09, and its robot motion are in none of it: the bodies come from another seed
@@ -43,7 +45,7 @@ def commands(args: argparse.Namespace) -> list[list[str]]:
                  "--recipe", args.recipe, "--batch-size", str(args.batch_size), "--epochs", "100",
                  "--max-steps", str(args.steps), "--schedule-steps", str(args.steps),
                  "--time-budget", str(args.minutes), "--seed", str(args.seed),
-                 "--out", str(args.out / "run")])  # fmt: skip
+                 "--out", str(args.out / "run"), *args.train_args])  # fmt: skip
     return cmds
 
 
@@ -61,6 +63,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--batch-size", type=int, default=16)
     ap.add_argument("--steps", type=int, default=9000, help="optimizer steps (the schedule's length)")
     ap.add_argument("--minutes", type=float, default=30.0, help="training time budget")
+    ap.add_argument("train_args", nargs="*", help="after --: more `dirigent train` flags")
     args = ap.parse_args(argv)
     if args.bodies_dir is None and args.body_seed in TEST_SEEDS:
         ap.error(f"--body-seed {args.body_seed} builds people the README tests on; pick another seed")

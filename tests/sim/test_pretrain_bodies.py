@@ -25,7 +25,7 @@ def test_pretraining_records_the_bodies_and_trains(tmp_path, monkeypatch):
         shutil.copy(default_participant_paths()[i], bodies / f"body-{i:02d}.npz")
     out = tmp_path / "pre"
     args = ["--out", str(out), "--bodies-dir", str(bodies), "--seconds", "3", "--preset", "tiny",
-            "--steps", "3", "--batch-size", "4"]  # fmt: skip
+            "--steps", "3", "--batch-size", "4", "--", "--model.aux-depth", "1"]  # fmt: skip
     assert main(args) == 0
     meta = load_meta(out / "data")
     assert meta.participants == ["participant-02", "participant-05"]  # the bodies' own names
@@ -33,6 +33,7 @@ def test_pretraining_records_the_bodies_and_trains(tmp_path, monkeypatch):
     assert recorded["seed"] == 5
     state = json.loads((out / "run/checkpoints/last/training_state/training_state.json").read_text())
     assert 0 < state["training_state"]["step"] <= 3
+    assert json.loads((out / "run/train_config.json").read_text())["model"]["aux_depth"] == 1.0  # after --
     assert (out / "run/checkpoints/last/pretrained_model/model.safetensors").stat().st_size > 0
 
 
