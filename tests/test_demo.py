@@ -24,6 +24,9 @@ def test_demo_writes_the_report_and_resumes(tmp_path, monkeypatch, capsys):
     assert seen["n_frames"] > 0 and unseen["n_frames"] > 0
     for g in (seen, unseen):
         assert set(g["axis_error_m"]) == {"x", "y", "z"} and g["joint_mse"] >= 0
+    floor = groups["reference, pose-oracle floor (MLP): unseen person (participant-01)"]
+    flat = groups["reference, pose oracle on 2D keypoints only (MLP): unseen person (participant-01)"]
+    assert flat["n_frames"] == floor["n_frames"] == unseen["n_frames"] and flat != floor
     page = (report / "index.html").read_text()
     assert "unseen person (participant-01)" in page and "paper: DIRI fold 10" in page
     assert "report:" in capsys.readouterr().out

@@ -234,10 +234,13 @@ def _oracle_groups(data: Path, meta: Any, run: Path, unseen: str) -> dict[str, d
     test = np.asarray(read_json(run / SPLIT_FILE)["test_indices"], dtype=np.int64)
     train = np.setdiff1d(np.arange(meta.n_frames), test)
     is_unseen = meta.frame_participant[test] == unseen
-    rows = floor_rows(
-        labels, train, {"seen people": test[~is_unseen], f"unseen person ({unseen})": test[is_unseen]}
-    )
-    return {f"reference, pose-oracle floor ({r['oracle']}): {name}": r for name, r in rows.items()}
+    name = f"unseen person ({unseen})"
+    rows = floor_rows(labels, train, {"seen people": test[~is_unseen], name: test[is_unseen]})
+    out = {f"reference, pose-oracle floor ({r['oracle']}): {k}": r for k, r in rows.items()}
+    # what a perfect 2D pose of the new person gives: the image networks' depth sits at about this level
+    for k, r in floor_rows(labels, train, {name: test[is_unseen]}, depth=False).items():
+        out[f"reference, pose oracle on 2D keypoints only ({r['oracle']}): {k}"] = r
+    return out
 
 
 def _metrics_table(groups: dict[str, dict[str, Any] | None]) -> str:
@@ -331,7 +334,8 @@ its x (up-down) and z (depth) swapped into our axes; ours come from a small simu
 CPU training, so they show the pipeline, not the paper's scale. The reference rows answer the training
 frames' mean pose for every image: a model that learned from the images must beat them. The pose-oracle
 floor rows are what a small model on the simulator's exact keypoints of the person reaches on the same
-split (`dirigent sim difficulty`): perfect perception, the human imitation error left in.</p>
+split (`dirigent sim difficulty`): perfect perception, the human imitation error left in; the 2D-only row
+is the same from the keypoints' image positions alone, without their depths.</p>
 {figures}
 </body></html>
 """

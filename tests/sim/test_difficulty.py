@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from dirigent.cli import main
-from dirigent.sim.difficulty import Labels, OracleConfig, features, measure, references
+from dirigent.sim.difficulty import Labels, OracleConfig, features, floor_rows, measure, references
 
 
 def synthetic(n_people=4, n=300):
@@ -58,6 +58,19 @@ def test_oracles_learn_a_learnable_task_and_the_mean_pose_does_not():
     assert (
         r["floor"]["reference"] == "oracle_2d_depth"
     )  # chosen by the split (a new person), not by its error
+
+
+def test_floor_rows_without_depth_miss_what_only_the_depth_shows():
+    lab = synthetic()  # the hand's x is only in the keypoints' depth, its y and z in the image positions
+    train = np.flatnonzero(lab.participant != "p3")
+    groups = {"new": np.flatnonzero(lab.participant == "p3")}
+    cfg = OracleConfig(steps=600)
+    full = floor_rows(lab, train, groups, cfg)["new"]
+    flat = floor_rows(lab, train, groups, cfg, depth=False)["new"]
+    assert full["oracle"] == flat["oracle"] == "MLP"
+    assert flat["axis_error_m"]["x"] > 3 * full["axis_error_m"]["x"]
+    for k in "yz":
+        assert flat["axis_error_m"][k] < 2 * full["axis_error_m"][k] + 0.005, k
 
 
 def test_measure_reports_every_split():

@@ -332,18 +332,22 @@ def table(result: dict[str, Any]) -> str:
 
 
 def floor_rows(
-    labels: Labels, train: np.ndarray, groups: dict[str, np.ndarray], cfg: OracleConfig | None = None
+    labels: Labels,
+    train: np.ndarray,
+    groups: dict[str, np.ndarray],
+    cfg: OracleConfig | None = None,
+    depth: bool = True,
 ) -> dict[str, dict[str, Any]]:
     """Per group of test rows the pose-oracle floor (`floor_kind`: the 3-NN for people in the training
-    frames, the MLP for new ones; 2D + depth), trained once on `train`, in the evaluation's metric format
-    (joint MSE over all actions, m, m²)."""
+    frames, the MLP for new ones; 2D + depth, or the 2D keypoints alone with depth=False), trained once on
+    `train`, in the evaluation's metric format (joint MSE over all actions, m, m²)."""
     cfg = cfg or OracleConfig()
     if len(train) == 0:
         return {}
     test = np.concatenate(list(groups.values())) if groups else np.zeros(0, dtype=np.int64)
     if len(test) == 0:
         return {}
-    x, xt = features(labels, train, True), features(labels, test, True)
+    x, xt = features(labels, train, depth), features(labels, test, depth)
     preds = {
         "MLP": (
             fit_predict(x, labels.ee[train].reshape(len(train), -1), xt, cfg).reshape(len(test), -1, 3),
