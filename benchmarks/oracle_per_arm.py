@@ -50,13 +50,16 @@ def main(argv: list[str] | None = None) -> int:
     if len(train) == len(labels.participant) and args.test_data is None:
         names = sorted(set(labels.participant.tolist()))
         ap.error(f"{args.data}: no frames of {args.participant!r}; participants: {names}")
-    held = labels if args.test_data is None else concat([load_labels(d, robot) for d in args.test_data])
+    tests = args.test_data or []
+    held = labels if not tests else concat([load_labels(d, robot) for d in tests], [str(d) for d in tests])
     people = [args.participant] if args.test_data is None else sorted(set(held.participant))
     test = np.flatnonzero(np.isin(held.participant, people))
     mean_pose = labels.ee[train].mean(0)
     if args.extra_train:
-        labels = concat([labels] + [load_labels(d, robot) for d in args.extra_train])
+        sources = [str(args.data)] + [str(d) for d in args.extra_train]
+        labels = concat([labels] + [load_labels(d, robot) for d in args.extra_train], sources)
         train = np.flatnonzero(labels.participant != args.participant)
+    trained_on = set(labels.participant[train].tolist())
     preds = predict(labels, train, held, test, OracleConfig(), mean_pose)  # each oracle fitted once
     result: dict = {"data": str(args.data), "trained_without": args.participant, "people": {}}
     if args.extra_train:
@@ -71,6 +74,8 @@ def main(argv: list[str] | None = None) -> int:
             "frames": int(rows.sum()),
             **{name: arm_errors(pred[rows] - truth, robot.arms) for name, pred in preds.items()},
         }
+        if person in trained_on:  # a seen person: not a floor for a new body
+            result["people"][person]["in_training"] = True
     result["cpu"], result["date"] = cpu_info(), time.strftime("%Y-%m-%d")
     args.out.mkdir(parents=True, exist_ok=True)
     path = args.out / "oracle_per_arm.json"
@@ -80,18 +85,20 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def concat(parts: list) -> object:
+def concat(parts: list, sources: list | None = None) -> object:
     """One Labels of several datasets' (participant names must differ between them)."""
     from dirigent.sim.difficulty import Labels
 
     if len(parts) == 1:
         return parts[0]
+    sources = sources or [f"dataset {i}" for i in range(len(parts))]
     names = [set(p.participant.tolist()) for p in parts]
     for i, a in enumerate(names):
-        for b in names[i + 1 :]:
-            if a & b:
+        for j in range(i + 1, len(names)):
+            if a & names[j]:
                 raise SystemExit(
-                    f"the datasets share participant names {sorted(a & b)[:3]}: cannot tell them apart"
+                    f"{sources[i]} and {sources[j]} share participant names {sorted(a & names[j])[:3]}: "
+                    "the oracles could not tell them apart"
                 )
     fields = ("keypoints", "depth", "ee", "joints", "participant")
     arrays = {f: np.concatenate([getattr(p, f) for p in parts]) for f in fields}

@@ -26,6 +26,7 @@ def test_test_data_scores_every_person_with_the_same_oracles(tiny_dataset, tmp_p
     assert sorted(b["people"]) == ["participant-00", "participant-01"]
     # both modes fit the oracles on the same people: the person left out gets the same scores either way
     assert b["people"]["participant-01"] == a["people"]["participant-01"]
+    assert b["people"]["participant-00"]["in_training"] is True  # flagged: not a new body
     r = a["people"]["participant-01"]
     assert r["frames"] > 0 and set(r) == {"frames", "mean_pose", "oracle_2d", "oracle_2d_depth"}
     assert set(r["oracle_2d_depth"]) == {"left", "right", "both_arms_mae_mm"}
