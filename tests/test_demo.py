@@ -49,9 +49,10 @@ def test_demo_writes_the_report_and_resumes(tmp_path, monkeypatch, capsys):
     argv2 = [a for a in argv if a not in ("--preset", "tiny")]
     argv2[argv2.index(str(out))] = str(tuned)
     argv2[argv2.index("--steps") + 1] = "2"
-    assert main([*argv2, "--init-from", str(out / "run")]) == 0
+    assert main([*argv2, "--init-from", str(out / "run"), "--freeze-image-encoder"]) == 0
     assert json.loads((tuned / "plan.json").read_text())["preset"] == "tiny"
-    assert json.loads((tuned / "run/train_config.json").read_text())["init_from"] == str(out / "run")
+    saved = json.loads((tuned / "run/train_config.json").read_text())
+    assert saved["init_from"] == str(out / "run") and saved["freeze_image_encoder"] is True
 
 
 def test_calibration_times_the_chosen_preset_and_recipe():

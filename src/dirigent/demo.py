@@ -66,6 +66,8 @@ class DemoConfig:
     """Fine-tune from this run's weights and action normalisation (`dirigent train --init-from`), e.g. a
     network pretrained on simulated people of other phenotype seeds (README, "Pretraining on other bodies");
     `--preset auto` then means that run's preset."""
+    freeze_image_encoder: bool = False
+    """With --init-from: keep that run's image encoder fixed (`dirigent train --freeze-image-encoder`)."""
     report_frames: int = 6
     """Frames shown in the report (half from seen people, half from the unseen person)."""
 
@@ -412,6 +414,7 @@ def demo(cfg: DemoConfig) -> Path:
         "--seed",
         str(cfg.seed),
     ] + (["--init-from", str(cfg.init_from)] if cfg.init_from else [])
+    train += ["--freeze-image-encoder"] if cfg.freeze_image_encoder else []
     # An interrupted demo continues with what is left of its time budget; a spent budget is done.
     train_within_budget(train, run, cfg.train_minutes, _cli)
     _cli(["eval", "--run", str(run)])

@@ -46,3 +46,17 @@ def test_a_network_of_another_shape_is_refused_by_name(tiny_data: Path, tmp_path
     with pytest.raises(ValueError, match="--init-from .*wrong shape|--init-from .*missing"):
         _train(tiny_data, tmp_path / "other", "--max-steps", "1", "--init-from", str(base),
                "--model.head-channels", "3")  # fmt: skip
+
+
+def test_a_frozen_image_encoder_keeps_the_runs_weights_while_the_rest_trains(tiny_data: Path, tmp_path: Path):
+    base = tmp_path / "base"
+    _train(tiny_data, base, "--max-steps", "2")
+    tuned = tmp_path / "tuned"
+    _train(tiny_data, tuned, "--max-steps", "3", "--lr", "1e-2", "--warmup-steps", "0",
+           "--init-from", str(base), "--freeze-image-encoder")  # fmt: skip
+    w_base, w_tuned = (load_file(str(r / WEIGHTS)) for r in (base, tuned))
+    frozen = [k for k in w_base if k.startswith("encoder_c.")]
+    rest = [k for k in w_base if not k.startswith("encoder_c.")]
+    assert frozen and rest
+    assert all(torch.equal(w_base[k], w_tuned[k]) for k in frozen)
+    assert not all(torch.allclose(w_base[k], w_tuned[k], atol=1e-6) for k in rest)

@@ -78,6 +78,10 @@ class TrainConfig:
     """Fine-tune: start from the saved (EMA) weights and the action normalisation of this run (RUN, or a
     checkpoint folder of it) instead of a random init, e.g. a run trained on many simulated people before a
     lab's own recordings. The network must match that run's (same preset and model flags that shape it)."""
+    freeze_image_encoder: bool = False
+    """Fine-tune with the image (condition) encoder's weights fixed, e.g. after --init-from a run pretrained
+    on many bodies, so that a few people do not overwrite what it learned to see; the noisy path, the fusion
+    and the head train."""
     max_steps: int | None = None
     """Stop once the run has made this many optimizer steps in total (this invocation only; not inherited)."""
     time_budget: float | None = None
@@ -147,6 +151,8 @@ class TrainConfig:
             errors.append(f"min_lr_ratio must be in [0, 1], got {self.min_lr_ratio}")
         if not 0.0 <= self.ema_decay < 1.0:
             errors.append(f"ema_decay must be in [0, 1), got {self.ema_decay}")
+        if self.freeze_image_encoder and self.model_kind != "dirigent":
+            errors.append("freeze_image_encoder applies to the DIRIGENt network (model_kind dirigent)")
         if self.init_from is not None and self.model_kind != "dirigent":
             errors.append("init_from starts a DIRIGENt network from a DIRIGENt run (model_kind dirigent)")
         if self.augment not in AUGMENT_KINDS:

@@ -397,7 +397,10 @@ def train(cfg: TrainConfig) -> TrainResult:
     policy.train()
     # fused Adam: one kernel for all parameters (~15% more samples/s on the 2-core CPU, same numbers).
     opt_class = torch.optim.AdamW if cfg.optimizer == "adamw" else torch.optim.Adam
-    optimizer = opt_class(policy.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay, fused=True)
+    if cfg.freeze_image_encoder:  # GroupNorm only: no running statistics move while frozen
+        policy.network.encoder_c.requires_grad_(False)
+    trainable = [q for q in policy.parameters() if q.requires_grad]
+    optimizer = opt_class(trainable, lr=cfg.lr, weight_decay=cfg.weight_decay, fused=True)
     seed_everything(cfg.seed + rank)
     if cfg.resume:
         optimizer.load_state_dict(opt_state)
