@@ -128,11 +128,13 @@ def main(argv: list[str] | None = None) -> int:
                 groups.append((f"unseen ({p})", other, Path(d), np.flatnonzero(other.participant == p)))
     groups = [(k, lab, root, evenly_spaced(v, args.frames)) for k, lab, root, v in groups if len(v)]
     y_train = relative_depth(labels, train)
-    fit = features(labels, train, False)
+    every = np.concatenate([features(lab, idx, False) for _, lab, _, idx in groups])
+    mlp = fit_predict(features(labels, train, False), y_train, every, OracleConfig())  # fitted once for all
     result: dict = {}
+    start = 0
     for name, lab, root, idx in groups:
-        true = relative_depth(lab, idx)
-        pred_2d = fit_predict(fit, y_train, features(lab, idx, False), OracleConfig())  # same seed: same MLP
+        true, pred_2d = relative_depth(lab, idx), mlp[start : start + len(idx)]
+        start += len(idx)
         result[name] = {
             "frames": int(len(idx)),
             "true_sd_mm": dict(zip(POINTS, (true.std(0) * 1000).round(1).tolist(), strict=True)),

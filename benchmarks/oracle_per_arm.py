@@ -20,6 +20,7 @@ Writes OUT/oracle_per_arm.json and prints it.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
@@ -64,7 +65,7 @@ def main(argv: list[str] | None = None) -> int:
     result: dict = {"data": str(args.data), "trained_without": args.participant, "people": {}}
     if args.extra_train:
         result["extra_train"] = [str(d) for d in args.extra_train]
-        result["train_people"] = len(set(labels.participant[train].tolist()))
+        result["train_people"] = len(trained_on)
     if args.test_data is not None:
         result["test_data"] = [str(d) for d in args.test_data]
     for person in people:
@@ -100,8 +101,8 @@ def concat(parts: list, sources: list | None = None) -> object:
                     f"{sources[i]} and {sources[j]} share participant names {sorted(a & names[j])[:3]}: "
                     "the oracles could not tell them apart"
                 )
-    fields = ("keypoints", "depth", "ee", "joints", "participant")
-    arrays = {f: np.concatenate([getattr(p, f) for p in parts]) for f in fields}
+    per_frame = [f.name for f in dataclasses.fields(Labels) if f.name not in ("arm_idx", "hand_idx")]
+    arrays = {f: np.concatenate([getattr(p, f) for p in parts]) for f in per_frame}
     return Labels(**arrays, arm_idx=parts[0].arm_idx, hand_idx=parts[0].hand_idx)
 
 

@@ -348,16 +348,18 @@ def floor_rows(
     if len(test) == 0:
         return {}
     x, xt = features(labels, train, depth), features(labels, test, depth)
-    preds = {
-        "MLP": (
+    kinds = {floor_kind(labels, train, rows) for rows in groups.values() if len(rows)}
+    preds = {}  # only the oracles some group's floor needs
+    if "MLP" in kinds:
+        preds["MLP"] = (
             fit_predict(x, labels.ee[train].reshape(len(train), -1), xt, cfg).reshape(len(test), -1, 3),
             fit_predict(x, labels.joints[train], xt, cfg),
-        ),
-        "3-NN": (
+        )
+    if "3-NN" in kinds:
+        preds["3-NN"] = (
             neighbours_predict(x, labels.ee[train], xt, cfg.neighbours),
             neighbours_predict(x, labels.joints[train], xt, cfg.neighbours),
-        ),
-    }
+        )
     out, start = {}, 0
     for name, rows in groups.items():
         sel = slice(start, start + len(rows))
