@@ -44,6 +44,7 @@ def run(args: argparse.Namespace) -> int:
             cache=cfg.cache,
             seed=cfg.seed,
             figures=cfg.figures,
+            out=cfg.out,
         )
     except (FileNotFoundError, ValueError) as e:
         print(f"dirigent eval: {e}", file=sys.stderr)

@@ -28,7 +28,7 @@ from dirigent.utils.progress import progress
 @dataclass
 class EvalConfig:
     run: Path | None = None
-    """Run folder written by `dirigent train`."""
+    """Run folder written by `dirigent train`, or a shipped model's name (nicol-sim)."""
     data: Path | None = None
     """Dataset folder (default: the one the run was trained on)."""
     split: str | None = None
@@ -55,6 +55,9 @@ class EvalConfig:
     """Seed of the diffusion noise (the metrics are reproducible)."""
     figures: bool = True
     """Draw the trajectory figure and write report.html."""
+    out: Path | None = None
+    """Folder for metrics*.json, figures and report.html (default: the run folder; for a shipped model
+    outputs/eval/NAME)."""
 
 
 def _slug(text: str) -> str:
@@ -138,23 +141,27 @@ def evaluate(
     seed: int = 0,
     figures: bool = True,
     write: bool = True,
+    out: str | Path | None = None,
 ) -> dict[str, Any]:
     """Evaluate a run (see the module docstring); returns the metrics dict that metrics*.json holds."""
     from torch.utils.data import DataLoader
 
     from dirigent.data import DiriDataset, load_meta
     from dirigent.models import BaselinePolicy, load_pretrained
+    from dirigent.pretrained import name_of, resolve_run
     from dirigent.training.checkpoint import PRETRAINED, STATE, STATE_FILE, resolve_checkpoint
     from dirigent.training.config import dataset_kwargs, load_train_config
     from dirigent.utils.config import to_dict
     from dirigent.utils.device import default_device
 
-    run_dir = Path(run_dir)
+    run_dir = resolve_run(run_dir)
+    shipped = name_of(run_dir)
+    out_dir = Path(out) if out is not None else Path("outputs/eval", shipped) if shipped else run_dir
     run_cfg = load_train_config(run_dir)
-    data_dir = Path(data_dir) if data_dir is not None else run_cfg.data
+    data_dir = Path(data_dir) if data_dir is not None else None if shipped else run_cfg.data
     if data_dir is None:
         raise ValueError(f"{run_dir}: no --data given and train_config.json names none")
-    split = split or run_cfg.split
+    split = split or ("all" if shipped else run_cfg.split)  # a shipped model trained on none of D
     ckpt = resolve_checkpoint(run_dir, checkpoint)
     dev = default_device() if device == "auto" else torch.device(device)
     policy = load_pretrained(ckpt / PRETRAINED, device=dev, precision=precision)  # DIRIGENt or the baseline
@@ -232,18 +239,18 @@ def evaluate(
         drawn = trajectory_figure(
             collector.arrays(),
             collector.arm_names,
-            run_dir / fig_rel,
+            out_dir / fig_rel,
             title=f"{run_dir.name} ({split}, {steps} step{'s' if steps > 1 else ''}): "
             "end-effector label vs prediction, normalised",
         )
         metrics["figures"].append(fig_rel)
         metrics["trajectory"] = {k: v for k, v in drawn.items() if k != "path"}
     names = [suffix]
-    if suffix and not (run_dir / "metrics.json").exists():
+    if suffix and not (out_dir / "metrics.json").exists():
         names.append("")  # a run always has a metrics.json; the run's default evaluation replaces it
     for s in names:
-        write_json_atomic(run_dir / f"metrics{s}.json", metrics)
-        write_text_atomic(run_dir / f"metrics{s}.md", metrics_markdown(metrics))
+        write_json_atomic(out_dir / f"metrics{s}.json", metrics)
+        write_text_atomic(out_dir / f"metrics{s}.md", metrics_markdown(metrics))
     if figures:
-        write_report_html(run_dir)
+        write_report_html(out_dir)
     return metrics

@@ -33,8 +33,11 @@ def starting_noise(dim: int, seed: int, rows: int) -> np.ndarray:
 
 
 def resolve_checkpoint(path: str | os.PathLike) -> Path:
-    """RUN, RUN/checkpoints/last, or a pretrained_model folder -> the folder holding config.json."""
-    path = Path(path)
+    """RUN, RUN/checkpoints/last, a pretrained_model folder or a shipped model's name (`nicol-sim`) -> the
+    folder holding config.json."""
+    from dirigent.pretrained import resolve_run
+
+    path = resolve_run(path)
     for candidate in (path, path / "pretrained_model", path / "checkpoints" / "last" / "pretrained_model"):
         if (candidate / CONFIG_NAME).is_file():
             return candidate
@@ -69,7 +72,8 @@ class Imitator:
         seed: int | None = 0,
         backend: str = "torch",
     ) -> Imitator:
-        """Load from a run folder (RUN/checkpoints/last/pretrained_model) or a pretrained_model folder.
+        """Load from a run folder (RUN/checkpoints/last/pretrained_model), a pretrained_model folder, or a
+        model shipped with the package by name (`"nicol-sim"`, see `dirigent.pretrained`).
 
         backend="onnxruntime" returns an `OnnxImitator` on the run's export (`dirigent export`), which needs
         neither PyTorch nor autograd (one denoising step; steps, device, precision, seed do not apply).

@@ -276,8 +276,9 @@ def init_policy_from(source: str | Path, model_cfg: Any, robot: Any) -> Any:
     from dirigent.models import DirigentPolicy
     from dirigent.models.checkpoint import check_robot, load_weights, read_meta
     from dirigent.models.policy import FORMAT
+    from dirigent.pretrained import resolve_run
 
-    src = Path(source)
+    src = resolve_run(source)
     if (src / PRETRAINED).is_dir():
         directory = src / PRETRAINED
     elif (src / "config.json").is_file():  # a pretrained_model folder itself (a run has train_config.json)

@@ -1,0 +1,82 @@
+"""Models shipped inside the package, loaded by name: nothing is downloaded.
+
+    Imitator.from_pretrained("nicol-sim")         # or any run folder
+    dirigent imitate --run nicol-sim ...          # eval --run, demo --init-from, train --init-from too
+
+A shipped model is a small run folder (``train_config.json``, ``checkpoints/last/pretrained_model/`` with
+config.json + model.safetensors, ``confidence/`` for the hold, and a model card ``README.md`` whose front
+matter names the weights' sha256). `resolve_run` turns a name into that folder after checking the sha256 of
+the weights against both the model card and config.json, so a damaged install is refused, naming the file.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from pathlib import Path
+
+import yaml
+
+ROOT = Path(__file__).resolve().parent
+NAMES: dict[str, str] = {"nicol-sim": "nicol-sim"}
+"""Shipped name -> folder under dirigent/pretrained/."""
+CARD = "README.md"
+POLICY = Path("checkpoints") / "last" / "pretrained_model"
+
+_verified: set[Path] = set()
+
+
+def card_metadata(card: Path) -> dict:
+    """The YAML front matter of a model card (between the leading '---' lines)."""
+    text = card.read_text()
+    m = re.match(r"^---\n(.*?)\n---\n", text, flags=re.S)
+    if not m:
+        raise ValueError(f"{card}: no YAML front matter (a model card starts with '---')")
+    meta = yaml.safe_load(m.group(1))
+    if not isinstance(meta, dict):
+        raise ValueError(f"{card}: front matter is not a mapping")
+    return meta
+
+
+def verify(folder: Path) -> Path:
+    """Check a shipped model folder: weights present, sha256 as the model card and config.json say."""
+    from dirigent.models.checkpoint import CONFIG_NAME, WEIGHTS_NAME, sha256
+    from dirigent.utils.io import read_json
+
+    folder = folder.resolve()
+    if folder in _verified:
+        return folder
+    weights, config, card = folder / POLICY / WEIGHTS_NAME, folder / POLICY / CONFIG_NAME, folder / CARD
+    for path in (weights, config, card):
+        if not path.is_file():
+            raise FileNotFoundError(f"{path}: missing from the shipped model (reinstall dirigent)")
+    expected = str(card_metadata(card).get("weights_sha256", ""))
+    actual = sha256(weights)
+    if actual != expected:
+        raise ValueError(f"{weights}: sha256 {actual[:12]}... differs from {card}'s {expected[:12]}...")
+    saved = read_json(config).get("weights", {}).get("sha256")
+    if saved != actual:
+        raise ValueError(f"{weights}: sha256 differs from {config}'s record")
+    _verified.add(folder)
+    return folder
+
+
+def is_name(path: str | os.PathLike) -> bool:
+    """A shipped model's name (and no file or folder of that name here)."""
+    return str(path) in NAMES and not Path(path).exists()
+
+
+def resolve_run(path: str | os.PathLike) -> Path:
+    """A run folder for `path`: the path itself, or the verified folder of a shipped model's name."""
+    if is_name(path):
+        return verify(ROOT / NAMES[str(path)])
+    return Path(path)
+
+
+def name_of(path: str | os.PathLike) -> str | None:
+    """The shipped name a resolved folder belongs to (None for user runs)."""
+    resolved = Path(path).resolve()
+    for name, sub in NAMES.items():
+        if resolved == (ROOT / sub).resolve():
+            return name
+    return None
