@@ -19,6 +19,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "data check": ("dirigent.data.check_cli", "Validate a dataset and print a summary."),
     "data detect-poses": ("dirigent.data.detect_poses", "Add a real pose detector's keypoints (BlazePose)."),
     "data upgrade": ("dirigent.data.upgrade", "Bring a dataset to the current layout (frames embedded)."),
+    "data merge": ("dirigent.data.merge_cli", "Join `sim record --shard K/N` shards into one dataset."),
     "sim record": ("dirigent.sim.record_cli", "Record simulated DIRI-style demonstrations."),
     "sim preview": ("dirigent.sim.preview_cli", "Contact sheet: simulated people beside the robot pose."),
     "sim difficulty": (

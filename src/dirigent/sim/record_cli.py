@@ -43,6 +43,9 @@ class RecordConfig:
     scoot, a comma list of them, or all (the default)."""
     scene: Literal["random", "lab"] = "random"
     """Rooms: a random room, light and camera offset per recording, or one fixed lab room."""
+    shard: str | None = None
+    """K/N: record only shard K of N (from 0; DIRI only) into --out, the recordings n % N == K of the
+    unsharded run, identical to its; join the N shard folders with `dirigent data merge OUT IN...`."""
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -95,15 +98,20 @@ def emil_settings_from(cfg: RecordConfig):
 
 def run(args: argparse.Namespace) -> int:
     cfg = dataclass_from_args(RecordConfig, args)
+    from dirigent.data.merge import Shard
+
     from .recorder import record
 
     try:
+        shard = None if cfg.shard is None else Shard.parse(cfg.shard)
         if cfg.robot == "nico":
+            if shard is not None:
+                raise ValueError("--shard is for DIRI recordings (--robot nicol)")
             from .emil import record_emil
 
             summary = record_emil(cfg.out, emil_settings_from(cfg))
         else:
-            summary = record(cfg.out, settings_from(cfg))
+            summary = record(cfg.out, settings_from(cfg), shard=shard)
     except (ValueError, FileNotFoundError) as e:
         print(f"dirigent sim record: {e}", file=sys.stderr)
         return 2
@@ -111,6 +119,7 @@ def run(args: argparse.Namespace) -> int:
     print(
         f"{summary['out']}: wrote {summary['recordings_written']} recordings ({summary['frames']} frames, "
         f"{summary['fps']:.1f} frames/s; {stages}); skipped {summary['recordings_skipped']} already there; "
-        f"dataset now {summary['total_episodes']} episodes, {summary['total_frames']} frames"
+        f"{'dataset' if shard is None else f'shard {shard}'} now {summary['total_episodes']} episodes, "
+        f"{summary['total_frames']} frames"
     )
     return 0

@@ -2,7 +2,8 @@
 
 Each recording goes through `dirigent.data.importer.import_recording`, the code path of real recordings:
 a 50 Hz joint log and a ~15 Hz camera stream with jitter and dropped frames, on two clocks that differ by a
-small offset, synchronised by the importer. Finished recordings are kept; a rerun resumes after them.
+small offset, synchronised by the importer. Finished recordings are kept; a rerun resumes after them. With
+a `Shard`, `record` writes only that shard's recordings (dirigent.data.merge joins the shards).
 """
 
 from __future__ import annotations
@@ -17,6 +18,8 @@ from typing import Any
 import numpy as np
 
 from dirigent.data.keypoints import KEYPOINTS_DEPTH_KEY, KEYPOINTS_KEY
+from dirigent.data.merge import SHARD_KEY, Shard
+from dirigent.data.merge import recording_name as _recording_name
 
 from .demonstration import (
     Demonstration,
@@ -77,7 +80,7 @@ def recording_seed(seed: int, participant: int, recording: int) -> int:
 
 
 def recording_name(person: Participant, recording: int) -> str:
-    return f"{person.name}/rec-{recording}"
+    return _recording_name(person.name, recording)
 
 
 def robot_reference(robot) -> RobotReference:
@@ -276,10 +279,13 @@ def record(
     robot=None,
     progress_bar: bool = True,
     stop_after_frames: int | None = None,
+    shard: Shard | None = None,
 ) -> dict[str, Any]:
     """Write (or resume) a simulated dataset at `out`; returns a summary with per-stage timings.
 
     stop_after_frames raises KeyboardInterrupt after that many rendered frames (tests of resuming).
+    shard: record only its recordings (episode n of the unsharded order goes to shard n % N); each is
+    what the unsharded run writes, since its random streams depend on (seed, person, recording) alone.
     """
     from dirigent.data.importer import import_recording
     from dirigent.data.writer import DatasetWriter
@@ -304,7 +310,7 @@ def record(
     camera_pose = robot.camera_pose().double().numpy()
     writer = DatasetWriter(out, robot, fps=settings.streams.camera_fps)
     try:
-        _check_settings(Path(out), settings, [p.name for p in people])
+        _check_settings(Path(out), settings, [p.name for p in people], shard)
     except ValueError:
         writer.close()
         raise
@@ -313,13 +319,14 @@ def record(
         for i in range(len(people))
         for r in range(settings.recordings)
     }
-    todo = [(i, r) for (i, r) in plans if not writer.has_episode(recording_name(people[i], r))]
+    chosen = [k for n, k in enumerate(plans) if shard is None or shard.takes(n)]
+    todo = [(i, r) for (i, r) in chosen if not writer.has_episode(recording_name(people[i], r))]
     rate = settings.streams.camera_fps * (1 - settings.streams.drop_probability)
     guess = {k: int(plans[k].target_interval * (plans[k].n_targets - 1) * rate) for k in todo}
     bar = progress(
         total=sum(guess.values()),
         unit="frame",
-        desc="sim record",
+        desc="sim record" if shard is None else f"sim record {shard}",
         **({} if progress_bar else {"disable": True}),
     )
     reports, rendered = [], 0
@@ -329,7 +336,10 @@ def record(
             if not mine:
                 continue
             with timer("ik"):
-                demos = person_demonstrations(robot, settings, i)
+                # Only the plans to record: each solution depends on its own plan alone (see
+                # solve_demonstrations), so a shard or a resumed run solves what it needs.
+                solved = solve_demonstrations(robot, [plans[(i, r)] for r in mine])
+                demos = dict(zip(mine, solved, strict=True))
             for r in mine:
                 rec, renderer = simulate_recording(
                     robot, person, demos[r], settings, i, r, ref, camera_pose, timer
@@ -375,7 +385,10 @@ def record(
     finally:
         writer.close()
         bar.close()
-    return record_summary(out, reports, len(plans) - len(todo), time.perf_counter() - t_start, timer, info)
+    wall = time.perf_counter() - t_start
+    summary = record_summary(out, reports, len(chosen) - len(todo), wall, timer, info)
+    summary["shard"] = None if shard is None else str(shard)
+    return summary
 
 
 def record_summary(
@@ -400,7 +413,9 @@ def record_summary(
 SETTINGS_FILE = "meta/sim_record.json"
 
 
-def _check_settings(root: Path, settings: RecordSettings, people: list[str]) -> None:
+def _check_settings(
+    root: Path, settings: RecordSettings, people: list[str], shard: Shard | None = None
+) -> None:
     """Resume only with the settings the folder was started with (else recordings would mix)."""
     from dirigent.utils.config import to_dict
     from dirigent.utils.io import read_json, write_json_atomic
@@ -408,11 +423,14 @@ def _check_settings(root: Path, settings: RecordSettings, people: list[str]) -> 
     want = to_dict(settings)
     want["participants_dir"] = None if settings.participants_dir is None else str(settings.participants_dir)
     want["people"] = people
+    if shard is not None:  # only a shard's file has the key: an unsharded one stays as it always was
+        want[SHARD_KEY] = shard.as_dict()
     path = root / SETTINGS_FILE
     if path.exists():
         have = read_json(path)
+        _check_shard(path, have, want)
         # More participants or recordings extend a dataset; anything else would change finished ones.
-        keys = [k for k in want if k not in ("participants", "recordings", "people")]
+        keys = [k for k in want if k not in ("participants", "recordings", "people", SHARD_KEY)]
         if have.get("simulator", 1) != want["simulator"]:
             raise ValueError(
                 f"{path}: this dataset was recorded by simulator v{have.get('simulator', 1)}; this is "
@@ -429,6 +447,27 @@ def _check_settings(root: Path, settings: RecordSettings, people: list[str]) -> 
         if len(people) <= len(have.get("people", [])) and settings.recordings <= have.get("recordings", 0):
             return
     write_json_atomic(path, want)
+
+
+def _check_shard(path: Path, have: dict, want: dict) -> None:
+    """A shard folder resumes only as the same shard of the same split, by the same dirigent."""
+    a, b = have.get(SHARD_KEY), want.get(SHARD_KEY)
+    if a == b:
+        if b is not None and have.get("recordings") != want["recordings"]:
+            # Episode n = person * recordings + recording: another count would move finished episodes.
+            raise ValueError(
+                f"{path}: field 'recordings' is {have.get('recordings')}, this run has {want['recordings']}: "
+                "a shard can take more participants but not another number of recordings; use a new --out"
+            )
+        return
+    if a is None or b is None:
+        what = "a whole recording, not a shard" if a is None else f"shard {a.get('index')}/{a.get('count')}"
+        raise ValueError(f"{path}: field {SHARD_KEY!r}: this folder holds {what}; record into a new --out")
+    field = next(k for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k))
+    raise ValueError(
+        f"{path}: field {SHARD_KEY}.{field} is {a.get(field)!r}, this run has {b.get(field)!r}: "
+        "resume a shard with the same --shard K/N (and dirigent version), or record into a new --out"
+    )
 
 
 def _interrupt_after(frames: Iterator[np.ndarray], n: int) -> Iterator[np.ndarray]:
