@@ -114,8 +114,9 @@ the phenotype seeds the project's tests use, and none of the demo's robot motion
 
 The demo's recording of its ten people (`make demo`'s protocol: seed 0, 2 x {cfg["eval_seconds"]:g} s
 each), every frame, one denoising step. Mean end-effector distance per axis in NICOL's frame (x: depth
-from the camera, y: lateral, z: height), both arms; "mean pose" is a model that always answers the mean pose of the demo's nine training
-people (participant-00..08): 1.00x means the image told the model nothing.
+from the camera, y: lateral, z: height), both arms; "mean pose" is a model that always answers the mean
+pose of the demo's nine training people (participant-00..08): 1.00x means the image told the model
+nothing.
 
 {markdown_table(default, note)}
 ## Zero-shot: new people
