@@ -31,7 +31,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "eval": ("dirigent.evaluation.cli", "Evaluate a trained run with the paper's metrics."),
     "predict": ("dirigent.inference.cli", "Predict joint values for images."),
     "imitate": ("dirigent.inference.imitate_cli", "Imitate a video, camera or frame folder: safe commands."),
-    "calibrate": ("dirigent.inference.calibrate", "Fit when `imitate` holds still (unfamiliar scenes)."),
+    "calibrate": ("dirigent.training.calibrate_cli", "Fit when `imitate` holds still (unfamiliar scenes)."),
     "export": ("dirigent.inference.export", "Export a trained model to ONNX (and OpenVINO IR)."),
     "demo": ("dirigent.demo", "The end-to-end demo: record, train, evaluate, report."),
     "study": ("dirigent.study", "The paper's Table 1: every row trained, evaluated, beside the paper."),

@@ -63,8 +63,8 @@ def test_missing_environment_is_named(tmp_path, robot, capsys):
 
 @pytest.mark.skipif(not (POSE_ENV / "bin" / "python").exists(), reason="no BlazePose environment (--setup)")
 def test_blazepose_finds_a_simulated_person_and_not_an_empty_room(tmp_path):
-    from dirigent.inference.calibrate import empty_rooms
     from dirigent.robots import load_robot
+    from dirigent.sim.empty_rooms import empty_rooms
     from dirigent.sim.recorder import RecordSettings, record
 
     record(

@@ -13,8 +13,8 @@ from PIL import Image
 
 from dirigent.cli import main
 from dirigent.inference import Imitator
-from dirigent.inference.calibrate import empty_rooms
 from dirigent.inference.confidence import Familiarity, HoldMonitor, fit, fit_familiarity, pool_features
+from dirigent.sim.empty_rooms import empty_rooms
 
 
 @pytest.fixture(scope="module")

@@ -192,8 +192,8 @@ def test_imitate_method_retarget_cli(nicol, tmp_path, monkeypatch, capsys):
 def test_stream_detector_finds_a_simulated_person(tmp_path):
     from dirigent.data import load_meta
     from dirigent.data.detect_poses import StreamDetector
-    from dirigent.inference.calibrate import empty_rooms
     from dirigent.robots import load_robot
+    from dirigent.sim.empty_rooms import empty_rooms
     from dirigent.sim.recorder import RecordSettings, record
 
     record(

@@ -1,20 +1,23 @@
-"""`dirigent calibrate --run RUN`: fit the familiarity statistics that tell `dirigent imitate` when to hold.
+"""The familiarity calibration of a run: the statistics that tell `dirigent imitate` when to hold.
 
-Fits on up to `--frames` of the run's training frames, sets the threshold from people left out of the fit
+Fits on up to `frames` of the run's training frames, sets the threshold from people left out of the fit
 (see `confidence.fit_familiarity`), then measures what would be held: the run's validation and test frames
-(seen and unseen people, which should be followed), `--empty` empty rooms rendered by the simulator (the
-person hidden) and a real photograph of a person without arms in view (matplotlib's sample portrait), which
-should be held. Writes
-RUN/confidence/familiarity.safetensors, familiarity.json and calibration.json.
+(seen and unseen people, which should be followed), empty rooms (given by the caller: `dirigent calibrate`
+and `dirigent train` render them with `dirigent.sim.empty_rooms`, so this package needs no simulator) and a
+real photograph of a person without arms in view (matplotlib's sample portrait), which should be held.
+Writes RUN/confidence/familiarity.safetensors, familiarity.json and calibration.json.
+
+The command line (`dirigent calibrate`) is `dirigent.training.calibrate_cli`; `dirigent train` runs the same
+at the end of a run (`--no-calibrate` to skip).
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 import numpy as np
 
@@ -22,6 +25,13 @@ from dirigent.inference.confidence import fit_familiarity, pool_features
 from dirigent.utils.io import write_json_atomic
 
 BATCH = 64
+CONFIDENCE_DIR = "confidence"
+REPORT_NAME = "calibration.json"
+CHECK_FRAMES = 600
+"""At most this many frames per group measured after the fit (validation, seen and unseen test people)."""
+
+RoomMaker = Callable[[int, int], list[np.ndarray]]
+"""(count, resolution) -> that many uint8 [resolution, resolution, 3] frames of empty rooms."""
 
 
 def _pooled(imitator: Any, images: list[np.ndarray]) -> np.ndarray:
@@ -32,21 +42,16 @@ def _pooled(imitator: Any, images: list[np.ndarray]) -> np.ndarray:
     return np.concatenate(out) if out else np.zeros((0, 0))
 
 
-def empty_rooms(count: int, resolution: int, seed: int = 100) -> list[np.ndarray]:
-    """Frames of the simulator's rooms from NICOL's eye with nobody in them (each a new random room)."""
-    from dirigent.robots import load_robot
-    from dirigent.sim.participants import load_participants
-    from dirigent.sim.scene import SceneRenderer, scene_style
+def weights_step(run: Path) -> int | None:
+    """The training step of the weights `Imitator.from_pretrained(run)` loads (None: not a training run's
+    checkpoint), recorded with the fit so a calibration of earlier weights can be told apart."""
+    from dirigent.inference.imitator import resolve_checkpoint
 
-    people = load_participants(None, 10)
-    cam = load_robot("nicol").camera_pose().double().numpy()
-    pose = {"l": np.zeros(6), "r": np.zeros(6)}
-    frames = []
-    for k in range(count):
-        style = scene_style("random", np.random.default_rng(seed + k))
-        renderer = SceneRenderer(people[k % len(people)], style, cam, resolution)
-        frames.append(renderer.render(pose, person_visible=False))
-    return frames
+    try:
+        state = resolve_checkpoint(run).parent / "training_state" / "training_state.json"
+        return int(json.loads(state.read_text())["training_state"]["step"])
+    except (FileNotFoundError, OSError, ValueError, KeyError, TypeError):
+        return None
 
 
 def sample_photo() -> np.ndarray:
@@ -59,17 +64,35 @@ def sample_photo() -> np.ndarray:
 
 
 def calibrate(
-    run: Path, data: Path | None = None, frames: int = 3000, empty: int = 24, seed: int = 0
+    run: Path,
+    data: Path | None = None,
+    frames: int = 3000,
+    empty: int = 24,
+    seed: int = 0,
+    rooms: RoomMaker | None = None,
+    check: int = CHECK_FRAMES,
 ) -> dict:
+    """Fit and write RUN/confidence; returns the report (also RUN/confidence/calibration.json).
+
+    `empty` rooms made by `rooms` are measured (none without `rooms`); `check` caps the frames per measured
+    group of people."""
     from dirigent.data import load_meta
     from dirigent.inference.imitator import Imitator
 
-    imitator = Imitator.from_pretrained(run, device="cpu")
+    if frames < 2 or empty < 0 or check < 1:
+        raise ValueError(
+            f"calibration: frames must be >= 2, empty >= 0, check >= 1 (got {frames}, {empty}, {check})"
+        )
     split_path = run / "split.json"
     if not split_path.is_file():
         raise FileNotFoundError(
             f"{split_path}: not found; calibrate needs a run folder from `dirigent train`"
         )
+    imitator = Imitator.from_pretrained(run, device="cpu")
+    if getattr(imitator.policy.cfg, "condition", None) != "rgb" or not hasattr(
+        imitator.policy, "condition_image"
+    ):
+        raise ValueError(f"{run}: the hold's familiarity needs a DIRIGENt model that takes RGB frames")
     split = json.loads(split_path.read_text())
     meta = load_meta(data or Path(split["dataset"]["root"]))
     if meta.n_frames != split["dataset"]["n_frames"]:
@@ -87,8 +110,8 @@ def calibrate(
     size = imitator.image_size
     load = lambda idx: [meta.image(int(i), size) for i in idx]  # noqa: E731
     fam = fit_familiarity(_pooled(imitator, load(fit)), meta.frame_participant[fit])
-    fam.info.update(run=str(run), data=str(meta.root))
-    out = fam.save(run / "confidence")
+    fam.info.update(run=str(run), data=str(meta.root), weights_step=weights_step(run))
+    out = fam.save(run / CONFIDENCE_DIR)
     report: dict[str, Any] = {"threshold": fam.threshold, "groups": {}}
 
     def group(name: str, pooled: np.ndarray, want: str) -> None:
@@ -109,42 +132,27 @@ def calibrate(
         if p in set(meta.frame_participant[test]) and p not in set(meta.frame_participant[train])
     ]
     is_unseen = np.isin(meta.frame_participant[test], unseen)
-    pick = lambda idx: np.sort(rng.choice(idx, min(600, len(idx)), replace=False)) if len(idx) else idx  # noqa: E731
-    group("validation frames (training people)", _pooled(imitator, load(pick(val))), "follow")
+    pick = lambda idx: np.sort(rng.choice(idx, min(check, len(idx)), replace=False)) if len(idx) else idx  # noqa: E731
+    if len(val):
+        group("validation frames (training people)", _pooled(imitator, load(pick(val))), "follow")
     if (~is_unseen).any():
         group("test frames, seen people", _pooled(imitator, load(pick(test[~is_unseen]))), "follow")
     if is_unseen.any():
         group("test frames, unseen person", _pooled(imitator, load(pick(test[is_unseen]))), "follow")
-    if empty:
-        group(
-            "empty rooms (simulator)", _pooled(imitator, empty_rooms(empty, meta.image(0).shape[0])), "hold"
-        )
+    if empty and rooms is not None:
+        group("empty rooms (simulator)", _pooled(imitator, rooms(empty, meta.image(0).shape[0])), "hold")
     group("real photo, no arms in view", _pooled(imitator, [sample_photo()]), "hold")
-    write_json_atomic(out / "calibration.json", report)
+    write_json_atomic(out / REPORT_NAME, report)
     return report
 
 
-def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--run", required=True, type=Path, help="a run folder from `dirigent train`")
-    parser.add_argument(
-        "--data", type=Path, default=None, help="its dataset (default: the one in split.json)"
-    )
-    parser.add_argument("--frames", type=int, default=3000, help="training frames to fit on")
-    parser.add_argument("--empty", type=int, default=24, help="empty simulated rooms to test (0: none)")
-    parser.add_argument("--seed", type=int, default=0)
-
-
-def run(args: argparse.Namespace) -> int:
-    try:
-        report = calibrate(args.run, args.data, args.frames, args.empty, args.seed)
-    except (FileNotFoundError, ValueError, KeyError) as e:
-        print(f"dirigent calibrate: error: {e}", file=sys.stderr)
-        return 2
-    print(f"hold threshold (feature distance): {report['threshold']:.2f} -> {args.run / 'confidence'}")
-    print(f"  {'frames':<32} {'n':>5} {'held':>7}  want    distance min / median / max")
+def print_report(report: dict, folder: Path, file: TextIO = sys.stdout) -> None:
+    """The report as a table: per group of frames, how many would be held."""
+    print(f"hold threshold (feature distance): {report['threshold']:.2f} -> {folder}", file=file)
+    print(f"  {'frames':<36} {'n':>5} {'held':>7}  want    distance min / median / max", file=file)
     for name, g in report["groups"].items():
         print(
-            f"  {name:<32} {g['frames']:>5} {100 * g['held_fraction']:>6.1f}%  {g['want']:<6}  "
-            f"{g['distance_min']:.1f} / {g['distance_median']:.1f} / {g['distance_max']:.1f}"
+            f"  {name:<36} {g['frames']:>5} {100 * g['held_fraction']:>6.1f}%  {g['want']:<6}  "
+            f"{g['distance_min']:.1f} / {g['distance_median']:.1f} / {g['distance_max']:.1f}",
+            file=file,
         )
-    return 0

@@ -3,18 +3,25 @@
 Runs a trained model on every frame of a video (or live on a camera, or on a folder of images) and turns each
 prediction into a safe robot command (`SafeCommand`: finite, inside the joint limits, rate limited to
 `--max-velocity` rad/s at the command period 1 / fps, free of self-collision). The robot holds still (sends
-its last command again) when the frame is unfamiliar to the model (`--hold`, after `dirigent calibrate`) or
-its K samples disagree (`--samples K --max-spread M`). With `--out DIR` it writes
+its last command again) when the frame is unfamiliar to the model (the hold: on whenever the run has its
+familiarity calibration, RUN/confidence, which `dirigent train` leaves; `--no-hold` to go without) or its K
+samples disagree (`--samples K --max-spread M`). A live camera or a robot sink (`--zmq`) refuses a run without
+the calibration unless `--no-hold` is given. With `--out DIR` it writes
 
 - `commands.jsonl`: one line per processed frame, flushed as it goes (an interruption keeps every line); the
   schema is in `dirigent.inference.sinks` (frame, time, latency, state, event, command, raw, signals);
-- `summary.json`: source, frames, dropped and held frames, latency median / p95 / max, frames/s, settings;
+- `summary.json`: source, frames, dropped and held frames, latency median / p95 / max, frames/s, settings,
+  whether the hold was on and why (`hold`), unreadable frames skipped (`bad_frames`), how the stream ended
+  (`exit`: end, interrupted, terminated, error, source_lost);
 - `trajectory.png`: the raw prediction and the safe command of every action over time, per arm and hand;
 - `side_by_side.mp4`: the input frame beside NICOL in the commanded pose (the raw prediction as a ghost),
   with frame number, latency and state (`--no-video` to skip).
 
 `--stdout` prints each line to stdout as well; `--zmq tcp://127.0.0.1:5555` publishes it on a ZeroMQ PUB
-socket. Ctrl-C stops after the current frame and still writes the summary, the plot and the video.
+socket. Ctrl-C or SIGTERM stops after the current frame, and an error ends the stream: the summary, the plot
+and the video are written on every exit. An unreadable image of a `--frames` folder is skipped and named in
+the summary (`--fail-on-bad-frame`: an error); a camera that stops delivering holds the last command and is
+retried for `--camera-retry-s` seconds, then the stream ends.
 """
 
 from __future__ import annotations
@@ -23,12 +30,18 @@ import argparse
 import json
 import signal
 import sys
+import threading
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from dirigent.inference.trajectory_plot import plot_trajectory
 from dirigent.utils.io import write_json_atomic
+
+__all__ = ["configure", "plot_trajectory", "run"]
+BAD_FRAMES_LISTED = 100
+"""summary.json names at most this many unreadable frames (and counts them all)."""
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -96,7 +109,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "--hold",
         choices=("auto", "on", "off"),
         default="auto",
-        help="hold still on unfamiliar frames: auto = when RUN/confidence exists (`dirigent calibrate`)",
+        help="hold still on unfamiliar frames: auto = when RUN/confidence exists (`dirigent train` fits it, "
+        "or `dirigent calibrate`); a camera or --zmq refuses a run without it unless --no-hold",
+    )
+    parser.add_argument(
+        "--no-hold",
+        action="store_true",
+        help="run without the hold (same as --hold off), also on a camera or with --zmq",
     )
     parser.add_argument("--samples", type=int, default=1, help="K starting noises per frame (spread, m)")
     parser.add_argument(
@@ -114,6 +133,17 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--zmq", default=None, metavar="ADDRESS", help="also publish on a ZeroMQ PUB socket")
     parser.add_argument("--zmq-warmup", type=float, default=0.5, help="seconds to wait for subscribers")
     parser.add_argument("--no-video", action="store_true", help="do not write side_by_side.mp4")
+    parser.add_argument(
+        "--fail-on-bad-frame",
+        action="store_true",
+        help="an unreadable image of --frames ends the stream with an error (default: skipped and counted)",
+    )
+    parser.add_argument(
+        "--camera-retry-s",
+        type=float,
+        default=5.0,
+        help="a camera that stops delivering: hold the last command, retry for this many seconds, then end",
+    )
 
 
 def _initial(path: Path | None, names: list[str]) -> np.ndarray | None:
@@ -134,74 +164,59 @@ def _initial(path: Path | None, names: list[str]) -> np.ndarray | None:
     return values
 
 
-def _panels(robot: Any, names: list[str]) -> list[tuple[str, list[str]]]:
-    """(title, action names) per panel: each arm's joints and its hand motors; all actions otherwise."""
-    panels = []
-    for arm in getattr(getattr(robot, "spec", None), "arms", ()) or ():
-        panels.append((f"{arm.name} arm joints (rad)", [n for n in arm.joints if n in names]))
-        if arm.hand_motors:
-            panels.append((f"{arm.name} hand motors", [n for n in arm.hand_motors if n in names]))
-    covered = {n for _, group in panels for n in group}
-    rest = [n for n in names if n not in covered]
-    if rest:
-        panels.append(("other actions", rest))
-    return [(title, group) for title, group in panels if group]
+def _monitor(args: argparse.Namespace, robot: Any) -> tuple[Any, dict[str, Any]]:
+    """The HoldMonitor the flags ask for (or None) and summary.json's "hold": on or off, and why.
 
-
-def plot_trajectory(jsonl: Path, names: list[str], path: Path, robot: Any = None) -> None:
-    """Raw prediction (thin) and safe command (thick) of each action in `commands.jsonl` over time, a panel
-    per arm and hand."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    with open(jsonl) as fh:
-        records = [json.loads(line) for line in fh if line.strip()]
-    t = np.array([r["time_s"] for r in records])
-    panels = _panels(robot, names)
-    cols = 2 if len(panels) % 2 == 0 and len(panels) > 1 else 1
-    rows = -(-len(panels) // cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(7 * cols, 3 * rows), sharex=True, squeeze=False)
-    for ax, (title, group) in zip(axes.T.flat, panels, strict=False):
-        for k, name in enumerate(group):
-            color = plt.cm.tab10(k % 10)
-            ax.plot(t, [r["raw"][name] for r in records], color=color, lw=0.8, alpha=0.45)
-            cmd = [np.nan if r.get("command") is None else r["command"][name] for r in records]
-            ax.plot(t, cmd, color=color, lw=1.6, label=name)
-        held = np.array([r.get("state", "following") != "following" for r in records])
-        if held.any() and len(t) > 1:
-            ax.fill_between(t, 0, 1, where=held, transform=ax.get_xaxis_transform(), color="0.85", lw=0)
-        ax.set_title(title, fontsize=10)
-        ax.legend(fontsize=7, ncol=4, loc="upper right")
-        ax.grid(alpha=0.3)
-    for ax in axes[-1]:
-        ax.set_xlabel("time (s)")
-    for ax in list(axes.T.flat)[len(panels) :]:
-        ax.axis("off")
-    fig.suptitle("Imitation: raw prediction (thin) and safe command (thick); grey: holding")
-    fig.tight_layout()
-    tmp = path.with_suffix(".tmp.png")
-    fig.savefig(tmp, dpi=100)
-    plt.close(fig)
-    tmp.replace(path)
-
-
-def _monitor(args: argparse.Namespace, robot: Any) -> Any:
-    """The HoldMonitor the flags ask for, or None."""
-    from dirigent.inference.confidence import Familiarity, HoldMonitor
+    Raises ValueError for a live camera or a robot sink (--zmq) with no calibration and no --no-hold."""
+    from dirigent.inference.calibrate import CONFIDENCE_DIR, REPORT_NAME, weights_step
+    from dirigent.inference.confidence import META_NAME, Familiarity, HoldMonitor
     from dirigent.inference.imitator import resolve_checkpoint
 
-    familiarity = None
-    if args.hold != "off":
-        folder = _run_folder(args.run, resolve_checkpoint) / "confidence"
-        if args.hold == "on" or (folder / "familiarity.json").is_file():
-            familiarity = Familiarity.load(folder)
     if args.max_spread is not None and args.samples < 2:
         raise ValueError("--max-spread needs --samples >= 2")
+    familiarity, info = None, {"on": False}
+    if args.method == "retarget":
+        info["reason"] = "--method retarget (no model features)"
+    elif args.hold == "off":
+        info["reason"] = "--no-hold" if args.no_hold else "--hold off"
+    else:
+        run_folder = _run_folder(args.run, resolve_checkpoint)
+        folder = run_folder / CONFIDENCE_DIR
+        if args.hold == "on" or (folder / META_NAME).is_file():
+            familiarity = Familiarity.load(folder)  # names the missing file and `dirigent calibrate`
+            report = folder / REPORT_NAME
+            info = {"on": True, "source": str(report if report.is_file() else folder / META_NAME)}
+            fitted, now = familiarity.info.get("weights_step"), weights_step(args.run)
+            if fitted is not None and now is not None and int(fitted) != now:
+                info["stale"] = f"fitted on the weights of step {fitted}, the run is at step {now}"
+                print(
+                    f"dirigent imitate: warning: {folder}: {info['stale']}; refit with "
+                    f"`dirigent calibrate --run {run_folder}`",
+                    file=sys.stderr,
+                )
+        else:
+            fix = f"`dirigent calibrate --run {run_folder}`"
+            if args.camera is not None or args.zmq:
+                where = "a live camera" if args.camera is not None else "a robot sink (--zmq)"
+                raise ValueError(
+                    f"{run_folder}: no hold calibration ({folder / META_NAME} not found); {where} needs "
+                    f"it so that the robot holds still on unfamiliar scenes: run {fix} (or retrain), or "
+                    "pass --no-hold to go without"
+                )
+            info["reason"] = f"no calibration in {folder} (run {fix})"
+            print(f"dirigent imitate: warning: the hold is off: {info['reason']}", file=sys.stderr)
     if familiarity is None and args.max_spread is None:
-        return None
-    return HoldMonitor(familiarity, max_spread=args.max_spread, resume_frames=args.resume_frames)
+        return None, info
+    if familiarity is None:
+        info = {"on": True, "source": "--max-spread", "familiarity": info.get("reason")}
+    monitor = HoldMonitor(familiarity, max_spread=args.max_spread, resume_frames=args.resume_frames)
+    info.update(
+        familiarity_threshold=None if familiarity is None else familiarity.threshold,
+        max_spread_m=args.max_spread,
+        samples=args.samples,
+        resume_frames=args.resume_frames,
+    )
+    return monitor, info
 
 
 def _run_folder(path: Path, resolve: Any) -> Path:
@@ -218,7 +233,38 @@ def fail(msg: Any) -> int:
     return 2
 
 
+class _Stop:
+    """SIGINT (Ctrl-C) or SIGTERM: stop after the current frame, and still write every output; a second
+    Ctrl-C stops at once (a KeyboardInterrupt, which the outputs survive as well)."""
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+        self._previous: dict[int, Any] = {}
+
+    def __enter__(self) -> _Stop:
+        if threading.current_thread() is threading.main_thread():  # handlers only exist there
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                self._previous[sig] = signal.signal(sig, self._on_signal)
+        return self
+
+    def _on_signal(self, signum: int, frame: Any) -> None:
+        if self.signum is not None and signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        if self.signum is None:
+            print(f"\nimitate: {signal.Signals(signum).name}: stopping after this frame", file=sys.stderr)
+        self.signum = signum
+
+    def __exit__(self, *exc: Any) -> None:
+        for sig, previous in self._previous.items():
+            signal.signal(sig, previous)
+
+
 def run(args: argparse.Namespace) -> int:
+    with _Stop() as stop:
+        return _run(args, stop)
+
+
+def _run(args: argparse.Namespace, stop: _Stop) -> int:
     from dirigent.inference.imitator import Imitator
     from dirigent.inference.safety import SafeCommand
     from dirigent.inference.stream import SourceError, open_source
@@ -234,6 +280,12 @@ def run(args: argparse.Namespace) -> int:
         return fail("--max-velocity must be > 0 rad/s")
     if args.calibration_frames < 1:
         return fail("--calibration-frames must be >= 1")
+    if not args.camera_retry_s >= 0:
+        return fail(f"--camera-retry-s must be >= 0 seconds, got {args.camera_retry_s}")
+    if args.no_hold:
+        if args.hold == "on":
+            return fail("--no-hold and --hold on contradict each other: give one")
+        args.hold = "off"
     sink = None
     if args.method == "retarget":
         given = [
@@ -282,13 +334,20 @@ def run(args: argparse.Namespace) -> int:
             robot = imitator.policy.robot
         names = list(robot.action_names) if imitator is None else imitator.action_names
         initial = _initial(args.initial, names)
-        monitor = _monitor(args, robot)
+        monitor, hold = _monitor(args, robot)
         collision = None
         if args.collision == "on":
             from dirigent.inference.collision import CAPSULES, SelfCollision
 
             collision = SelfCollision(robot) if robot.name in CAPSULES else None
-        source = open_source(video=args.video, camera=args.camera, frames=args.frames, fps=args.fps)
+        source = open_source(
+            video=args.video,
+            camera=args.camera,
+            frames=args.frames,
+            fps=args.fps,
+            strict=args.fail_on_bad_frame,
+            reconnect_s=args.camera_retry_s,
+        )
         if imitator is None:
             imitator = LiveRetargeter(
                 robot,
@@ -312,123 +371,193 @@ def run(args: argparse.Namespace) -> int:
     except BaseException as e:
         if args.method == "retarget" and "detector" in locals():
             detector.close()  # the worker process goes with any early exit
+        if "source" in locals():
+            source.close()
         if isinstance(e, (FileNotFoundError, ValueError, KeyError, SourceError)):
             return fail(e)
         raise
     try:
-        return _stream(args, imitator, source, safe, monitor, robot, names, collision, sink)
+        return _stream(args, stop, imitator, source, safe, monitor, hold, robot, names, collision, sink)
     finally:
         if hasattr(imitator, "close"):
             imitator.close()
 
 
+def _row(rec: Any, names: list[str]) -> dict[str, Any]:
+    """One line of commands.jsonl (the schema in `dirigent.inference.sinks`)."""
+    return {
+        "type": "command",
+        "frame": rec.frame,
+        "time_s": round(rec.time_s, 6),
+        "latency_ms": round(rec.latency_ms, 3),
+        "dropped": rec.dropped,
+        "state": rec.state,
+        "event": rec.event,
+        "command": None
+        if rec.command is None
+        else {n: float(v) for n, v in zip(names, rec.command, strict=True)},
+        "raw": {n: float(v) for n, v in zip(names, rec.raw, strict=True)},
+        "signals": {k: round(v, 4) for k, v in rec.signals.items()},
+        **({"gap": True} if rec.gap else {}),
+    }
+
+
 def _stream(
     args: argparse.Namespace,
+    stop: _Stop,
     imitator: Any,
     source: Any,
     safe: Any,
     monitor: Any,
+    hold: dict[str, Any],
     robot: Any,
     names: list[str],
     collision: Any,
     sink: Any,
 ) -> int:
-    """The stream loop and its outputs (commands.jsonl, summary.json, trajectory.png, side_by_side.mp4)."""
+    """The stream loop and its outputs (commands.jsonl, summary.json, trajectory.png, side_by_side.mp4),
+    which are written however the loop ends: the end of the input, a signal, an error."""
     from dirigent.data.errors import DatasetError
     from dirigent.inference.stream import SourceError, StreamStats, imitate
     from dirigent.utils.progress import progress
 
-    video = None
-    if args.out is not None and not args.no_video:
-        from dirigent.inference.side_by_side import SideBySideWriter
-
-        video = SideBySideWriter(args.out / "side_by_side.mp4", robot, fps=source.fps)
     stats = StreamStats()
-    stop = {"now": False}
-
-    def on_sigint(signum: int, frame: Any) -> None:
-        stop["now"] = True
-
-    previous = signal.signal(signal.SIGINT, on_sigint)
-    jsonl = None
-    if args.out is not None:
-        args.out.mkdir(parents=True, exist_ok=True)
-        jsonl = open(args.out / "commands.jsonl", "w")  # noqa: SIM115 (closed in finally)
-    total = args.max_frames or source.frame_count or None
-    bar = progress(total=total, unit="frame", desc="imitate", file=sys.stderr)
+    video = jsonl = None
+    outcome: dict[str, Any] = {"exit": "end", "error": None}
     try:
-        frames = imitate(
+        if args.out is not None:
+            args.out.mkdir(parents=True, exist_ok=True)
+            jsonl = open(args.out / "commands.jsonl", "w")  # noqa: SIM115 (closed in _finish)
+            if not args.no_video:
+                from dirigent.inference.side_by_side import SideBySideWriter
+
+                video = SideBySideWriter(args.out / "side_by_side.mp4", robot, fps=source.fps)
+        total = args.max_frames or source.frame_count or None
+        bar = progress(total=total, unit="frame", desc="imitate", file=sys.stderr)
+        try:
+            frames = imitate(
+                imitator,
+                source,
+                safe,
+                max_frames=args.max_frames,
+                stats=stats,
+                monitor=monitor,
+                samples=args.samples,
+                robot=robot,
+                keep_frames=video is not None,
+            )
+            for rec in frames if stop.signum is None else ():
+                line = json.dumps(_row(rec, names))
+                if jsonl is not None:
+                    jsonl.write(line + "\n")
+                    jsonl.flush()
+                if args.stdout:
+                    print(line, flush=True)
+                if sink is not None:
+                    sink.send(json.loads(line))
+                if video is not None and not rec.gap:
+                    video.add(rec)
+                if not rec.gap:
+                    bar.update(1)
+                    bar.set_postfix(ms=f"{rec.latency_ms:.1f}", refresh=False)
+                if stop.signum is not None:
+                    break
+        finally:
+            bar.close()
+    except (SourceError, DatasetError) as e:  # DatasetError: the pose detector's worker stopped
+        outcome.update(exit="error", error=str(e))
+        fail(e)
+    except KeyboardInterrupt:  # a second Ctrl-C
+        stop.signum = stop.signum or signal.SIGINT
+    except BaseException as e:
+        outcome.update(exit="error", error=f"{type(e).__name__}: {e}")
+        raise
+    finally:
+        summary = _finish(
+            args,
+            stop,
+            outcome,
             imitator,
             source,
             safe,
-            max_frames=args.max_frames,
-            stats=stats,
-            monitor=monitor,
-            samples=args.samples,
-            robot=robot,
-            keep_frames=video is not None,
+            hold,
+            robot,
+            names,
+            collision,
+            sink,
+            stats,
+            video,
+            jsonl,
         )
-        for rec in frames:
-            row = {
-                "type": "command",
-                "frame": rec.frame,
-                "time_s": round(rec.time_s, 6),
-                "latency_ms": round(rec.latency_ms, 3),
-                "dropped": rec.dropped,
-                "state": rec.state,
-                "event": rec.event,
-                "command": None
-                if rec.command is None
-                else {n: float(v) for n, v in zip(names, rec.command, strict=True)},
-                "raw": {n: float(v) for n, v in zip(names, rec.raw, strict=True)},
-                "signals": {k: round(v, 4) for k, v in rec.signals.items()},
-            }
-            line = json.dumps(row)
-            if jsonl is not None:
-                jsonl.write(line + "\n")
-                jsonl.flush()
-            if args.stdout:
-                print(line, flush=True)
-            if sink is not None:
-                sink.send(row)
-            if video is not None:
-                video.add(rec)
-            bar.update(1)
-            bar.set_postfix(ms=f"{rec.latency_ms:.1f}", refresh=False)
-            if stop["now"]:
-                break
-    except (SourceError, DatasetError) as e:  # DatasetError: the pose detector's worker stopped
-        return fail(e)
-    finally:
-        signal.signal(signal.SIGINT, previous)
-        bar.close()
-        source.close()
-        if jsonl is not None:
-            jsonl.close()
-        if video is not None:
-            video.close()
+    if outcome["exit"] == "error":
+        return 2
+    s = summary
+    print(
+        f"imitate: {s['frames']} frames from {s['source']} ({s['dropped']} dropped, {s['held']} held, "
+        f"{s['bad_frames']} unreadable), model latency median "
+        f"{s['latency_ms_median']:.1f} ms (p95 {s['latency_ms_p95']:.1f}), {s['frames_per_s']:.1f} frames/s"
+        + (f"; {s['exit']}" if s["exit"] != "end" else "")
+        + (f"; wrote {args.out}" if args.out is not None else ""),
+        file=sys.stderr,
+    )
+    return 128 + int(stop.signum) if stop.signum else 0
+
+
+def _finish(
+    args: argparse.Namespace,
+    stop: _Stop,
+    outcome: dict[str, Any],
+    imitator: Any,
+    source: Any,
+    safe: Any,
+    hold: dict[str, Any],
+    robot: Any,
+    names: list[str],
+    collision: Any,
+    sink: Any,
+    stats: Any,
+    video: Any,
+    jsonl: Any,
+) -> dict[str, Any]:
+    """Close the source and the outputs, then write summary.json and trajectory.png; each step on its own,
+    so that one failing (a full disk, say) does not take the others with it."""
+
+    def attempt(what: str, step: Any) -> None:
+        try:
+            step()
+        except Exception as e:  # noqa: BLE001 (reported; the other outputs still get written)
+            print(f"dirigent imitate: warning: could not {what} ({type(e).__name__}: {e})", file=sys.stderr)
+
+    attempt("close the source", source.close)
+    if jsonl is not None:
+        attempt("close commands.jsonl", jsonl.close)
+    if video is not None:
+        attempt("finish side_by_side.mp4", video.close)
+    if stop.signum is not None and outcome["exit"] == "end":
+        outcome["exit"] = "terminated" if stop.signum == signal.SIGTERM else "interrupted"
+    elif getattr(source, "lost", False) and outcome["exit"] == "end":
+        outcome["exit"] = "source_lost"
+    bad = list(getattr(source, "bad_frames", []))
     summary = {
         "source": source.name,
         "fps": source.fps,
         "live": source.live,
         **stats.summary(),
+        "bad_frames": len(bad),
+        "bad_frame_list": bad[:BAD_FRAMES_LISTED],
+        "source_lost": bool(getattr(source, "lost", False)),
+        "exit": outcome["exit"],
+        "error": outcome["error"],
         "rejected_commands": safe.rejected,
         "self_collisions_stopped": safe.collisions,
-        "hold": None
-        if monitor is None
-        else {
-            "familiarity_threshold": None if monitor.familiarity is None else monitor.familiarity.threshold,
-            "max_spread_m": monitor.max_spread,
-            "samples": args.samples,
-            "resume_frames": args.resume_frames,
-        },
+        "hold": hold,
         "collision_check": collision is not None,
         "backend": None if args.method == "retarget" else args.backend,
         "video": None if video is None else str(video.path),
-        "interrupted": stop["now"],
+        "interrupted": stop.signum is not None,
         "max_velocity_rad_s": args.max_velocity,
         "smoothing": args.smoothing,
-        "steps": imitator.steps,
+        "steps": getattr(imitator, "steps", None),
         "method": args.method,
         **(
             {
@@ -445,18 +574,11 @@ def _stream(
         "run": None if args.run is None else str(args.run),
     }
     if sink is not None:
-        sink.send({"type": "end", "summary": summary})
-        sink.close()
+        attempt("send the end message", lambda: sink.send({"type": "end", "summary": summary}))
+        attempt("close the ZeroMQ socket", sink.close)
     if args.out is not None:
-        write_json_atomic(args.out / "summary.json", summary)
-        if stats.frames:
-            plot_trajectory(args.out / "commands.jsonl", names, args.out / "trajectory.png", robot)
-    s = summary
-    print(
-        f"imitate: {s['frames']} frames from {s['source']} ({s['dropped']} dropped, {s['held']} held), model "
-        "latency median "
-        f"{s['latency_ms_median']:.1f} ms (p95 {s['latency_ms_p95']:.1f}), {s['frames_per_s']:.1f} frames/s"
-        + (f"; wrote {args.out}" if args.out is not None else ""),
-        file=sys.stderr,
-    )
-    return 130 if stop["now"] else 0
+        attempt("write summary.json", lambda: write_json_atomic(args.out / "summary.json", summary))
+        if (args.out / "commands.jsonl").is_file():
+            jsonl_path, png = args.out / "commands.jsonl", args.out / "trajectory.png"
+            attempt("plot trajectory.png", lambda: plot_trajectory(jsonl_path, names, png, robot))
+    return summary

@@ -12,6 +12,10 @@ Sources yield RGB uint8 frames with their time stamps (seconds). A video file is
 frame, on the video's clock); a camera is read live, and `imitate` takes the newest frame each time the model
 is ready, so a model slower than the camera drops frames instead of falling behind. The rate limiter's `dt`
 should be the command period: 1 / the video's frame rate, or the camera's (`--fps`).
+
+Faults: an unreadable image of a folder is skipped and listed in `source.bad_frames` (`strict=True` makes it
+an error); a camera that stops delivering yields gaps (`Frame.rgb` None) once a period while it retries for
+`reconnect_s`, during which `imitate` holds the last command, and then ends (`source.lost`).
 """
 
 from __future__ import annotations
@@ -38,8 +42,10 @@ class Frame:
     """Position in the source (frames dropped by a live loop leave gaps)."""
     time_s: float
     """Time stamp: the video's clock for files and folders, seconds since the start for a camera."""
-    rgb: np.ndarray
-    """uint8 [H, W, 3]."""
+    rgb: np.ndarray | None
+    """uint8 [H, W, 3]; None for a gap: a live source that delivered nothing this period."""
+    note: str | None = None
+    """Why a gap (the source's words)."""
 
 
 class FrameSource(abc.ABC):
@@ -50,6 +56,10 @@ class FrameSource(abc.ABC):
     name: str = ""
     frame_count: int = 0
     """Frames in a file or folder (0: unknown, e.g. a camera)."""
+    bad_frames: list[dict[str, Any]]
+    """Frames skipped because they could not be read: {"index", "name", "error"} each."""
+    lost: bool = False
+    """A live source that stopped delivering and did not come back within its retry time."""
 
     @abc.abstractmethod
     def __iter__(self) -> Iterator[Frame]: ...
@@ -67,10 +77,19 @@ class FrameSource(abc.ABC):
 class VideoSource(FrameSource):
     """A video file (anything OpenCV's FFmpeg backend decodes) or a camera (an index or a device path)."""
 
-    def __init__(self, target: str | int, fps: float | None = None, live: bool | None = None):
+    def __init__(
+        self,
+        target: str | int,
+        fps: float | None = None,
+        live: bool | None = None,
+        reconnect_s: float = 5.0,
+    ):
         import cv2
 
         self._cv2 = cv2
+        self._target = target
+        self.bad_frames = []
+        self.reconnect_s = float(reconnect_s)
         self.name = f"camera {target}" if isinstance(target, int) else str(target)
         if isinstance(target, str) and not target.startswith("/dev/") and not Path(target).is_file():
             raise SourceError(f"{target}: video file not found")
@@ -86,16 +105,39 @@ class VideoSource(FrameSource):
 
     def __iter__(self) -> Iterator[Frame]:
         start, index = time.monotonic(), 0
+        lost_since: float | None = None
+        reopened = 0.0
         while True:
             ok, bgr = self.cap.read()
-            if not ok or bgr is None:
+            if ok and bgr is not None:
+                lost_since = None
+                rgb = self._cv2.cvtColor(bgr, self._cv2.COLOR_BGR2RGB)
+                t = time.monotonic() - start if self.live else index / self.fps
+                yield Frame(index, t, rgb)
+                index += 1
+                continue
+            if not self.live:  # the end of the file
                 if index == 0:
                     raise SourceError(f"{self.name}: no frame could be read")
                 return
-            rgb = self._cv2.cvtColor(bgr, self._cv2.COLOR_BGR2RGB)
-            t = time.monotonic() - start if self.live else index / self.fps
-            yield Frame(index, t, rgb)
-            index += 1
+            # A camera that stopped delivering (unplugged, driver hiccup): a gap each period while retrying.
+            now = time.monotonic()
+            lost_since = now if lost_since is None else lost_since
+            if now - lost_since > self.reconnect_s:
+                self.lost = True
+                return
+            yield Frame(
+                index,
+                now - start,
+                None,
+                note=f"{self.name} delivered no frame for {now - lost_since:.1f} s "
+                f"(retrying for {self.reconnect_s:g} s)",
+            )
+            time.sleep(1.0 / self.fps)
+            if time.monotonic() - reopened >= 1.0:  # reopen at most once a second (it can be slow)
+                reopened = time.monotonic()
+                self.cap.release()
+                self.cap = self._cv2.VideoCapture(self._target)
 
     def close(self) -> None:
         self.cap.release()
@@ -104,8 +146,10 @@ class VideoSource(FrameSource):
 class FolderSource(FrameSource):
     """The images of a folder in name order, as frames at `fps`."""
 
-    def __init__(self, folder: str | Path, fps: float = 15.0):
+    def __init__(self, folder: str | Path, fps: float = 15.0, strict: bool = False):
         self.folder = Path(folder)
+        self.strict = strict
+        self.bad_frames = []
         self.name = str(self.folder)
         if not self.folder.is_dir():
             raise SourceError(f"{self.folder}: frame folder not found")
@@ -118,13 +162,23 @@ class FolderSource(FrameSource):
     def __iter__(self) -> Iterator[Frame]:
         from PIL import Image, UnidentifiedImageError
 
+        read = 0
         for i, path in enumerate(self.paths):
             try:
                 with Image.open(path) as img:
                     rgb = np.asarray(img.convert("RGB"), dtype=np.uint8)
             except (UnidentifiedImageError, OSError, SyntaxError, ValueError) as e:
-                raise SourceError(f"{path}: not a readable image ({e})") from None
+                if self.strict:
+                    raise SourceError(f"{path}: not a readable image ({e})") from None
+                self.bad_frames.append({"index": i, "name": str(path), "error": str(e)})
+                continue
+            read += 1
             yield Frame(i, i / self.fps, rgb)
+        if not read:
+            raise SourceError(
+                f"{self.folder}: none of its {len(self.paths)} images could be read "
+                f"(first: {self.bad_frames[0]['name']}: {self.bad_frames[0]['error']})"
+            )
 
 
 def open_source(
@@ -132,8 +186,12 @@ def open_source(
     camera: int | str | None = None,
     frames: str | Path | None = None,
     fps: float | None = None,
+    strict: bool = False,
+    reconnect_s: float = 5.0,
 ) -> FrameSource:
-    """Exactly one of a video file, a camera (index or /dev path) or a folder of images."""
+    """Exactly one of a video file, a camera (index or /dev path) or a folder of images; `strict`: an
+    unreadable image of a folder is an error (else skipped); `reconnect_s`: how long a camera that stopped
+    delivering is retried before the stream ends."""
     given = [x is not None for x in (video, camera, frames)]
     if sum(given) != 1:
         raise SourceError("give exactly one source: a video file, a camera or a frame folder")
@@ -141,8 +199,8 @@ def open_source(
         return VideoSource(str(video), fps=fps, live=False)
     if camera is not None:
         target: str | int = int(camera) if str(camera).isdigit() else str(camera)
-        return VideoSource(target, fps=fps, live=True)
-    return FolderSource(frames, fps=fps or 15.0)  # type: ignore[arg-type]
+        return VideoSource(target, fps=fps, live=True, reconnect_s=reconnect_s)
+    return FolderSource(frames, fps=fps or 15.0, strict=strict)  # type: ignore[arg-type]
 
 
 @dataclass
@@ -166,6 +224,8 @@ class Record:
     """The hold monitor's measurements (familiarity distance, arm spread in metres)."""
     rgb: np.ndarray | None = None
     """The input frame, with `keep_frames` (for the side-by-side video)."""
+    gap: bool = False
+    """No frame: the live source delivered nothing this period and the last command was held."""
 
 
 @dataclass
@@ -175,6 +235,8 @@ class StreamStats:
     latencies_ms: list[float] = field(default_factory=list)
     wall_s: float = 0.0
     held: int = 0
+    gaps: int = 0
+    """Periods a live source delivered nothing (the last command held; not counted in `frames`)."""
 
     def summary(self) -> dict[str, float | int]:
         lat = np.asarray(self.latencies_ms or [float("nan")])
@@ -182,6 +244,7 @@ class StreamStats:
             "frames": self.frames,
             "dropped": self.dropped,
             "held": self.held,
+            "source_gaps": self.gaps,
             "latency_ms_median": float(np.median(lat)),
             "latency_ms_p95": float(np.percentile(lat, 95)),
             "latency_ms_max": float(lat.max()),
@@ -200,7 +263,8 @@ def _latest(frames: Iterator[Frame], period_s: float) -> Iterator[tuple[Frame, i
     for frame in frames:
         # A read that returns sooner than half a period after the consumer got ready came from the buffer.
         now = time.monotonic()
-        if now - ready < 0.5 * period_s and dropped < STALE_FRAMES and frame.index > 0:
+        stale = now - ready < 0.5 * period_s and dropped < STALE_FRAMES and frame.index > 0
+        if stale and frame.rgb is not None:
             dropped += 1
             continue
         yield frame, dropped
@@ -229,9 +293,22 @@ def imitate(
     live = source.live
     frames = _latest(iter(source), 1.0 / source.fps) if live else ((f, 0) for f in source)
     t0 = time.monotonic()
+    last_raw: np.ndarray | None = None
     for frame, dropped in frames:
         if max_frames is not None and stats.frames >= max_frames:
             break
+        if frame.rgb is None:  # a gap of a live source: hold the last command (nothing before the first)
+            stats.gaps += 1
+            stats.dropped += dropped
+            if last_raw is None:
+                continue
+            reason = frame.note or f"{source.name}: no frame"
+            command = None if safe.last is None else safe(last_raw, hold=reason)
+            state = "waiting" if command is None else "holding"
+            event = f"waiting: {reason}" if command is None else safe.last_event
+            stats.wall_s = time.monotonic() - t0
+            yield Record(frame.index, frame.time_s, 0.0, last_raw, command, dropped, state, event, gap=True)
+            continue
         t = time.perf_counter()
         reason, signals = None, {}
         if monitor is None and samples <= 1:
@@ -259,4 +336,5 @@ def imitate(
         stats.latencies_ms.append(latency)
         stats.wall_s = time.monotonic() - t0
         rgb = frame.rgb if keep_frames else None
+        last_raw = raw
         yield Record(frame.index, frame.time_s, latency, raw, command, dropped, state, event, signals, rgb)

@@ -11,6 +11,10 @@ torchrun --nproc-per-node=2 -m dirigent.training.cli --data DIR --out RUN ...
 
 Ctrl-C (SIGINT) or SIGTERM: the current step finishes, checkpoints/last is written, and the command exits with
 130 / 143; `--resume` continues from there.
+
+A run that stops without a signal (finished, --max-steps, --time-budget) then gets its familiarity calibration
+(RUN/confidence, as `dirigent calibrate`), so `dirigent imitate` holds still on unfamiliar scenes with no
+extra step: `--calibrate-frames 3000`, `--calibrate-empty 24` size it, `--no-calibrate` skips it.
 """
 
 from __future__ import annotations
@@ -37,6 +41,14 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "multi-node: run the same command under torchrun."
     )
     add_dataclass_arguments(parser, TrainConfig)
+    parser.add_argument(
+        "--no-calibrate",
+        dest="calibrate",
+        action="store_const",
+        const=False,
+        default=argparse.SUPPRESS,
+        help="do not fit the hold's familiarity calibration at the end (same as --calibrate false)",
+    )
 
 
 def config_from_args(args: argparse.Namespace) -> TrainConfig:
@@ -106,7 +118,38 @@ def run(args: argparse.Namespace) -> int:
             f"{result.run_dir}: {result.stopped} at epoch {result.state.epoch}, step {result.state.step}",
             file=sys.stderr,
         )
+        if not result.signum:
+            calibrate_after_training(cfg, result.run_dir)
     return exit_code(result.signum) if result.signum else 0
+
+
+def calibrate_after_training(cfg: TrainConfig, run_dir: Path) -> bool:
+    """Fit RUN/confidence for the run just trained (`cfg.calibrate`); a run it cannot be fitted for keeps
+    training's exit code and says why, and `dirigent imitate` then refuses it live without --no-hold."""
+    from dirigent.inference.calibrate import CONFIDENCE_DIR
+
+    folder = Path(run_dir) / CONFIDENCE_DIR
+    stale = f"; {folder} is from earlier weights" if folder.is_dir() else ""
+    if not cfg.calibrate:
+        print(f"dirigent train: --no-calibrate: the hold is not calibrated{stale}", file=sys.stderr)
+        return False
+    if cfg.model_kind != "dirigent" or cfg.model.condition != "rgb":
+        return False  # the familiarity is of the DIRIGENt network's image features
+    from dirigent.training.calibrate_cli import calibrate_run
+
+    print(f"dirigent train: calibrating the hold -> {folder}", file=sys.stderr)
+    try:
+        calibrate_run(
+            Path(run_dir), Path(cfg.data), cfg.calibrate_frames, cfg.calibrate_empty, cfg.seed, sys.stderr
+        )
+    except (FileNotFoundError, ValueError, KeyError) as e:
+        print(
+            f"dirigent train: the hold could not be calibrated ({e}){stale}; `dirigent imitate` on a camera "
+            f"or with --zmq needs it, or --no-hold",
+            file=sys.stderr,
+        )
+        return False
+    return True
 
 
 def main(argv: list[str] | None = None) -> int:

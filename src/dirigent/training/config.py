@@ -21,7 +21,7 @@ from dirigent.utils.io import read_json, write_json_atomic
 
 CONFIG_FILE = "train_config.json"
 # Limits of one invocation: a resumed run does not inherit them from train_config.json.
-SESSION_FIELDS = ("resume", "max_steps", "time_budget")
+SESSION_FIELDS = ("resume", "max_steps", "time_budget", "calibrate", "calibrate_frames", "calibrate_empty")
 MODEL_KINDS = ("dirigent", "baseline")
 
 
@@ -86,6 +86,15 @@ class TrainConfig:
     """Stop once the run has made this many optimizer steps in total (this invocation only; not inherited)."""
     time_budget: float | None = None
     """Stop after this many minutes of training in this invocation (writes a checkpoint; not inherited)."""
+    calibrate: bool = True
+    """When the run stops without a signal, fit the hold's familiarity calibration (RUN/confidence, as
+    `dirigent calibrate` does), so that `dirigent imitate` holds still on unfamiliar scenes; --no-calibrate
+    skips it (RGB DIRIGENt models only; this invocation only)."""
+    calibrate_frames: int = 3000
+    """Training frames the end-of-run calibration fits on (fewer: cheaper, looser; this invocation only)."""
+    calibrate_empty: int = 24
+    """Empty simulated rooms the end-of-run calibration measures the hold on (0: none; this invocation
+    only)."""
     val_frames: int = 500
     """Frames held back from the training people for the per-epoch validation (evenly spaced over the
     training split, at most a tenth of it; 0 = none). The held-out test frames are never used in training;
@@ -136,7 +145,9 @@ class TrainConfig:
                 errors.append(f"{name} must be >= 1, got {getattr(self, name)}")
         if self.lr <= 0:
             errors.append(f"lr must be > 0, got {self.lr}")
-        for name in ("warmup_steps", "val_frames", "num_workers", "save_every_steps"):
+        if self.calibrate_frames < 2:
+            errors.append(f"calibrate_frames must be >= 2, got {self.calibrate_frames}")
+        for name in ("warmup_steps", "val_frames", "num_workers", "save_every_steps", "calibrate_empty"):
             if getattr(self, name) < 0:
                 errors.append(f"{name} must be >= 0, got {getattr(self, name)}")
         if self.optimizer not in ("adam", "adamw"):
