@@ -5,7 +5,7 @@ Data flow: robot model (`dirigent.robots`) -> dataset (`dirigent.data`, `dirigen
 camera -> model -> safe command (`dirigent.inference`).
 """
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 from dirigent.utils.gl import choose_gl_backend as _choose_gl_backend
 

@@ -67,7 +67,7 @@ def frame(k: int) -> np.ndarray:
 
 
 def _poses(robot) -> list[np.ndarray]:
-    from dirigent.sim.demonstration import arm_ik
+    from dirigent.robots.ik import arm_ik
 
     rng = np.random.default_rng(0)
     low, high = (x.numpy() for x in robot.limits)
@@ -114,7 +114,7 @@ def test_live_retargeting_reaches_the_mirrored_hand_positions(nicol):
 
 
 def test_workspace_calibration_maps_the_neutral_pose_to_the_work_box_centre(nicol):
-    from dirigent.sim.demonstration import robot_setup
+    from dirigent.robots.ik import robot_setup
 
     qs = _poses(nicol)
     rt = LiveRetargeter(

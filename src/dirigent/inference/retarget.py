@@ -83,7 +83,7 @@ def retarget_episode(
 ) -> np.ndarray:
     """Joint values [N, n] for one recording: world landmarks [N, 17, 3] and detection scores [N] of its
     frames; calib_q [C, n]: the robot's joint values on its first C frames (the calibration)."""
-    from dirigent.sim.demonstration import arm_ik, link_origins, robot_setup
+    from dirigent.robots.ik import arm_ik, link_origins, robot_setup
 
     n = len(world)
     c = len(calib_q)
@@ -210,7 +210,7 @@ class LiveRetargeter:
         beta: float = 0.5,
         calibration: str = "workspace",
     ) -> None:
-        from dirigent.sim.demonstration import arm_ik, link_origins, robot_setup
+        from dirigent.robots.ik import arm_ik, link_origins, robot_setup
 
         if calibration_frames < 1:
             raise ValueError("calibration_frames must be >= 1")

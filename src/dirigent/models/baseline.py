@@ -33,7 +33,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from dirigent.models.checkpoint import check_robot, load_weights, read_meta, save_checkpoint
+from dirigent.models.checkpoint import check_robot, load_weights, read_meta, register_format, save_checkpoint
 from dirigent.utils.config import from_dict, to_dict
 from dirigent.utils.device import use_bf16
 
@@ -341,3 +341,6 @@ class BaselinePolicy(nn.Module):
         if device is not None:
             policy.to(device)
         return policy.eval()
+
+
+register_format(BASELINE_FORMAT, BaselinePolicy)

@@ -134,6 +134,24 @@ def load_weights(directory: str | Path, meta: dict[str, Any], module: nn.Module)
     module.load_state_dict(state)
 
 
+# format name -> policy class. Each policy module registers its class when imported (`dirigent.models`
+# imports both), so this module imports no policy: no import circle between them.
+_FORMATS: dict[str, Any] = {}
+
+
+def register_format(name: str, cls: Any) -> Any:
+    """Make `load_pretrained` load checkpoints whose config.json says ``format: name`` with
+    ``cls.from_pretrained``; returns `cls`. A name is registered once (another class for it is refused)."""
+    if _FORMATS.get(name, cls) is not cls:
+        raise ValueError(f"checkpoint format {name!r} is already registered for {_FORMATS[name].__name__}")
+    _FORMATS[name] = cls
+    return cls
+
+
+def registered_formats() -> tuple[str, ...]:
+    return tuple(sorted(_FORMATS))
+
+
 def load_pretrained(
     directory: str | Path,
     robot: Any = None,
@@ -141,9 +159,6 @@ def load_pretrained(
     precision: str | None = None,
 ) -> Any:
     """Load any policy checkpoint (DIRIGENt or the baseline), by the ``format`` in its config.json."""
-    from dirigent.models.baseline import BASELINE_FORMAT, BaselinePolicy
-    from dirigent.models.policy import FORMAT, DirigentPolicy
-
-    classes = {FORMAT: DirigentPolicy, BASELINE_FORMAT: BaselinePolicy}
-    _, meta = read_meta(directory, tuple(classes))
-    return classes[meta["format"]].from_pretrained(directory, robot=robot, device=device, precision=precision)
+    _, meta = read_meta(directory, registered_formats())
+    cls = _FORMATS[meta["format"]]
+    return cls.from_pretrained(directory, robot=robot, device=device, precision=precision)

@@ -52,6 +52,7 @@ from dirigent.models.checkpoint import (
     check_robot,
     load_weights,
     read_meta,
+    register_format,
     save_checkpoint,
 )
 from dirigent.models.conditions import draw_keypoint_batch, overlay_past_frames
@@ -459,3 +460,6 @@ class DirigentPolicy(nn.Module):
         if device is not None:
             policy.to(device)
         return policy.eval()
+
+
+register_format(FORMAT, DirigentPolicy)

@@ -18,9 +18,9 @@ from typing import Any
 
 import numpy as np
 
+from dirigent.robots.ik import arm_ik
 from dirigent.robots.render import RobotRenderer
 
-from .demonstration import arm_ik
 from .recorder import SETTINGS_FILE, StageTimer, StreamConfig, camera_times, record_summary, recording_seed
 
 TASKS = ("lift", "push", "pull", "scoot")

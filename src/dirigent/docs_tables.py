@@ -1,0 +1,345 @@
+"""The results tables of README.md and docs/, generated from the records in docs/results/.
+
+    python -m dirigent.docs_tables           # rewrite every table between its markers (make results)
+    python -m dirigent.docs_tables --check   # list pages whose tables differ from the records; exit 1 if any
+
+A page asks for a table with a pair of markers; everything between them is replaced::
+
+    <!-- results:demo -->
+    <!-- /results:demo -->
+
+Each name is a renderer below (``@table("name")``), which gets every benchmark's records (`read_records`) and
+uses the newest per CPU kind (`newest_per_kind`). Records are written by the benchmarks through
+`dirigent.utils.records.write_record`; its docstring says how to add one. Figures in prose are not generated:
+a page cites its record instead of copying a number.
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from dirigent.utils.records import read_records
+
+Records = dict[str, list[dict[str, Any]]]
+TABLES: dict[str, Callable[[Records], str]] = {}
+MARKER = re.compile(
+    r"(<!-- results:(?P<name>[a-z0-9_-]+) -->\n)(?P<body>.*?)(<!-- /results:(?P=name) -->)", re.S
+)
+
+
+def table(name: str) -> Callable[[Callable[[Records], str]], Callable[[Records], str]]:
+    def register(fn: Callable[[Records], str]) -> Callable[[Records], str]:
+        TABLES[name] = fn
+        return fn
+
+    return register
+
+
+def _md(header: list[str], rows: list[list[Any]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "| " + " | ".join("---" for _ in header) + " |"]
+    lines += ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]
+    return "\n".join(lines) + "\n"
+
+
+def _mm(axis: dict[str, float] | None) -> list[str]:
+    if not axis:
+        return ["", "", ""]
+    return [f"{1000 * axis[a]:.1f}" for a in "xyz"]
+
+
+def _num(v: Any, fmt: str = ".4f") -> str:
+    return "" if v is None else format(v, fmt)
+
+
+def _source(records: list[dict[str, Any]]) -> str:
+    """Where a table's figures come from: record path, CPU, date, commit, command."""
+    lines = []
+    for r in records:
+        cpu = f"{r['cpu'].get('model', '?')}, {r['cpu'].get('isa', '?')}"
+        commit = f", commit `{r['git_commit']}`" if r.get("git_commit") else ""
+        lines.append(f"`{r['path']}`: {cpu}; {r['date']}{commit}; `{r['command']}`")
+    return "\n" + "".join(f"- {line}\n" for line in lines)
+
+
+def _named(record: dict[str, Any]) -> str:
+    stem = Path(record["path"]).stem
+    return stem[len(f"{record['date']}_{record['cpu_kind']}") :].lstrip("_")
+
+
+def newest(records: list[dict[str, Any]], by_name: bool = False) -> list[dict[str, Any]]:
+    """The newest record per CPU kind (and per record name when `by_name`), in kind order."""
+    out: dict[tuple[str, str], dict[str, Any]] = {}
+    for r in records:  # oldest first: later ones win
+        out[(r["cpu_kind"], _named(r) if by_name else "")] = r
+    return [out[k] for k in sorted(out)]
+
+
+def _demo_records(records: Records) -> list[dict[str, Any]]:
+    return [r for r in newest(records.get("demo", [])) if not _named(r)]
+
+
+def _group(groups: dict[str, Any], prefix: str) -> tuple[str, dict[str, Any]] | None:
+    return next(((k, v) for k, v in groups.items() if k.startswith(prefix)), None)
+
+
+DEMO_ROWS = (
+    ("ours: unseen person", "ours: unseen person"),
+    ("ours: held-out frames of seen people", "ours: held-out frames of seen people"),
+    ("reference, mean pose: unseen person", "mean pose: unseen person"),
+    ("reference, mean pose: seen people", "mean pose: seen people"),
+    (
+        "reference, pose-oracle floor (MLP): unseen person",
+        "pose-oracle floor (2D + depth, MLP): unseen person",
+    ),
+    ("reference, pose oracle on 2D keypoints only", "pose oracle, 2D keypoints only: unseen person"),
+    ("reference, pose-oracle floor (3-NN): seen people", "pose-oracle floor (3-NN): seen people"),
+)
+PAPER_ROWS = ("DIRI fold 10", "DIRI average from all folds", "DIRI random 90:10")
+
+
+@table("demo")
+def demo_table(records: Records) -> str:
+    """`make demo`'s table: the newest demo record of any CPU kind, with the paper's rows (our axes)."""
+    from dirigent.evaluation.paper_numbers import TABLE1
+
+    demos = _demo_records(records)
+    if not demos:
+        return "_No demo record yet: run `make demo`, then `python -m dirigent.utils.records demo ...`._\n"
+    rec = max(demos, key=lambda r: (r["date"], r["path"]))
+    groups = rec["figures"]["groups"]
+    rows = []
+    for prefix, label in DEMO_ROWS:
+        hit = _group(groups, prefix)
+        if hit:
+            g = hit[1]
+            rows.append(
+                [label, g.get("n_frames", ""), _num(g.get("joint_mse")), _num(g.get("cartesian_mse"))]
+                + _mm(g.get("axis_error_m"))
+            )
+    paper = {row.configuration: row for row in TABLE1 if row.experiment.startswith("DIRIGENt (ours)")}
+    for name in PAPER_ROWS:
+        p = paper[name]
+        rows.append(
+            [f"paper: {name} (real DIRI, our axes)", "", _num(p.joint_loss), _num(p.cartesian_loss)]
+            + [f"{1000 * v:.1f}" for v in p.base_frame]
+        )
+    plan = rec["figures"].get("plan", {})
+    head = ["evaluation", "frames", "joint MSE", "Cartesian MSE", "x, depth (mm)", "y (mm)", "z, height (mm)"]
+    note = (
+        f"\nPreset `{plan.get('preset', '?')}`, {plan.get('steps', '?')} steps of batch "
+        f"{plan.get('batch_size', '?')}; Cartesian MSE in m² (the paper's unit is not stated).\n"
+    )
+    return _md(head, rows) + note + _source([rec])
+
+
+@table("demo-by-cpu")
+def demo_by_cpu(records: Records) -> str:
+    """The newest demo per CPU kind: what the unseen person, the mean pose and the seen people get."""
+    rows, used = [], []
+    for rec in _demo_records(records):
+        groups, plan = rec["figures"]["groups"], rec["figures"].get("plan", {})
+        cells = [
+            _group(groups, p)
+            for p in (
+                "ours: unseen person",
+                "reference, mean pose: unseen person",
+                "ours: held-out frames of seen people",
+            )
+        ]
+        mm = [" / ".join(_mm(c[1]["axis_error_m"])) if c else "" for c in cells]
+        rows.append(
+            [rec["cpu_kind"], rec["date"], f"`{plan.get('preset', '?')}`, {plan.get('steps', '?')}", *mm]
+        )
+        used.append(rec)
+    head = [
+        "CPU kind",
+        "date",
+        "preset, steps",
+        "unseen person x / y / z (mm)",
+        "mean pose (unseen)",
+        "seen people",
+    ]
+    return _md(head, rows) + _source(used)
+
+
+@table("model-speed")
+def model_speed(records: Records) -> str:
+    """Inference latency and training throughput per preset and precision, newest per CPU kind and batch."""
+    rows, used = [], []
+    for rec in newest(records.get("model_speed", []), by_name=True):
+        fig = rec["figures"]
+        for r in fig["results"]:
+            params = f"{r['parameters'] / 1e6:.2f} M" if r.get("parameters") else ""
+            rows.append(
+                [
+                    rec["cpu_kind"],
+                    r["variant"],
+                    params,
+                    f"{r['inference_ms_per_frame']:.1f}",
+                    f"{r['train_samples_per_s']:.1f}",
+                    fig.get("batch", 6),
+                ]
+            )
+        used.append(rec)
+    head = ["CPU kind", "variant", "parameters", "inference, batch 1 (ms)", "training (samples/s)", "batch"]
+    return _md(head, rows) + _source(used)
+
+
+@table("imitate-speed")
+def imitate_speed(records: Records) -> str:
+    """`dirigent imitate` end to end, newest per CPU kind and setting."""
+    rows, used = [], []
+    for rec in newest(records.get("imitate_speed", []), by_name=True):
+        f = rec["figures"]
+        setting = " ".join(f.get("extra") or []) or "defaults"
+        rows.append(
+            [
+                rec["cpu_kind"],
+                f"`{setting}`",
+                f.get("frames", ""),
+                f"{f['frames_per_s']:.1f}",
+                f"{f['latency_ms_median']:.1f} ({f['latency_ms_p95']:.1f})",
+            ]
+        )
+        used.append(rec)
+    head = ["CPU kind", "flags", "frames", "frames/s (whole loop)", "model latency, median (p95) ms"]
+    return _md(head, rows) + _source(used)
+
+
+@table("new-person")
+def new_person(records: Records) -> str:
+    """New simulated people scored by a demo run (benchmarks/new_person.py), newest per CPU kind."""
+    rows, used = [], []
+    for rec in newest(records.get("new_person", [])):
+        f = rec["figures"]
+        runs = [f] if "people" in f else [v for _, v in sorted(f.items())]
+        for run in runs:
+            for person, p in sorted(run["people"].items()):
+                rows.append(
+                    [
+                        rec["cpu_kind"],
+                        person,
+                        p["frames"],
+                        " / ".join(f"{p['ours_mm'][a]:.0f}" for a in "xyz"),
+                        " / ".join(f"{p['mean_pose_mm'][a]:.0f}" for a in "xyz"),
+                        " / ".join(f"{p['ratio'][a]:.2f}" for a in "xyz"),
+                    ]
+                )
+        used.append(rec)
+    head = ["CPU kind", "person", "frames", "ours x / y / z (mm)", "mean pose (mm)", "ratio"]
+    return _md(head, rows) + _source(used)
+
+
+@table("lerobot-interop")
+def lerobot_interop(records: Records) -> str:
+    rows, used = [], []
+    for rec in newest(records.get("lerobot_interop", [])):
+        f = rec["figures"]
+        checks = f.get("checks", {})
+        passed = sum(1 for c in checks.values() if c.get("ok"))
+        rows.append(
+            [
+                rec["cpu_kind"],
+                f.get("lerobot", ""),
+                f.get("frames", ""),
+                f"{passed} of {len(checks)}",
+                f"{f['open_s']:.2f}",
+                f"{f['read_all_s']:.2f}",
+            ]
+        )
+        used.append(rec)
+    head = ["CPU kind", "lerobot", "frames", "checks passed", "open (s)", "read every frame (s)"]
+    return _md(head, rows) + _source(used)
+
+
+@table("dataset-layout")
+def dataset_layout(records: Records) -> str:
+    rows, used = [], []
+    for rec in newest(records.get("dataset_layout", [])):
+        for name, lay in sorted(rec["figures"]["layouts"].items()):
+            rows.append(
+                [
+                    rec["cpu_kind"],
+                    name,
+                    f"{lay['total_bytes'] / 1e6:.2f}",
+                    f"{lay['median_cache_s']:.2f}",
+                    f"{lay['median_loader_sps'] / 1000:.1f}k",
+                    f"{lay['median_train_samples_per_s']:.1f}",
+                ]
+            )
+        used.append(rec)
+    head = [
+        "CPU kind",
+        "frames stored",
+        "on disk (MB)",
+        "cache build (s)",
+        "DataLoader (samples/s)",
+        "`dirigent train` (samples/s)",
+    ]
+    return _md(head, rows) + _source(used)
+
+
+@table("sim-speed")
+def sim_speed(records: Records) -> str:
+    rows, used = [], []
+    for rec in newest(records.get("sim_fps", [])):
+        f = rec["figures"]
+        stages = ", ".join(f"{k} {v:.2f}" for k, v in sorted(f.get("ms_per_frame", {}).items()))
+        rows.append([rec["cpu_kind"], f.get("frames", ""), f"{f['frames_per_s']:.1f}", stages])
+        used.append(rec)
+    if not rows:
+        return "_No record yet: `python benchmarks/sim_fps.py --record`._\n"
+    return _md(["CPU kind", "frames", "frames/s", "ms per frame by stage"], rows) + _source(used)
+
+
+def pages(root: Path) -> list[Path]:
+    return [root / "README.md", *sorted((root / "docs").rglob("*.md"))]
+
+
+def render_page(text: str, records: Records) -> str:
+    def fill(m: re.Match) -> str:
+        name = m["name"]
+        if name not in TABLES:
+            raise KeyError(f"unknown results table {name!r}; known: {sorted(TABLES)}")
+        return m[1] + TABLES[name](records) + m[4]
+
+    return MARKER.sub(fill, text)
+
+
+def render_all(root: str | Path = ".") -> dict[Path, tuple[str, str]]:
+    """page -> (text on disk, text with its tables generated), for every page with a results marker."""
+    root = Path(root)
+    records = read_records(root / "docs" / "results")
+    out = {}
+    for page in pages(root):
+        if not page.is_file():
+            continue
+        text = page.read_text(encoding="utf-8")
+        if MARKER.search(text):
+            out[page] = (text, render_page(text, records))
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m dirigent.docs_tables", description=__doc__.splitlines()[0])
+    p.add_argument("--root", default=".", help="the repository root")
+    p.add_argument("--check", action="store_true", help="only report pages whose tables are stale")
+    args = p.parse_args(argv)
+    stale = []
+    for page, (old, new) in render_all(args.root).items():
+        if old != new:
+            stale.append(page)
+            if not args.check:
+                page.write_text(new, encoding="utf-8")
+    for page in stale:
+        print(("stale: " if args.check else "rewrote: ") + str(page))
+    return 1 if args.check and stale else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
