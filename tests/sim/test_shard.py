@@ -181,6 +181,10 @@ def test_merge_refuses_shards_that_do_not_belong_together(recorded, tmp_path):
 
 
 def test_shard_flag_errors(tmp_path, capsys):
+    for command, flag in ((["sim", "record"], "--shard"), (["data", "merge"], "--no-check")):
+        with pytest.raises(SystemExit) as done:  # the help texts format (argparse %-expands them)
+            main([*command, "--help"])
+        assert done.value.code == 0 and flag in capsys.readouterr().out
     for bad in ("2/2", "1", "a/b", "-1/2", "0/0"):
         with pytest.raises(ValueError, match="K/N"):
             Shard.parse(bad)
@@ -188,6 +192,9 @@ def test_shard_flag_errors(tmp_path, capsys):
     assert main(["sim", "record", "--robot", "nico", "--out", str(tmp_path / "e"), "--shard", "0/2"]) == 2
     assert "--shard is for DIRI" in capsys.readouterr().err
     assert main(["sim", "record", "--out", str(tmp_path / "f"), "--shard", "2/2"]) == 2
+    assert main(["sim", "record", "--out", str(tmp_path / "f"), *FLAGS, "--shard", "6/7"]) == 2
+    assert "has 6 episodes, so shard 6 would get none" in capsys.readouterr().err
+    assert not (tmp_path / "f").exists()
     assert main(["data", "merge", str(tmp_path / "g"), str(tmp_path / "nothing")]) == 2
     assert "not a dataset" in capsys.readouterr().err
 

@@ -44,8 +44,8 @@ class RecordConfig:
     scene: Literal["random", "lab"] = "random"
     """Rooms: a random room, light and camera offset per recording, or one fixed lab room."""
     shard: str | None = None
-    """K/N: record only shard K of N (from 0; DIRI only) into --out, the recordings n % N == K of the
-    unsharded run, identical to its; join the N shard folders with `dirigent data merge OUT IN...`."""
+    """K/N: record only shard K of N (K from 0; DIRI only) into --out: of the unsharded run's recordings
+    (person-major order), every N-th from the K-th, identical to its; `dirigent data merge` joins them."""
 
 
 def configure(parser: argparse.ArgumentParser) -> None:

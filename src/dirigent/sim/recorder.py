@@ -304,6 +304,12 @@ def record(
     names = [p.name for p in people]
     if len(set(names)) != len(names):
         raise ValueError(f"participant names are not unique: {names}")
+    episodes = len(people) * settings.recordings
+    if shard is not None and shard.index >= episodes:
+        raise ValueError(
+            f"--shard {shard}: this recording has {episodes} episodes, so shard {shard.index} would get "
+            f"none; use at most {episodes} shards"
+        )
     timer = StageTimer()
     t_start = time.perf_counter()
     ref = robot_reference(robot)
