@@ -57,6 +57,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--resolution", type=int, default=256)
     ap.add_argument("--steps", type=int, default=100, help="training steps per timed run")
     ap.add_argument("--rounds", type=int, default=2)
+    ap.add_argument("--record", action="store_true", help="write a record: docs/results/dataset_layout/")
     args = ap.parse_args(argv)
     from dirigent.utils.device import cpu_info
 
@@ -174,6 +175,10 @@ def main(argv: list[str] | None = None) -> int:
             f"train {r['median_train_samples_per_s']:.1f} samples/s"
         )
     subprocess.run(["git", "-C", str(REPO), "worktree", "remove", "--force", str(tree)], check=False)
+    if args.record:  # the docs' results tables are generated from these records
+        from dirigent.utils.records import command_line, write_record
+
+        print(write_record("dataset_layout", result, command_line(argv)))
     return 0 if same else 1
 
 

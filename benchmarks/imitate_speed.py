@@ -83,6 +83,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=Path("outputs/imitate_speed"))
     parser.add_argument("--json", type=Path, default=None, help="also write the summary + CPU here")
     parser.add_argument("extra", nargs="*", help="more `dirigent imitate` flags, after --")
+    parser.add_argument("--record", action="store_true", help="write a record: docs/results/imitate_speed/")
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     video = args.out / "episode.mp4"
@@ -108,6 +109,10 @@ def main(argv: list[str] | None = None) -> int:
         if args.json is not None:
             args.json.parent.mkdir(parents=True, exist_ok=True)
             args.json.write_text(json.dumps(summary, indent=2))
+        if args.record:  # the docs' results tables are generated from these records
+            from dirigent.utils.records import command_line, write_record
+
+            print(write_record("imitate_speed", summary, command_line(argv)))
     return code
 
 

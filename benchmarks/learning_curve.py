@@ -160,6 +160,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--x-axis", nargs="+", default=["minutes", "step"], choices=["minutes", "step"], help="with --replot"
     )
+    ap.add_argument("--record", action="store_true", help="write a record: docs/results/learning_curve/")
     args = ap.parse_args(argv)
     if args.replot:
         from dirigent.utils.io import read_json, write_json_atomic
@@ -254,6 +255,10 @@ def main(argv: list[str] | None = None) -> int:
     write_json_atomic(result_path, result)
     figure(result, out / "learning_curve.png")
     print(f"{result_path}\n{out / 'learning_curve.png'}")
+    if args.record:  # the docs' results tables are generated from these records
+        from dirigent.utils.records import command_line, write_record
+
+        print(write_record("learning_curve", result, command_line(argv)))
     return 0
 
 

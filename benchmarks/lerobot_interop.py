@@ -167,6 +167,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--participants", type=int, default=2)
     ap.add_argument("--seconds", type=float, default=20.0)
     ap.add_argument("--resolution", type=int, default=128)
+    ap.add_argument("--record", action="store_true", help="write a record: docs/results/lerobot_interop/")
     args = ap.parse_args(argv)
 
     from dirigent.cli import main as cli
@@ -297,6 +298,10 @@ def main(argv: list[str] | None = None) -> int:
     for name, c in result["checks"].items():
         print(f"  {'ok  ' if c['ok'] else 'FAIL'} {name}")
     print(f"{'all checks passed' if ok else 'SOME CHECKS FAILED'}: {args.out / 'lerobot_interop.json'}")
+    if args.record:  # the docs' results tables are generated from these records
+        from dirigent.utils.records import command_line, write_record
+
+        print(write_record("lerobot_interop", result, command_line(argv)))
     return 0 if ok else 1
 
 

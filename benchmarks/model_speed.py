@@ -171,6 +171,7 @@ def main(argv: list[str] | None = None) -> int:
         "--fused-adam", action="store_true", help="Adam(fused=True) for the optimised variants"
     )
     parser.add_argument("--json", default=None, help="also write the results here")
+    parser.add_argument("--record", action="store_true", help="write a record: docs/results/model_speed/")
     args = parser.parse_args(argv)
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -217,6 +218,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         with open(args.json, "w") as fh:
             json.dump({"machine": header, "results": rows}, fh, indent=2)
+    if args.record:  # the docs' results tables are generated from these records
+        from dirigent.utils.records import command_line, write_record
+
+        print(write_record("model_speed", {"machine": header, "results": rows, "batch": args.batch},
+        command_line(argv)))
     return 0
 
 

@@ -40,6 +40,7 @@ def main(argv: list[str] | None = None) -> int:
         default=None,
         help="render shadows (default: as in the run's data)",
     )
+    ap.add_argument("--record", action="store_true", help="write a record: docs/results/new_person/")
     args = ap.parse_args(argv)
 
     import torch
@@ -112,6 +113,10 @@ def main(argv: list[str] | None = None) -> int:
     write_json_atomic(args.out / "new_person.json", result)
     print(json.dumps(rows, indent=1))
     print(f"{args.out / 'new_person.json'} ({meta.n_frames} frames, {result['frames_per_s']:.1f} frames/s)")
+    if args.record:  # the docs' results tables are generated from these records
+        from dirigent.utils.records import command_line, write_record
+
+        print(write_record("new_person", result, command_line(argv)))
     return 0
 
 

@@ -37,6 +37,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--shadows", action="store_true", help="render shadows (512 px map)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", type=str, default=None, help="also write the numbers to this file")
+    ap.add_argument("--record", action="store_true", help="write a record: docs/results/sim_fps/")
     args = ap.parse_args(argv)
 
     from dirigent.sim.recorder import RecordSettings, record
@@ -90,6 +91,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(result, fh, indent=2)
+    if args.record:  # the docs' results tables are generated from these records
+        from dirigent.utils.records import command_line, write_record
+
+        print(write_record("sim_fps", result, command_line(argv)))
     return 0
 
 

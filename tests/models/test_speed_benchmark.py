@@ -26,7 +26,7 @@ def test_model_speed_benchmark_smoke(tmp_path):
 
 
 def test_profile_step_groups_the_step(capsys):
-    script = BENCH.with_name("profile_step.py")
+    script = BENCH.parent / "research" / "profile_step.py"
     main = runpy.run_path(str(script))["main"]
     assert main(["--preset", "tiny", "--steps", "1", "--shapes"]) == 0
     out = capsys.readouterr().out

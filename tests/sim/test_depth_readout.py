@@ -1,4 +1,5 @@
-"""benchmarks/depth_readout.py on a tiny run with an auxiliary depth head, and its refusal without one."""
+"""benchmarks/research/depth_readout.py on a tiny run with an auxiliary depth head, and its refusal without
+one."""
 
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ from aux_training import TINY
 
 from dirigent.cli import main
 
-BENCH = Path(__file__).resolve().parents[2] / "benchmarks" / "depth_readout.py"
+BENCH = Path(__file__).resolve().parents[2] / "benchmarks" / "research" / "depth_readout.py"
 
 
 def test_reads_the_persons_own_depths_against_two_references(tiny_dataset, tmp_path, capsys):

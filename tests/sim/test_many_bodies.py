@@ -1,4 +1,5 @@
-"""benchmarks/many_bodies.py's participant folder: the shipped people first, so their recordings are the
+"""benchmarks/research/many_bodies.py's participant folder: the shipped people first, so their recordings
+are the
 demo's frame for frame, then the added bodies."""
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from dirigent.data import load_meta
 from dirigent.sim.participants import default_participant_paths, load_participants
 from dirigent.sim.recorder import RecordSettings, record
 
-BENCH = Path(__file__).resolve().parents[2] / "benchmarks" / "many_bodies.py"
+BENCH = Path(__file__).resolve().parents[2] / "benchmarks" / "research" / "many_bodies.py"
 
 
 def test_shipped_people_come_first_and_record_as_without_the_bodies(tmp_path, tiny, robot):

@@ -1,4 +1,5 @@
-"""benchmarks/oracle_per_arm.py on a recorded dataset: one person left out, or every person of another."""
+"""benchmarks/research/oracle_per_arm.py on a recorded dataset: one person left out, or every person of
+another."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-BENCH = Path(__file__).resolve().parents[2] / "benchmarks" / "oracle_per_arm.py"
+BENCH = Path(__file__).resolve().parents[2] / "benchmarks" / "research" / "oracle_per_arm.py"
 
 
 def test_test_data_scores_every_person_with_the_same_oracles(tiny_dataset, tmp_path):

@@ -1,4 +1,4 @@
-"""benchmarks/person_validation.py on a tiny run saved per epoch, trained without --val-person."""
+"""benchmarks/research/person_validation.py on a tiny run saved per epoch, trained without --val-person."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from tinyrun import TINY
 
 from dirigent.cli import main
 
-BENCH = Path(__file__).resolve().parents[2] / "benchmarks" / "person_validation.py"
+BENCH = Path(__file__).resolve().parents[2] / "benchmarks" / "research" / "person_validation.py"
 
 
 def test_per_epoch_curve_without_a_validation_person(tiny_data: Path, tmp_path: Path, capsys):

@@ -33,6 +33,7 @@ import datetime as dt
 import json
 import os
 import re
+import shlex
 import subprocess
 import sys
 from pathlib import Path
@@ -82,6 +83,12 @@ def git_commit(cwd: str | Path | None = None) -> str | None:
     except (OSError, subprocess.SubprocessError):
         return None
     return head + ("+dirty" if dirty else "")
+
+
+def command_line(argv: list[str] | None = None) -> str:
+    """The command as run, for a record: 'python benchmarks/x.py --flags' (`argv` when main got one)."""
+    args = sys.argv[1:] if argv is None else argv
+    return shlex.join(["python", sys.argv[0], *args]) if sys.argv[0].endswith(".py") else shlex.join(args)
 
 
 def write_record(

@@ -1,8 +1,9 @@
+# Research diagnostic: docs/research/speed.md (where a training step's time goes).
 """Where a DIRIGENt training step (or a batch-1 inference call) spends its time, by kind of operator.
 
-    .venv/bin/python benchmarks/profile_step.py                   # paper preset, training step, batch 6
-    .venv/bin/python benchmarks/profile_step.py --inference       # one single-step predict() at batch 1
-    .venv/bin/python benchmarks/profile_step.py --shapes          # also the convolutions by input shape
+    .venv/bin/python benchmarks/research/profile_step.py  # paper preset, training step, batch 6
+    .venv/bin/python benchmarks/research/profile_step.py --inference  # one single-step predict() at batch 1
+    .venv/bin/python benchmarks/research/profile_step.py --shapes  # also the convolutions by input shape
 
 torch.profiler over `--steps` steps after warm-up, the same step as benchmarks/model_speed.py (bf16 autocast +
 channels_last where the CPU has AMX, fused Adam). Self CPU time of each `aten::` operator, summed into groups;

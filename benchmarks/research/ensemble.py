@@ -1,9 +1,10 @@
+# Research diagnostic: docs/research/depth.md (Four ideas for the unseen person's depth axis).
 """Is a run's error on an unseen person variance (what averaging removes) or shared by every run? Per run,
 the end-effector error per axis on every frame of the person, with the mirror test-time average (the frame
 and its mirror image, the second prediction mirrored back: `training.augment.mirror_actions`), and the error
 of the mean of all runs' predictions (an ensemble of independently trained runs).
 
-    .venv/bin/python benchmarks/ensemble.py --runs outputs/demo/run outputs/demo_cpu_zen1/run
+    .venv/bin/python benchmarks/research/ensemble.py --runs outputs/demo/run outputs/demo_cpu_zen1/run
 
 Each run's `checkpoints/last` model (its EMA weights where it has them: what `dirigent eval` measures), one
 denoising step from seeded noise. The runs must share the dataset (default: the first run's). Writes

@@ -1,6 +1,7 @@
+# Research diagnostic: docs/reference/simulator.md (Simulated EMIL recordings: NICO's motion range).
 """NICO's motion range in simulated EMIL recordings against the paper's (21.89 / 31.29 / 25.64 cm in x, y, z).
 
-    .venv/bin/python benchmarks/emil_range.py [--recordings 30 --seconds 16]
+    .venv/bin/python benchmarks/research/emil_range.py [--recordings 30 --seconds 16]
 
 Simulates (without rendering) the recordings `dirigent sim record --robot nico` writes at these settings,
 computes the tool-centre point by FK from the recorded joint values and prints max - min per axis.

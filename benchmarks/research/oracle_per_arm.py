@@ -1,9 +1,12 @@
+# Research diagnostic: docs/research/depth.md and docs/research/demo-runs.md (pose-oracle floors per arm).
 """The pose oracles of `dirigent sim difficulty` per arm for one person left out: the mean pose, the MLP on
 the exact 2D keypoints alone and the MLP on 2D + depth, each arm's mean absolute end-effector error and mean
-signed error (bias) per axis, so that a run's per-arm errors (`benchmarks/person_bias.py`) can be read against
+signed error (bias) per axis, so that a run's per-arm errors (`benchmarks/research/person_bias.py`) can be
+read against
 what perfect 2D perception of that person allows.
 
-    .venv/bin/python benchmarks/oracle_per_arm.py --data outputs/demo/data --participant participant-09
+    .venv/bin/python benchmarks/research/oracle_per_arm.py --data outputs/demo/data --participant
+    participant-09
 
 With `--test-data DIR` the oracles train on DATA's people other than `--participant` (what a run trained on
 that split saw) and are scored on every person of DIR instead, e.g. the new people that

@@ -1,8 +1,9 @@
+# Research diagnostic: docs/research/depth.md and docs/research/demo-runs.md.
 """How much of a run's error on one person is a constant offset: per arm and axis, the mean signed
 end-effector error (bias), the mean absolute error, the error left after removing the bias,
 and the correlation of predicted and true positions.
 
-    .venv/bin/python benchmarks/person_bias.py --run outputs/demo/run --participant participant-09
+    .venv/bin/python benchmarks/research/person_bias.py --run outputs/demo/run --participant participant-09
 
 Every frame of the person goes through `Imitator.from_pretrained(RUN)` (one frame at a time, as a user runs
 it). A large bias with a small remainder means the model tracks the person's motion but misplaces their whole

@@ -1,14 +1,16 @@
+# Research diagnostic: docs/research/depth.md (What a new body's depth needs: more bodies).
 """The demo's recording with more bodies: the ten default people first, then `--bodies` more built from
 another phenotype seed, all recorded with the demo's protocol, so that the default people's recordings (and so
 the demo's unseen participant-09) are the demo's frame for frame and only the number of training bodies
 changes.
 
     .venv/bin/pip install -e ".[participants]"      # Anny, for `dirigent sim build-participants`
-    .venv/bin/python benchmarks/many_bodies.py --out outputs/many70 --bodies 60 --body-seed 11
+    .venv/bin/python benchmarks/research/many_bodies.py --out outputs/many70 --bodies 60 --body-seed 11
 
 Writes OUT/participants (links to the shipped people, named so that they sort first, and the new bodies),
 OUT/data (`dirigent sim record`, resumable) and OUT/oracle_per_arm.json: the pose oracles of
-`benchmarks/oracle_per_arm.py` trained on every body but `--participant`, scored on that person. Train on
+`benchmarks/research/oracle_per_arm.py` trained on every body but `--participant`, scored on that person.
+Train on
 OUT/data with `--split person=participant-09+random` to compare with the demo's nine training bodies.
 """
 

@@ -1,9 +1,10 @@
+# Research diagnostic: docs/imitation.md (Know when not to move: the hold measurement).
 """Does a calibrated run follow people and hold still when nobody (or no arm) is in view? `dirigent imitate`
 on a frame sequence: frames of the run's unseen person, empty simulated rooms, a real photo without arms,
 then the person again.
 
     .venv/bin/dirigent calibrate --run outputs/demo/run
-    .venv/bin/python benchmarks/hold_check.py --run outputs/demo/run
+    .venv/bin/python benchmarks/research/hold_check.py --run outputs/demo/run
 
 Writes OUT/frames/ (the sequence), OUT/imitation/ (commands.jsonl, summary.json, side_by_side.mp4), OUT/
 hold_check.json (per segment: frames, fraction followed / held) and OUT/hold_check.png (one side-by-side

@@ -1,9 +1,10 @@
+# Research diagnostic: docs/research/depth.md (Where the depth stops; Four more).
 """Can the frames show a new body's arm depth? The person's own elbow and wrist depths (relative to the
 shoulders, along the camera's axis) as a run's auxiliary depth head reads them from the pixels, against a
 small MLP on the person's exact 2D keypoints and a constant, on held-out frames of the seen people and on
 the unseen person.
 
-    .venv/bin/python benchmarks/depth_readout.py --run RUN
+    .venv/bin/python benchmarks/research/depth_readout.py --run RUN
 
 RUN must be trained with `--model.aux-depth W` (W > 0) on a simulated dataset (its exact keypoint depths
 are the targets). This separates perception from imitation: the robot's depth x is the person's hand depth

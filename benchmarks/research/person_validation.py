@@ -1,3 +1,4 @@
+# Research diagnostic: docs/research/depth.md (Four ideas: validation on a held-back person).
 """Does a validation on a held-back training person predict the unseen person's error, and does the checkpoint
 it selects beat the last one? For a run trained with `--val-person` and `--save-every-epoch`: per epoch the
 validation person's end-effector error (history.json), and the test split's unseen person and seen people per
@@ -5,7 +6,7 @@ axis (each epoch's checkpoint through `evaluate`); then `best` (lowest validatio
 
     dirigent train --data DATA --split person=participant-09+random --preset small --recipe cpu --epochs 7 \\
         --batch-size 16 --out RUN --val-person auto --save-every-epoch true --save-best true
-    .venv/bin/python benchmarks/person_validation.py --run RUN
+    .venv/bin/python benchmarks/research/person_validation.py --run RUN
 
 Writes RUN/person_validation.json and .png (validation vs unseen-person error per epoch). A run trained
 without `--val-person` gets the same curve, its validation on held-back frames of the training people, with
