@@ -20,6 +20,7 @@ TINY = [
     "--preset", "tiny", "--model.image-size", "16", "--model.attention-32", "false",
     "--model.precision", "fp32", "--model.channels-last", "false",
     "--num-workers", "0", "--cache", "false", "--val-frames", "8", "--log-every", "2",
+    "--calibrate-empty", "0",  # the end-of-run hold calibration without rendering empty rooms (seconds)
 ]  # fmt: skip
 # The same for the HoRoPose-style baseline (32 px: the smallest image it takes).
 BASELINE_TINY = [

@@ -12,12 +12,12 @@ import numpy as np
 
 def empty_rooms(count: int, resolution: int, seed: int = 100) -> list[np.ndarray]:
     """`count` uint8 [resolution, resolution, 3] frames of random simulated rooms, the person hidden."""
+    if count <= 0:
+        return []
     from dirigent.robots import load_robot
     from dirigent.sim.participants import load_participants
     from dirigent.sim.scene import SceneRenderer, scene_style
 
-    if count <= 0:
-        return []
     people = load_participants(None, 10)
     cam = load_robot("nicol").camera_pose().double().numpy()
     pose = {"l": np.zeros(6), "r": np.zeros(6)}
