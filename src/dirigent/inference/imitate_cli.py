@@ -447,14 +447,15 @@ def _stream(
                 keep_frames=video is not None,
             )
             for rec in frames if stop.signum is None else ():
-                line = json.dumps(_row(rec, names))
+                row = _row(rec, names)
+                line = json.dumps(row)
                 if jsonl is not None:
                     jsonl.write(line + "\n")
                     jsonl.flush()
                 if args.stdout:
                     print(line, flush=True)
                 if sink is not None:
-                    sink.send(json.loads(line))
+                    sink.send(row)
                 if video is not None and not rec.gap:
                     video.add(rec)
                 if not rec.gap:
