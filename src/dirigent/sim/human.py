@@ -40,7 +40,8 @@ HIGH = np.array([2.9, 2.5, 1.3, 2.45, 0.9, 0.35])
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Row-wise cross product of [..., 3] arrays (np.cross's axis handling dominates these small solves)."""
-    a, b = np.broadcast_arrays(a, b)
+    if a.shape != b.shape:
+        a, b = np.broadcast_arrays(a, b)
     out = np.empty(a.shape)
     out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
     out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
@@ -61,11 +62,23 @@ def joint_axes(side: str) -> np.ndarray:
     return np.array([[-1.0, 0, 0], [0, -s, 0], [0, 0, s], [-1.0, 0, 0], [0, s, 0], [-1.0, 0, 0]])
 
 
-def rotations(angles: np.ndarray, axis: np.ndarray) -> np.ndarray:
-    """[N, 3, 3] rotations by `angles` [N] about the fixed unit `axis` [3] (Rodrigues)."""
+def _skew(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(K, K @ K) of the cross-product matrix K of `axis` [3]."""
     k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return k, k @ k
+
+
+_EYE3 = np.eye(3)
+
+
+def rotations(
+    angles: np.ndarray, axis: np.ndarray, skew: tuple[np.ndarray, np.ndarray] | None = None
+) -> np.ndarray:
+    """[N, 3, 3] rotations by `angles` [N] about the fixed unit `axis` [3] (Rodrigues); `skew` is
+    `_skew(axis)` when the caller has it cached (the IK calls this for tiny N, where setup dominates)."""
+    k, kk = _skew(axis) if skew is None else skew
     s, c = np.sin(angles)[:, None, None], np.cos(angles)[:, None, None]
-    return np.eye(3) + s * k + (1 - c) * (k @ k)
+    return _EYE3 + s * k + (1 - c) * kk
 
 
 def sway_rotations(sway: np.ndarray) -> np.ndarray:
@@ -82,6 +95,11 @@ class ArmModel:
         self.person = person
         self.rest = {side: person.joints[i].astype(np.float64) for i, side in enumerate(SIDES)}
         self.axes = {side: joint_axes(side) for side in SIDES}
+        # [6, 3, 3] each joint's K and K @ K (Rodrigues), for all six rotations in one expression.
+        skews = {side: [_skew(a) for a in self.axes[side]] for side in SIDES}
+        self._skews = {
+            side: (np.stack([k for k, _ in v]), np.stack([kk for _, kk in v])) for side, v in skews.items()
+        }
 
     def reach(self, side: str) -> float:
         return self.person.reach(side)
@@ -91,12 +109,16 @@ class ArmModel:
         q = np.asarray(q, dtype=np.float64).reshape(-1, N_ARM)
         S, E0, W0, P0 = self.rest[side]
         ax = self.axes[side]
-        R = [rotations(q[:, i], ax[i]) for i in range(N_ARM)]
+        K, KK = self._skews[side]
+        # [6, N, 3, 3]: rotations() for every joint at once; R[i] stays a contiguous [N, 3, 3] block.
+        qt = q.T[:, :, None, None]
+        R = _EYE3 + np.sin(qt) * K[:, None] + (1 - np.cos(qt)) * KK[:, None]
         Ra = R[0]
         Rb = Ra @ R[1]
         Ru = Rb @ R[2]
         Rf = Ru @ R[3]
-        Rh = Rf @ R[4] @ R[5]
+        Rw = Rf @ R[4]
+        Rh = Rw @ R[5]
         E = S + Ru @ (E0 - S)
         W = E + Rf @ (W0 - E0)
         P = W + Rh @ (P0 - W0)
@@ -108,7 +130,7 @@ class ArmModel:
             Rb @ ax[2],
             Ru @ ax[3],
             Rf @ ax[4],
-            Rf @ R[4] @ ax[5],
+            Rw @ ax[5],
         ]
         return pts, world_axes
 
@@ -140,8 +162,10 @@ class ArmModel:
         for _ in range(iterations):
             pts, axes = self.fk(q, side)
             S, E, W, P = (pts[:, i] for i in range(4))
-            pivots = [S, S, S, E, W, W]
-            J = np.stack([_cross(a, P - p) for a, p in zip(axes[:k], pivots[:k], strict=True)], axis=2)
+            # All joints' columns in one cross product (elementwise the same numbers as one call per joint).
+            ax_k = np.stack(axes[:k])
+            piv = np.stack([S, S, S, E, W, W][:k])
+            J = np.ascontiguousarray(np.moveaxis(_cross(ax_k, P - piv), 0, 2))
             e = t - P
             A = np.einsum("nki,nkj->nij", J, J) + np.diag(w + damping)
             g = np.einsum("nki,nk->ni", J, e) - w * (q[:, :k] - pref[:, :k])
@@ -151,8 +175,7 @@ class ArmModel:
                     (W, guides.wrist, guides.wrist_weight, 4),
                 ):
                     Jp = np.zeros((len(t), 3, k))
-                    for i in range(n_joints):
-                        Jp[:, :, i] = _cross(axes[i], point - pivots[i])
+                    Jp[:, :, :n_joints] = np.moveaxis(_cross(ax_k[:n_joints], point - piv[:n_joints]), 0, 2)
                     ww = weight**2
                     A = A + ww * np.einsum("nki,nkj->nij", Jp, Jp)
                     g = g + ww * np.einsum("nki,nk->ni", Jp, goal - point)

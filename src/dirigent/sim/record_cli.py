@@ -46,6 +46,9 @@ class RecordConfig:
     shard: str | None = None
     """K/N: record only shard K of N (K from 0; DIRI only) into --out: of the unsharded run's recordings
     (person-major order), every N-th from the K-th, identical to its; `dirigent data merge` joins them."""
+    workers: int | None = None
+    """Processes simulating and rendering recordings in parallel (DIRI only; default: one per idle CPU from
+    1500 frames on, else 1: in this process); the files are the same for any count."""
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -111,7 +114,7 @@ def run(args: argparse.Namespace) -> int:
 
             summary = record_emil(cfg.out, emil_settings_from(cfg))
         else:
-            summary = record(cfg.out, settings_from(cfg), shard=shard)
+            summary = record(cfg.out, settings_from(cfg), shard=shard, workers=cfg.workers)
     except (ValueError, FileNotFoundError) as e:
         print(f"dirigent sim record: {e}", file=sys.stderr)
         return 2

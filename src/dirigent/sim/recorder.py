@@ -280,16 +280,21 @@ def record(
     progress_bar: bool = True,
     stop_after_frames: int | None = None,
     shard: Shard | None = None,
+    workers: int | None = None,
 ) -> dict[str, Any]:
     """Write (or resume) a simulated dataset at `out`; returns a summary with per-stage timings.
 
     stop_after_frames raises KeyboardInterrupt after that many rendered frames (tests of resuming).
     shard: record only its recordings (episode n of the unsharded order goes to shard n % N); each is
     what the unsharded run writes, since its random streams depend on (seed, person, recording) alone.
+    workers: processes that simulate and render recordings (None: `parallel.auto_workers`); the dataset
+    is the same for any count.
     """
     from dirigent.data.importer import import_recording
     from dirigent.data.writer import DatasetWriter
     from dirigent.utils.progress import progress
+
+    from .parallel import auto_workers, recordings
 
     if robot is None:
         from dirigent.robots import load_robot
@@ -336,65 +341,62 @@ def record(
         **({} if progress_bar else {"disable": True}),
     )
     reports, rendered = [], 0
+    if workers is None:
+        workers = auto_workers(len(todo), sum(guess.values()))
+    source = recordings(robot, settings, people, todo, plans, ref, camera_pose, timer, bar, workers)
     try:
-        for i, person in enumerate(people):
-            mine = [r for (pi, r) in todo if pi == i]
-            if not mine:
-                continue
-            with timer("ik"):
-                # Only the plans to record: each solution depends on its own plan alone (see
-                # solve_demonstrations), so a shard or a resumed run solves what it needs.
-                solved = solve_demonstrations(robot, [plans[(i, r)] for r in mine])
-                demos = dict(zip(mine, solved, strict=True))
-            for r in mine:
-                rec, renderer = simulate_recording(
-                    robot, person, demos[r], settings, i, r, ref, camera_pose, timer
-                )
-                bar.total += len(rec.frame_times) - guess[(i, r)]  # the exact count is known now
-                bar.refresh()
-                frames = render_frames(rec, renderer, timer, bar)
-                if stop_after_frames is not None:
-                    frames = _interrupt_after(frames, stop_after_frames - rendered)
-                t0 = time.perf_counter()
-                render_before = timer.seconds.get("render", 0.0)
-                rep = import_recording(
-                    writer,
-                    frames,
-                    rec.frame_times,
-                    rec.joint_times,
-                    rec.joint_values,
-                    robot.action_names,
-                    participant=person.name,
-                    recording=rec.name,
-                    task=settings.task,
-                    tolerance=settings.streams.tolerance,
-                    extra={
-                        KEYPOINTS_KEY: rec.keypoints.reshape(len(rec.keypoints), -1),
-                        KEYPOINTS_DEPTH_KEY: rec.keypoints_depth,
-                    },
-                )
-                spent = time.perf_counter() - t0 - (timer.seconds.get("render", 0.0) - render_before)
-                timer.add("encode/write", spent)
-                rendered += len(rec.frame_times)
-                reports.append(
-                    {
-                        "recording": rec.name,
-                        "frames": rep.frames_kept,
-                        "frames_lost": rec.frames_lost,
-                        "dropped_by_sync": rep.frames_no_joint_sample,
-                        "clock_offset": rec.clock_offset,
-                        "ik_error_max": float(max(e.max() for e in rec.demo.ik_error.values())),
-                    }
-                )
+        for (i, r), rec, frames in source:
+            person = people[i]
+            bar.total += len(rec.frame_times) - guess[(i, r)]  # the exact count is known now
+            bar.refresh()
+            if stop_after_frames is not None:
+                frames = _interrupt_after(frames, stop_after_frames - rendered)
+            t0 = time.perf_counter()
+            render_before = _waited(timer)
+            rep = import_recording(
+                writer,
+                frames,
+                rec.frame_times,
+                rec.joint_times,
+                rec.joint_values,
+                robot.action_names,
+                participant=person.name,
+                recording=rec.name,
+                task=settings.task,
+                tolerance=settings.streams.tolerance,
+                extra={
+                    KEYPOINTS_KEY: rec.keypoints.reshape(len(rec.keypoints), -1),
+                    KEYPOINTS_DEPTH_KEY: rec.keypoints_depth,
+                },
+            )
+            spent = time.perf_counter() - t0 - (_waited(timer) - render_before)
+            timer.add("encode/write", spent)
+            rendered += len(rec.frame_times)
+            reports.append(
+                {
+                    "recording": rec.name,
+                    "frames": rep.frames_kept,
+                    "frames_lost": rec.frames_lost,
+                    "dropped_by_sync": rep.frames_no_joint_sample,
+                    "clock_offset": rec.clock_offset,
+                    "ik_error_max": float(max(e.max() for e in rec.demo.ik_error.values())),
+                }
+            )
         with timer("encode/write"):
             info = writer.finalize()
     finally:
+        source.close()  # stops the workers
         writer.close()
         bar.close()
     wall = time.perf_counter() - t_start
     summary = record_summary(out, reports, len(chosen) - len(todo), wall, timer, info)
     summary["shard"] = None if shard is None else str(shard)
     return summary
+
+
+def _waited(timer: StageTimer) -> float:
+    """Seconds spent rendering here or waiting for workers' frames (not the writer's)."""
+    return timer.seconds.get("render", 0.0) + timer.seconds.get("wait", 0.0)
 
 
 def record_summary(

@@ -310,6 +310,7 @@ class SceneRenderer:
         self._noise = np.random.default_rng(style.noise_seed)
         self._hidden = mujoco.MjvOption()
         self._hidden.skingroup[SKIN_GROUP] = 0
+        self._pixels = np.empty((resolution, resolution, 3), dtype=np.uint8)
 
     def set_pose(self, q: dict[str, np.ndarray]) -> None:
         for side in SIDES:
@@ -325,11 +326,15 @@ class SceneRenderer:
             self.renderer.update_scene(self.data, camera="eye")
         else:
             self.renderer.update_scene(self.data, camera="eye", scene_option=self._hidden)
-        img = self.renderer.render()
+        img = self.renderer.render(out=self._pixels)
         if self.style.sensor_noise > 0:
+            # In place, in the order (and so to the bits) of clip(rint(img + noise.astype(float32))).
             noise = self._noise.normal(0.0, self.style.sensor_noise, img.shape).astype(np.float32)
-            img = np.clip(np.rint(img + noise), 0, 255).astype(np.uint8)
-        return img
+            noise += img
+            np.rint(noise, out=noise)
+            np.clip(noise, 0, 255, out=noise)
+            return noise.astype(np.uint8)
+        return img.copy()
 
     def keypoints(self, q: dict[str, np.ndarray]) -> np.ndarray:
         """[N, 17, 3] COCO-17 (u, v in [0, 1], visibility 2 in view / 0 outside) for q = {side: [N, 6]}."""
