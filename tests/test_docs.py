@@ -55,20 +55,7 @@ def test_readme_is_short():
     assert len((ROOT / "README.md").read_text(encoding="utf-8").splitlines()) <= 220
 
 
-# `dirigent sim record --help` raises in argparse: a '%' in a field docstring of sim/record_cli.py (owned by
-# another change). strict: this test fails once it is fixed, so the entry is removed then.
-BROKEN_HELP = {"sim record": "'%' in a help string of sim/record_cli.py (argparse %-formats help)"}
-
-
-@pytest.mark.parametrize(
-    "path",
-    [
-        pytest.param(p, marks=pytest.mark.xfail(strict=True, reason=BROKEN_HELP[p]))
-        if p in BROKEN_HELP
-        else p
-        for p in cli.COMMANDS
-    ],
-)
+@pytest.mark.parametrize("path", list(cli.COMMANDS))
 def test_every_subcommand_has_help(path, capsys):
     with pytest.raises(SystemExit) as e:
         cli.main([*path.split(), "--help"])
