@@ -57,6 +57,7 @@ nav:
   - Live imitation and safety: imitation.md
   - The paper's study: study.md
   - Training at scale: training.md
+  - Recording in shards: sharding.md
   - Pretrained model (nicol-sim): pretrained.md
   - Reference:
       - Command line: reference/cli.md

@@ -1,7 +1,7 @@
 """benchmarks/: the top level holds only maintained benchmarks, each answers --help and can write a results
 record (--record); the simulator benchmark runs at a tiny size and writes one. The others' tiny runs are in
 tests/models/test_speed_benchmark.py (model_speed), tests/inference/test_imitate.py (imitate_speed) and
-tests/sim/test_pretrain_bodies.py (pretrain_bodies)."""
+tests/sim/test_pretrain_bodies.py (pretrain_bodies); imitate_soak has its own smoke test."""
 
 from __future__ import annotations
 
@@ -24,6 +24,7 @@ MAINTAINED = {
     "dataset_layout",
     "new_person",
     "pretrain_bodies",
+    "imitate_soak",
 }
 # pretrain_bodies makes a run (the pretraining's scores are `dirigent pretrain`'s), no figures of its own
 RECORDS = MAINTAINED - {"pretrain_bodies"}
