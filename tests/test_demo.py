@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from dirigent.cli import main
 
 
@@ -13,7 +15,7 @@ def test_demo_writes_the_report_and_resumes(tmp_path, monkeypatch, capsys):
     argv = ["demo", "--out", str(out), "--participants", "2", "--recordings", "2", "--seconds", "4",
             "--camera-fps", "10", "--resolution", "64",
             "--preset", "tiny", "--epochs", "1", "--train-minutes", "5", "--report-frames", "2",
-            "--steps", "12"]  # fmt: skip
+            "--steps", "12", "--init-from", "none"]  # fmt: skip
     assert main(argv) == 0
     report = out / "report"
     for name in ("index.html", "metrics.md", "metrics.json", "frames.png", "trajectory.png"):
@@ -46,13 +48,20 @@ def test_demo_writes_the_report_and_resumes(tmp_path, monkeypatch, capsys):
 
     # --init-from: a demo fine-tunes that run; `auto` then means the run's preset (tiny), not a timed one.
     tuned = tmp_path / "tuned"
-    argv2 = [a for a in argv if a not in ("--preset", "tiny")]
+    argv2 = [a for a in argv[:-2] if a not in ("--preset", "tiny")]
     argv2[argv2.index(str(out))] = str(tuned)
     argv2[argv2.index("--steps") + 1] = "2"
     assert main([*argv2, "--init-from", str(out / "run"), "--freeze-image-encoder"]) == 0
     assert json.loads((tuned / "plan.json").read_text())["preset"] == "tiny"
     saved = json.loads((tuned / "run/train_config.json").read_text())
     assert saved["init_from"] == str(out / "run") and saved["freeze_image_encoder"] is True
+    # the report scores the starting model as it came, on the same held-out frames, beside the fine-tune
+    tuned_groups = json.loads((tuned / "report" / "metrics.json").read_text())["groups"]
+    before = tuned_groups["pretrained, zero-shot: unseen person (participant-01)"]
+    after = tuned_groups["ours: unseen person (participant-01)"]
+    assert before["n_frames"] == after["n_frames"] == unseen["n_frames"]
+    # the starting run scored on the tuned demo's split is the first demo's own evaluation
+    assert before["axis_error_m"] == pytest.approx(unseen["axis_error_m"], rel=1e-5)
 
 
 def test_calibration_times_the_chosen_preset_and_recipe():

@@ -58,14 +58,17 @@ class DemoConfig:
     """Training recipe (dirigent/training/recipes.py): cpu (the best measured at CPU budgets) or paper."""
     batch_size: int | None = None
     """Training batch size (default: the recipe's; the paper: 6)."""
+    lr: float | None = None
+    """Peak learning rate (default: the recipe's; cpu: 5e-4)."""
     steps: int | None = None
     """Optimizer steps (default: what fits the time budget, from timing a few steps on this machine)."""
     seed: int = 0
     """Seed of the recording, split and training."""
-    init_from: str | None = None
-    """Fine-tune from this run's weights and action normalisation (`dirigent train --init-from`), e.g. a
-    network pretrained on simulated people of other phenotype seeds (README, "Pretraining on other bodies");
-    `--preset auto` then means that run's preset."""
+    init_from: str | None = "nicol-sim"
+    """Fine-tune from this run's weights and action normalisation (`dirigent train --init-from`): by default
+    the shipped `nicol-sim` (pretrained on 150 simulated people of other phenotype seeds, scored zero-shot
+    in the report first); a run folder; or `none` to train from scratch. `--preset auto` then means that
+    run's preset."""
     freeze_image_encoder: bool = False
     """With --init-from: keep that run's image encoder fixed (`dirigent train --freeze-image-encoder`)."""
     report_frames: int = 6
@@ -223,6 +226,27 @@ def _mean_pose_groups(meta: Any, run: Path, unseen: str) -> dict[str, dict[str, 
     return out
 
 
+def _zero_shot_groups(cfg: DemoConfig, data: Path, meta: Any, split: str, unseen: str) -> dict[str, Any]:
+    """Rows of the model the demo fine-tunes, as it comes (`--init-from`), on the demo's held-out frames
+    (the split the training run makes: same spec, same seed). Cached in OUT/zero_shot.json."""
+    from dirigent.data import make_split
+    from dirigent.evaluation.evaluate import evaluate
+
+    path = cfg.out / "zero_shot.json"
+    if path.exists() and read_json(path).get("init_from") == str(cfg.init_from):
+        return read_json(path)["groups"]
+    _, test = make_split(meta, split, cfg.seed)
+    m = evaluate(cfg.init_from, data, split=split, test_indices=test, figures=False, write=False)
+    seen = [p for p in meta.participants if p != unseen]
+    label = "pretrained, zero-shot"  # the model as it came, before the demo fine-tunes it
+    groups = {
+        f"{label}: held-out frames of seen people": _aggregate(m["per_participant"], seen),
+        f"{label}: unseen person ({unseen})": _aggregate(m["per_participant"], [unseen]),
+    }
+    write_json_atomic(path, {"init_from": str(cfg.init_from), "groups": groups})
+    return groups
+
+
 def _oracle_groups(data: Path, meta: Any, run: Path, unseen: str) -> dict[str, dict[str, Any]]:
     """The pose-oracle floor rows (`dirigent sim difficulty`): what perfect perception of the person's
     exact keypoints reaches on the same split. Absent for data without the simulator's keypoints."""
@@ -349,8 +373,12 @@ def demo(cfg: DemoConfig) -> Path:
     from dirigent.utils.device import cpu_label
 
     t0 = time.time()
+    if str(cfg.init_from).lower() in ("none", ""):
+        cfg = replace(cfg, init_from=None)
     if cfg.init_from and cfg.preset == "auto":  # before recording: a wrong folder fails at once
-        cfg = replace(cfg, preset=_run_preset(Path(cfg.init_from)))
+        from dirigent.pretrained import resolve_run
+
+        cfg = replace(cfg, preset=_run_preset(resolve_run(cfg.init_from)))
     data, run, report = cfg.out / "data", cfg.out / "run", cfg.out / "report"
     _cli(
         [
@@ -415,16 +443,19 @@ def demo(cfg: DemoConfig) -> Path:
         str(cfg.seed),
     ] + (["--init-from", str(cfg.init_from)] if cfg.init_from else [])
     train += ["--freeze-image-encoder"] if cfg.freeze_image_encoder else []
+    train += ["--lr", f"{cfg.lr:g}"] if cfg.lr else []
+    zero_shot = _zero_shot_groups(cfg, data, meta, split, unseen) if cfg.init_from else {}
     # An interrupted demo continues with what is left of its time budget; a spent budget is done.
     train_within_budget(train, run, cfg.train_minutes, _cli)
     _cli(["eval", "--run", str(run)])
 
     metrics = read_json(run / "metrics.json")
     seen_people = [p for p in meta.participants if p != unseen]
-    groups = {
+    groups = {  # "ours": the demo's run (fine-tuned from --init-from when given)
         "ours: held-out frames of seen people": _aggregate(metrics["per_participant"], seen_people),
         f"ours: unseen person ({unseen})": _aggregate(metrics["per_participant"], [unseen]),
     }
+    groups.update(zero_shot)
     groups.update(_mean_pose_groups(meta, run, unseen))
     groups.update(_oracle_groups(data, meta, run, unseen))
     table = _metrics_table(groups)
@@ -453,8 +484,9 @@ def demo(cfg: DemoConfig) -> Path:
     figures.insert(0, ("The person (left) and NICOL in the predicted pose (right)", "frames.png"))
     minutes = (time.time() - t0) / 60
     summary = (
-        f"{meta.n_frames} simulated frames of {len(meta.participants)} people; trained on {len(seen_people)} "
-        f"of them (split {split}, preset {preset}, recipe {cfg.recipe}, "
+        f"{meta.n_frames} simulated frames of {len(meta.participants)} people; "
+        + (f"{cfg.init_from} fine-tuned on " if cfg.init_from else "trained on ")
+        + f"{len(seen_people)} of them (split {split}, preset {preset}, recipe {cfg.recipe}, "
         f"{metrics['checkpoint']['step']} steps of batch {plan['batch_size']}, budget {cfg.train_minutes:g} "
         f"min), evaluated with {metrics['steps']} denoising step(s). Machine: {cpu_label(plan['cpu'])}. "
         f"Whole demo: {minutes:.1f} min."

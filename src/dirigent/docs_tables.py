@@ -90,6 +90,8 @@ def _group(groups: dict[str, Any], prefix: str) -> tuple[str, dict[str, Any]] | 
 DEMO_ROWS = (
     ("ours: unseen person", "ours: unseen person"),
     ("ours: held-out frames of seen people", "ours: held-out frames of seen people"),
+    ("pretrained, zero-shot: unseen person", "pretrained model as shipped (zero-shot): unseen person"),
+    ("pretrained, zero-shot: held-out frames", "pretrained model as shipped (zero-shot): seen people"),
     ("reference, mean pose: unseen person", "mean pose: unseen person"),
     ("reference, mean pose: seen people", "mean pose: seen people"),
     (
@@ -343,3 +345,63 @@ def main(argv: list[str] | None = None) -> int:
 
 if __name__ == "__main__":
     sys.exit(main())
+
+
+def _person_cells(row: dict[str, Any]) -> list[str]:
+    m, ref, q = row["model_m"], row["mean_pose_m"], row["ratio"]
+    return [
+        " / ".join(f"{1000 * m[a]:.0f}" for a in "xyz"),
+        " / ".join(f"{1000 * ref[a]:.0f}" for a in "xyz"),
+        " / ".join(f"{q[a]:.2f}x" for a in "xyz"),
+    ]
+
+
+@table("pretrained")
+def pretrained_table(records: Records) -> str:
+    """The shipped model zero-shot (`dirigent pretrain`'s scores): the ten default people, new-seed people."""
+    from dirigent.pretrained.card import PAPER_FOLD10_M
+
+    recs = newest(records.get("pretrained", []))
+    if not recs:
+        return "_No record yet: run `dirigent pretrain`, then record its summary._\n"
+    rec = max(recs, key=lambda r: (r["date"], r["path"]))
+    s, info = rec["figures"]["scores"], rec["figures"]["info"]
+    rows = []
+    for person, row in s["default_people"].items():
+        tag = " (the demo's unseen person)" if person == "participant-09" else ""
+        rows.append([f"{person}{tag}", row["n_frames"], *_person_cells(row)])
+    for person, row in s["new_people"].items():
+        rows.append([f"{person} (new, seed {s['new_people_seed']})", row["n_frames"], *_person_cells(row)])
+    average = s["new_people_average"]
+    rows.append([f"average of the {len(s['new_people'])} new people", "", *_person_cells(average)])
+    paper = " / ".join(f"{1000 * PAPER_FOLD10_M[a]:.0f}" for a in "xyz")
+    rows.append(["paper: DIRI fold 10 (a real unseen person)", "", paper, "", ""])
+    head = ["person", "frames", "x (depth) / y / z mm", "mean pose mm", "x the mean pose"]
+    cfg = info["config"]
+    note = (
+        f"\n`{cfg['preset']}` network, {info['steps']} steps on {info['frames']} frames of {cfg['bodies']} "
+        f"simulated people (phenotype seed {cfg['body_seed']}), {info['train_minutes']} min of training; "
+        "the mean pose is that of the demo's nine training people.\n"
+    )
+    return _md(head, rows) + note + _source([rec])
+
+
+@table("finetune")
+def finetune_table(records: Records) -> str:
+    """`benchmarks/finetune.py`: fine-tune methods of the pretrained model at equal minutes."""
+    recs = newest(records.get("finetune", []))
+    if not recs:
+        return "_No record yet: `python benchmarks/finetune.py ... --record`._\n"
+    rows, used = [], []
+    for rec in recs:
+        for name, v in rec["figures"]["variants"].items():
+            s = v["scores"]
+            cells = [
+                " / ".join(f"{1000 * s[g]['model_m'][a]:.0f} ({s[g]['ratio'][a]:.2f}x)" for a in "xyz")
+                for g in ("seen people (held-out frames)", "participant-09", "new people (average)")
+            ]
+            rows.append([rec["cpu_kind"], name, v.get("steps") or "", v.get("train_minutes") or "", *cells])
+        used.append(rec)
+    head = ["CPU kind", "fine-tune", "steps", "minutes", "seen people x / y / z mm", "participant-09",
+            "new people (average)"]  # fmt: skip
+    return _md(head, rows) + _source(used)

@@ -3,7 +3,7 @@
     dirigent pretrain --robot nicol --bodies 150 --out outputs/pretrain [--minutes M] [--preset small]
 
 Stages, each resumable (a rerun continues where it stopped):
-  1. bodies:    N simulated people (Anny, the `[participants]` extra) of a phenotype seed that is neither the
+  1. bodies:    N simulated people (the Anny body model) of a phenotype seed that is neither the
                 shipped ten people's nor one the new-person tests use;
   2. record:    each person imitating NICOL with the demo's protocol (15 Hz, 128 px), under a recording seed
                 that is not the demo's (seed 0 plans the demo's robot motion, its unseen person's included);
@@ -12,7 +12,8 @@ Stages, each resumable (a rerun continues where it stopped):
   5. score:     zero-shot on the ten default people (the demo's recording) and on new people of another
                 phenotype seed, against the mean pose of the demo's nine training people;
   6. package:   OUT/model, a small run folder with the model card (README.md, Hugging Face front matter,
-                the weights' sha256): what ships as `nicol-sim` (copy it to src/dirigent/pretrained/).
+                the weights' sha256): what ships as `nicol-sim` (copy it to src/dirigent/pretrained/);
+                OUT/summary.json holds the card's figures (a results record for the docs).
 """
 
 from __future__ import annotations
@@ -259,6 +260,8 @@ def pretrain(cfg: PretrainConfig) -> Path:
         "regression": regression(cfg, run),
     }
     dest = package(cfg, run, scores, info)
+    # what the docs' results record holds: python -m dirigent.utils.records pretrained OUT/summary.json ...
+    write_json_atomic(cfg.out / "summary.json", {"info": info, "scores": scores})
     print(f"pretrain: {dest} ({(time.time() - t0) / 60:.1f} min this call); model card {dest / 'README.md'}")
     return dest
 

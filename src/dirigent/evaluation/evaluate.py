@@ -142,8 +142,10 @@ def evaluate(
     figures: bool = True,
     write: bool = True,
     out: str | Path | None = None,
+    test_indices: np.ndarray | None = None,
 ) -> dict[str, Any]:
-    """Evaluate a run (see the module docstring); returns the metrics dict that metrics*.json holds."""
+    """Evaluate a run (see the module docstring); returns the metrics dict that metrics*.json holds.
+    `test_indices` evaluates exactly these frames of `data_dir` (labelled `split`)."""
     from torch.utils.data import DataLoader
 
     from dirigent.data import DiriDataset, load_meta
@@ -180,7 +182,13 @@ def evaluate(
     }
 
     meta = load_meta(data_dir)
-    test_idx, split_info = _held_out(run_dir, meta, split, run_cfg, max_frames)
+    if test_indices is None:
+        test_idx, split_info = _held_out(run_dir, meta, split, run_cfg, max_frames)
+    else:  # another run's held-out frames (the demo scores the model it fine-tunes on its own split)
+        from dirigent.training.loop import index_hash
+
+        test_idx = np.asarray(test_indices, dtype=np.int64)
+        split_info = {"spec": split, "source": "given indices", "test_sha256": index_hash(test_idx)}
     if len(test_idx) == 0:
         raise ValueError(f"split {split!r} holds out no frames of {data_dir}")
     ds = DiriDataset(data_dir, test_idx, meta=meta, **dataset_kwargs(cfg, cache=cache))

@@ -1,0 +1,131 @@
+"""`dirigent pretrain` at a tiny size: every stage runs, an interruption at each stage resumes without
+redoing what was finished, and the packaged folder loads by path with its model card checked."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import pytest
+
+from dirigent import pretrain as pt
+
+
+@pytest.fixture
+def fake_anny(monkeypatch):
+    """Bodies without Anny: each 'built' person is a shipped one under the new name (counts the builds)."""
+    from dirigent.sim import anny_build
+    from dirigent.sim.participants import load_participants
+
+    base = load_participants(None, 3)
+    built: list[str] = []
+
+    def build(spec, model=None):
+        built.append(spec.name)
+        return dataclasses.replace(base[len(built) % 3], name=spec.name)
+
+    monkeypatch.setattr(anny_build, "load_anny", lambda: object())
+    monkeypatch.setattr(anny_build, "build_participant", build)
+    return built
+
+
+def test_check_refuses_leaking_seeds():
+    for bad in (
+        pt.PretrainConfig(body_seed=0),
+        pt.PretrainConfig(body_seed=7),
+        pt.PretrainConfig(eval_body_seed=9),
+        pt.PretrainConfig(body_seed=13, eval_body_seed=13),
+        pt.PretrainConfig(seed=0),
+        pt.PretrainConfig(robot="nico"),
+    ):
+        with pytest.raises(ValueError):
+            pt.check(bad)
+    pt.check(pt.PretrainConfig())
+
+
+def test_bodies_resume_after_an_interruption(tmp_path, fake_anny, monkeypatch):
+    from dirigent.sim import anny_build
+
+    real = anny_build.build_participant
+
+    def dies_on_third(spec, model=None):
+        if len(fake_anny) == 2:
+            raise KeyboardInterrupt
+        return real(spec, model)
+
+    monkeypatch.setattr(anny_build, "build_participant", dies_on_third)
+    with pytest.raises(KeyboardInterrupt):
+        pt.build_bodies(tmp_path, 4, 21, "b")
+    assert sorted(p.name for p in tmp_path.glob("*.npz")) == ["b-00.npz", "b-01.npz"]
+    monkeypatch.setattr(anny_build, "build_participant", real)
+    paths = pt.build_bodies(tmp_path, 4, 21, "b")
+    assert [p.name for p in paths] == ["b-00.npz", "b-01.npz", "b-02.npz", "b-03.npz"]
+    assert fake_anny == ["b-00", "b-01", "b-02", "b-03"]  # the first two were not built again
+
+
+@pytest.mark.slow
+def test_pretrain_tiny_resumes_at_every_stage(tmp_path, fake_anny, monkeypatch):
+    monkeypatch.setenv("DIRIGENT_PROGRESS", "0")
+    from dirigent.cli import main
+
+    out = tmp_path / "pre"
+    argv = ["pretrain", "--out", str(out), "--bodies", "2", "--seconds", "2", "--resolution", "64",
+            "--preset", "tiny", "--steps", "3", "--batch-size", "4", "--eval-bodies", "1",
+            "--eval-seconds", "0.6", "--body-seed", "21", "--eval-body-seed", "22"]  # fmt: skip
+    real_cli, calls = pt._cli, []
+
+    def interrupt_at(stop):
+        def cli(args):
+            if stop(args):
+                raise KeyboardInterrupt
+            calls.append(" ".join(args[:2]) if args[0] == "sim" else args[0])
+            real_cli(args)
+
+        return cli
+
+    # bodies are built, then the recording is interrupted before it starts
+    monkeypatch.setattr(pt, "_cli", interrupt_at(lambda a: a[:2] == ["sim", "record"]))
+    with pytest.raises(KeyboardInterrupt):
+        main(argv)
+    assert len(list((out / "bodies").glob("*.npz"))) == 2 and not (out / "data").exists()
+    # the recording is made, the training is interrupted
+    monkeypatch.setattr(pt, "_cli", interrupt_at(lambda a: a[0] == "train"))
+    with pytest.raises(KeyboardInterrupt):
+        main(argv)
+    assert calls == ["sim record"] and len(fake_anny) == 2
+    data_stamp = (out / "data" / "meta" / "info.json").stat().st_mtime
+    # training is done; the scoring is interrupted at its first recording
+    def scoring(a):
+        return "--out" in a and a[a.index("--out") + 1].startswith(str(out / "eval"))
+
+    monkeypatch.setattr(pt, "_cli", interrupt_at(scoring))
+    calls.clear()
+    with pytest.raises(KeyboardInterrupt):
+        main(argv)
+    assert calls[:2] == ["sim record", "train"]
+    weights = out / "run" / "checkpoints" / "last" / "pretrained_model" / "model.safetensors"
+    w_stamp = weights.stat().st_mtime
+    # the rest: nothing finished is redone
+    monkeypatch.setattr(pt, "_cli", interrupt_at(lambda a: False))
+    calls.clear()
+    assert main(argv) == 0
+    assert (out / "data" / "meta" / "info.json").stat().st_mtime == data_stamp
+    assert weights.stat().st_mtime == w_stamp
+    assert "train" not in calls and len(fake_anny) == 3  # + the one new person scored
+
+    model = out / "model"
+    from dirigent.pretrained import card_metadata
+
+    meta = card_metadata(model / "README.md")
+    assert meta["library_name"] == "dirigent" and len(meta["weights_sha256"]) == 64
+    scores = json.loads((out / "eval" / "zero_shot.json").read_text())
+    assert len(scores["default_people"]) == 10 and len(scores["new_people"]) == 1
+    for row in scores["default_people"].values():
+        assert row["ratio"]["x"] == pytest.approx(row["model_m"]["x"] / row["mean_pose_m"]["x"])
+    text = (model / "README.md").read_text()
+    assert "participant-09 (make demo's unseen person)" in text and meta["regression"]["n_frames"] > 0
+
+    from dirigent.inference import Imitator
+
+    imitator = Imitator.from_pretrained(model)
+    assert len(imitator.action_names) == 26
