@@ -68,6 +68,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--variants", default="full,frozen,lowlr", help=f"comma list of {sorted(VARIANTS)}")
     ap.add_argument("--steps", type=int, default=None, help="step count (default: timed, full variant)")
     ap.add_argument("--record", action="store_true", help="write a record: docs/results/finetune/")
+    ap.add_argument("train_flags", nargs="*", help="after --: more `dirigent train` flags for every variant")
     args = ap.parse_args(argv)
     names = [v for v in args.variants.split(",") if v]
     unknown = sorted(set(names) - set(VARIANTS))
@@ -104,7 +105,8 @@ def main(argv: list[str] | None = None) -> int:
         run = args.out / name
         argv_train = ["--data", str(args.data), "--split", SPLIT, "--preset", preset, "--recipe", "cpu",
                       "--epochs", "20", "--max-steps", str(steps), "--schedule-steps", str(steps),
-                      "--seed", "0", "--init-from", str(args.init_from), *VARIANTS[name]]  # fmt: skip
+                      "--seed", "0", "--init-from", str(args.init_from), "--no-calibrate",
+                      *args.train_flags, *VARIANTS[name]]  # fmt: skip
         train_within_budget(argv_train, run, args.minutes, lambda a: run_or_exit(a, "finetune"))
         state = training_state(run) or {}
         result["variants"][name] = {

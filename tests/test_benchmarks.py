@@ -1,7 +1,8 @@
 """benchmarks/: the top level holds only maintained benchmarks, each answers --help and can write a results
 record (--record); the simulator benchmark runs at a tiny size and writes one. The others' tiny runs are in
 tests/models/test_speed_benchmark.py (model_speed), tests/inference/test_imitate.py (imitate_speed) and
-tests/sim/test_pretrain_bodies.py (pretrain_bodies); imitate_soak has its own smoke test."""
+tests/test_pretrain.py (`dirigent pretrain`, which replaced pretrain_bodies); imitate_soak and finetune have
+their own smoke tests."""
 
 from __future__ import annotations
 
@@ -23,11 +24,10 @@ MAINTAINED = {
     "lerobot_interop",
     "dataset_layout",
     "new_person",
-    "pretrain_bodies",
     "imitate_soak",
+    "finetune",
 }
-# pretrain_bodies makes a run (the pretraining's scores are `dirigent pretrain`'s), no figures of its own
-RECORDS = MAINTAINED - {"pretrain_bodies"}
+RECORDS = MAINTAINED
 
 
 def test_top_level_holds_only_maintained_benchmarks():

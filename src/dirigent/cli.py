@@ -33,6 +33,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "imitate": ("dirigent.inference.imitate_cli", "Imitate a video, camera or frame folder: safe commands."),
     "calibrate": ("dirigent.training.calibrate_cli", "Fit when `imitate` holds still (unfamiliar scenes)."),
     "export": ("dirigent.inference.export", "Export a trained model to ONNX (and OpenVINO IR)."),
+    "pretrain": ("dirigent.pretrain", "Pretrain on many simulated people: run folder + model card."),
     "demo": ("dirigent.demo", "The end-to-end demo: record, train, evaluate, report."),
     "study": ("dirigent.study", "The paper's Table 1: every row trained, evaluated, beside the paper."),
 }

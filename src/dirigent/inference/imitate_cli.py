@@ -134,6 +134,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--zmq-warmup", type=float, default=0.5, help="seconds to wait for subscribers")
     parser.add_argument("--no-video", action="store_true", help="do not write side_by_side.mp4")
     parser.add_argument(
+        "--video-inline",
+        action="store_true",
+        help="render side_by_side.mp4 in the command loop, not in its own thread (to compare speed)",
+    )
+    parser.add_argument(
         "--fail-on-bad-frame",
         action="store_true",
         help="an unreadable image of --frames ends the stream with an error (default: skipped and counted)",
@@ -429,9 +434,14 @@ def _stream(
             args.out.mkdir(parents=True, exist_ok=True)
             jsonl = open(args.out / "commands.jsonl", "w")  # noqa: SIM115 (closed in _finish)
             if not args.no_video:
-                from dirigent.inference.side_by_side import SideBySideWriter
+                from dirigent.inference import side_by_side as sbs
 
-                video = SideBySideWriter(args.out / "side_by_side.mp4", robot, fps=source.fps)
+                path = args.out / "side_by_side.mp4"
+                video = (  # rendered in a thread of its own unless --video-inline (the loop before 0.2.0)
+                    sbs.SideBySideWriter(path, robot, fps=source.fps)
+                    if args.video_inline
+                    else sbs.BackgroundSideBySideWriter(path, robot, fps=source.fps, live=source.live)
+                )
         total = args.max_frames or source.frame_count or None
         bar = progress(total=total, unit="frame", desc="imitate", file=sys.stderr)
         try:
@@ -555,6 +565,7 @@ def _finish(
         "collision_check": collision is not None,
         "backend": None if args.method == "retarget" else args.backend,
         "video": None if video is None else str(video.path),
+        "video_frames_dropped": None if video is None else getattr(video, "dropped", 0),
         "interrupted": stop.signum is not None,
         "max_velocity_rad_s": args.max_velocity,
         "smoothing": args.smoothing,

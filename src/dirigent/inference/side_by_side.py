@@ -87,3 +87,85 @@ class SideBySideWriter:
             self._writer = None
             self._tmp.replace(self.path)
         self.renderer.close()
+
+
+class BackgroundSideBySideWriter:
+    """`SideBySideWriter` in a thread of its own, so that rendering and encoding overlap the next frame's
+    prediction instead of adding to it. `live=True`: `add` never waits; a picture that finds the queue full
+    is left out of the video (counted in `dropped`), never a command. Offline (`live=False`) `add` waits for
+    room, so the video has every frame. The renderer's GL context is made in the worker thread."""
+
+    def __init__(
+        self,
+        path: str | Path,
+        robot: Any,
+        fps: float,
+        size: int = 240,
+        live: bool = False,
+        queue_size: int = 4,
+    ) -> None:
+        import queue
+        import threading
+
+        self.path, self.live, self.dropped = Path(path), bool(live), 0
+        self._queue: queue.Queue = queue.Queue(maxsize=queue_size)
+        self._error: BaseException | None = None
+        self._writer: SideBySideWriter | None = None
+        self._ready = threading.Event()
+        self._thread = threading.Thread(
+            target=self._work, args=(robot, float(fps), size), name="side-by-side", daemon=True
+        )
+        self._thread.start()
+        self._ready.wait()
+        self._raise()
+
+    @property
+    def frames(self) -> int:
+        return 0 if self._writer is None else self._writer.frames
+
+    def _work(self, robot: Any, fps: float, size: int) -> None:
+        try:
+            self._writer = SideBySideWriter(self.path, robot, fps=fps, size=size)
+        except BaseException as e:  # reported by the constructor
+            self._error = e
+            return
+        finally:
+            self._ready.set()
+        try:
+            while (rec := self._queue.get()) is not None:
+                if self._error is None:
+                    self._writer.add(rec)
+        except BaseException as e:  # reported at the next add or at close
+            self._error = e
+            while self._queue.get() is not None:  # let add() and close() go on
+                pass
+        finally:
+            try:
+                self._writer.close()  # in this thread: the GL context is this thread's
+            except BaseException as e:
+                self._error = self._error or e
+
+    def _raise(self) -> None:
+        if self._error is not None:
+            raise self._error
+
+    def add(self, rec: Any) -> None:
+        import queue
+
+        self._raise()
+        if rec.rgb is None:
+            raise ValueError("the record has no frame (run the stream with keep_frames=True)")
+        if not self.live:
+            self._queue.put(rec)
+            return
+        try:
+            self._queue.put_nowait(rec)
+        except queue.Full:
+            self.dropped += 1
+
+    def close(self) -> None:
+        """Wait for the pictures already queued, then finish the file."""
+        if self._thread.is_alive():
+            self._queue.put(None)
+            self._thread.join()
+        self._raise()

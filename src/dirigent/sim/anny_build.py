@@ -133,7 +133,7 @@ def load_anny():
         import anny
     except ImportError as e:
         raise ImportError(
-            "building participants needs the optional extra: pip install 'dirigent[participants]' "
+            "building participants needs Anny (in dirigent's dependencies: pip install -e . again) "
             f"(anny, warp-lang, roma, trimesh): {e}"
         ) from None
     return anny.Anny()
