@@ -71,7 +71,7 @@ def test_pretrain_tiny_resumes_at_every_stage(tmp_path, fake_anny, monkeypatch):
     out = tmp_path / "pre"
     argv = ["pretrain", "--out", str(out), "--bodies", "2", "--seconds", "2", "--resolution", "64",
             "--preset", "tiny", "--steps", "3", "--batch-size", "4", "--eval-bodies", "1",
-            "--eval-seconds", "0.6", "--body-seed", "21", "--eval-body-seed", "22"]  # fmt: skip
+            "--eval-seconds", "2", "--body-seed", "21", "--eval-body-seed", "22"]  # fmt: skip
     real_cli, calls = pt._cli, []
 
     def interrupt_at(stop):

@@ -2,10 +2,12 @@
 
 Stages, each resumable (a rerun reuses what is finished):
   1. `dirigent sim record`: ten simulated people imitating NICOL, seen by its left-eye camera.
-  2. `dirigent train`: DIRIGENt on every person but one (and 90% of their frames), within a time budget:
-     the preset chosen for this machine (`paper` on GPUs; `cpu` on CPUs, `small` on CPUs too slow for 5
-     epochs of `cpu` in the budget) and the `cpu` recipe; the step count (the cosine schedule's horizon)
-     comes from timing a few training steps here first.
+  2. the shipped `nicol-sim` (pretrained on 150 other simulated people) scored as it comes on the held-out
+     frames, then `dirigent train --init-from nicol-sim`: fine-tuned on every person but one (and 90% of
+     their frames) within a time budget, `cpu` recipe; the step count (the cosine schedule's horizon) comes
+     from timing a few training steps here first. With `--init-from none`, trained from scratch instead: the
+     preset chosen for this machine (`paper` on GPUs; `cpu` on CPUs, `small` on CPUs too slow for 5 epochs
+     of `cpu` in the budget). Training ends by fitting the hold's calibration.
   3. `dirigent eval`: the paper's metrics on the held-out frames, split into people seen in training and the
      unseen person.
   4. a report folder: the metrics table beside the paper's numbers, the trajectory figure, and frames
@@ -46,8 +48,9 @@ class DemoConfig:
     holds the same frames as 2 x 20 s at 15 Hz; README, "Sparser frames, more motion")."""
     resolution: int = 128
     """Stored frame size (px); the model sees its preset's image size (64 x 64; small128: 128 x 128)."""
-    train_minutes: float = 22.0
-    """Training time budget (minutes) on this machine."""
+    train_minutes: float | None = None
+    """Training time budget (minutes) on this machine (default: 22 from scratch, FINETUNE_MINUTES when
+    fine-tuning --init-from)."""
     epochs: int = 20
     """Upper bound on epochs (the step count from the calibration usually ends training first)."""
     preset: str = "auto"
@@ -84,6 +87,11 @@ def _cli(argv: list[str]) -> None:
 
     run_or_exit(argv, "demo")
 
+
+SCRATCH_MINUTES = 22.0
+"""The training budget from scratch (the demo before 0.2.0)."""
+FINETUNE_MINUTES = 8.0
+"""The budget of fine-tuning `nicol-sim` (benchmarks/finetune.py compared the methods at this budget)."""
 
 MIN_EPOCHS = 5.0
 """`--preset auto` on a CPU takes the `cpu` preset when it gets at least this many epochs in the budget, else
@@ -375,6 +383,8 @@ def demo(cfg: DemoConfig) -> Path:
     t0 = time.time()
     if str(cfg.init_from).lower() in ("none", ""):
         cfg = replace(cfg, init_from=None)
+    if cfg.train_minutes is None:
+        cfg = replace(cfg, train_minutes=FINETUNE_MINUTES if cfg.init_from else SCRATCH_MINUTES)
     if cfg.init_from and cfg.preset == "auto":  # before recording: a wrong folder fails at once
         from dirigent.pretrained import resolve_run
 

@@ -343,10 +343,6 @@ def main(argv: list[str] | None = None) -> int:
     return 1 if args.check and stale else 0
 
 
-if __name__ == "__main__":
-    sys.exit(main())
-
-
 def _person_cells(row: dict[str, Any]) -> list[str]:
     m, ref, q = row["model_m"], row["mean_pose_m"], row["ratio"]
     return [
@@ -405,3 +401,7 @@ def finetune_table(records: Records) -> str:
     head = ["CPU kind", "fine-tune", "steps", "minutes", "seen people x / y / z mm", "participant-09",
             "new people (average)"]  # fmt: skip
     return _md(head, rows) + _source(used)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

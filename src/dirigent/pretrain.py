@@ -131,7 +131,11 @@ def record(out: Path, bodies: Path, count: int, recordings: int, seconds: float,
 
 
 def train(cfg: PretrainConfig, data: Path, run: Path) -> None:
-    from dirigent.training.budget import train_within_budget
+    from dirigent.training.budget import train_within_budget, training_state
+
+    state = training_state(run) or {}
+    if state.get("finished") or int(state.get("step") or 0) >= cfg.steps:
+        return  # trained: a rerun goes on to the next stage
 
     argv = ["--data", str(data), "--split", "random", "--preset", cfg.preset, "--recipe", cfg.recipe,
             "--batch-size", str(cfg.batch_size), "--epochs", "100", "--max-steps", str(cfg.steps),
@@ -139,15 +143,15 @@ def train(cfg: PretrainConfig, data: Path, run: Path) -> None:
     train_within_budget(argv, run, cfg.minutes, _cli)
 
 
-def demo_recording(out: Path, seconds: float) -> Path:
-    """The ten default people as `make demo` records them (seed 0, 2 recordings at 15 Hz, 128 px; with
-    seconds=20 exactly the demo's frames)."""
+def demo_recording(out: Path, seconds: float, resolution: int) -> Path:
+    """The ten default people as `make demo` records them (seed 0, 2 recordings at 15 Hz; with seconds=20 and
+    resolution=128 exactly the demo's frames)."""
     from dirigent.demo import DemoConfig
 
     d = DemoConfig()
     argv = ["sim", "record", "--out", str(out), "--participants", str(d.participants),
             "--recordings", str(d.recordings), "--seconds", f"{seconds:g}", "--resolution",
-            str(d.resolution), "--camera-fps", f"{d.camera_fps:g}", "--seed", str(d.seed)]  # fmt: skip
+            str(resolution), "--camera-fps", f"{d.camera_fps:g}", "--seed", str(d.seed)]  # fmt: skip
     _cli(argv)
     return out
 
@@ -162,7 +166,7 @@ def score(cfg: PretrainConfig, run: Path) -> dict[str, Any]:
     path = ev / "zero_shot.json"
     if path.exists() and read_json(path).get("run") == str(run):
         return read_json(path)
-    default = demo_recording(ev / "default", cfg.eval_seconds)
+    default = demo_recording(ev / "default", cfg.eval_seconds, cfg.resolution)
     people = load_meta(default).participants
     reference = mean_pose(default, people[:-1])
     bodies = ev / f"bodies-s{cfg.eval_body_seed}"
