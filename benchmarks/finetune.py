@@ -82,6 +82,7 @@ def main(argv: list[str] | None = None) -> int:
     from dirigent.pretrained import resolve_run
     from dirigent.training.budget import train_within_budget, training_state
     from dirigent.utils.device import cpu_info
+    from dirigent.utils.io import write_json_atomic
 
     meta = load_meta(args.data)
     train_idx, test = make_split(meta, SPLIT, 0)
@@ -111,15 +112,16 @@ def main(argv: list[str] | None = None) -> int:
         state = training_state(run) or {}
         result["variants"][name] = {
             "flags": VARIANTS[name],
+            "minutes_budget": args.minutes,
             "steps": state.get("step"),
             "train_minutes": round(float(state.get("train_seconds", 0.0)) / 60, 2),
             "scores": scores(run, args.data, args.new, reference, test),
         }
-        result_path.write_text(json.dumps(result, indent=2) + "\n")
+        write_json_atomic(result_path, result)
     result.update(init_from=str(args.init_from), minutes=args.minutes, split=SPLIT, cpu=cpu_info(),
                   date=time.strftime("%Y-%m-%d"), train_frames=int(len(train_idx)),
                   new_people=sorted(result["variants"]["zero-shot"]["scores"]["new people"]))  # fmt: skip
-    result_path.write_text(json.dumps(result, indent=2) + "\n")
+    write_json_atomic(result_path, result)
     print(table(result))
     if args.record:
         from dirigent.utils.records import command_line, write_record

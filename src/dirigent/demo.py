@@ -239,11 +239,17 @@ def _zero_shot_groups(cfg: DemoConfig, data: Path, meta: Any, split: str, unseen
     (the split the training run makes: same spec, same seed). Cached in OUT/zero_shot.json."""
     from dirigent.data import make_split
     from dirigent.evaluation.evaluate import evaluate
+    from dirigent.inference.imitator import resolve_checkpoint
+    from dirigent.models.checkpoint import WEIGHTS_NAME, sha256
+    from dirigent.training.loop import index_hash
 
     path = cfg.out / "zero_shot.json"
-    if path.exists() and read_json(path).get("init_from") == str(cfg.init_from):
-        return read_json(path)["groups"]
     _, test = make_split(meta, split, cfg.seed)
+    weights = resolve_checkpoint(cfg.init_from) / WEIGHTS_NAME
+    key = {"init_from": str(cfg.init_from), "weights_sha256": sha256(weights)}
+    key["test_sha256"] = index_hash(test)
+    if path.exists() and read_json(path).get("key") == key:
+        return read_json(path)["groups"]
     m = evaluate(cfg.init_from, data, split=split, test_indices=test, figures=False, write=False)
     seen = [p for p in meta.participants if p != unseen]
     label = "pretrained, zero-shot"  # the model as it came, before the demo fine-tunes it
@@ -251,7 +257,7 @@ def _zero_shot_groups(cfg: DemoConfig, data: Path, meta: Any, split: str, unseen
         f"{label}: held-out frames of seen people": _aggregate(m["per_participant"], seen),
         f"{label}: unseen person ({unseen})": _aggregate(m["per_participant"], [unseen]),
     }
-    write_json_atomic(path, {"init_from": str(cfg.init_from), "groups": groups})
+    write_json_atomic(path, {"key": key, "groups": groups})
     return groups
 
 

@@ -33,6 +33,8 @@ from dirigent.utils.io import read_json, write_json_atomic
 TEST_SEEDS = (0, 7, 8, 9)
 """Phenotype seeds the project's new-person figures and tests use (0: the shipped ten): pretraining on them
 would leak."""
+UNSEEN = "participant-09"
+"""The demo's unseen person: the mean pose reference is that of the nine others."""
 DEMO_SEED = 0
 """The demo's recording seed: its robot motion plans (the unseen person's too) must stay unseen."""
 
@@ -98,6 +100,10 @@ def check(cfg: PretrainConfig) -> None:
         raise ValueError("--eval-body-seed must differ from --body-seed: the scored people must be new")
     if DEMO_SEED in (cfg.seed, cfg.eval_seed):
         raise ValueError(f"seed {DEMO_SEED} replays the demo's robot motion plans; pick another")
+    if cfg.eval_seed == cfg.seed:
+        raise ValueError(
+            "--eval-seed must differ from --seed: the new people would replay the training motion"
+        )
     if cfg.bodies < 1 or cfg.eval_bodies < 1:
         raise ValueError("--bodies and --eval-bodies must be >= 1")
 
@@ -108,6 +114,12 @@ def build_bodies(folder: Path, count: int, seed: int, prefix: str) -> list[Path]
     from dirigent.sim.anny_build import random_specs
     from dirigent.utils.progress import progress
 
+    record = folder / "bodies.json"  # a body depends on the count too (heights spread over it)
+    want = {"count": count, "seed": seed, "prefix": prefix}
+    if record.exists() and read_json(record) != want:
+        raise ValueError(f"{record}: built with {read_json(record)}, not {want}; use another --out")
+    folder.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(record, want)
     specs = random_specs(count, seed, prefix)
     paths = [folder / f"{s.name}.npz" for s in specs]
     todo = [(s, p) for s, p in zip(specs, paths, strict=True) if not p.exists()]
@@ -134,8 +146,11 @@ def train(cfg: PretrainConfig, data: Path, run: Path) -> None:
     from dirigent.training.budget import train_within_budget, training_state
 
     state = training_state(run) or {}
-    if state.get("finished") or int(state.get("step") or 0) >= cfg.steps:
+    step = int(state.get("step") or 0)
+    if step >= cfg.steps:
         return  # trained: a rerun goes on to the next stage
+    if state.get("finished"):
+        raise ValueError(f"{run}: finished at step {step}; --steps {cfg.steps} needs a new --out")
 
     argv = ["--data", str(data), "--split", "random", "--preset", cfg.preset, "--recipe", cfg.recipe,
             "--batch-size", str(cfg.batch_size), "--epochs", "100", "--max-steps", str(cfg.steps),
@@ -164,11 +179,14 @@ def score(cfg: PretrainConfig, run: Path) -> dict[str, Any]:
 
     ev = cfg.out / "eval"
     path = ev / "zero_shot.json"
-    if path.exists() and read_json(path).get("run") == str(run):
+    key = {"run": str(run), "weights_sha256": _weights_sha(run)}
+    key.update({k: getattr(cfg, k) for k in ("eval_body_seed", "eval_bodies", "eval_seconds", "eval_seed")})
+    key["resolution"] = cfg.resolution
+    if path.exists() and read_json(path).get("key") == key:
         return read_json(path)
     default = demo_recording(ev / "default", cfg.eval_seconds, cfg.resolution)
     people = load_meta(default).participants
-    reference = mean_pose(default, people[:-1])
+    reference = mean_pose(default, [p for p in people if p != UNSEEN])
     bodies = ev / f"bodies-s{cfg.eval_body_seed}"
     build_bodies(bodies, cfg.eval_bodies, cfg.eval_body_seed, f"new-s{cfg.eval_body_seed}")
     new = ev / "new"
@@ -176,6 +194,7 @@ def score(cfg: PretrainConfig, run: Path) -> dict[str, Any]:
     rows_default = person_scores(run, default, reference)
     rows_new = person_scores(run, new, reference)
     result = {
+        "key": key,
         "run": str(run),
         "reference": "mean end-effector pose of the demo's nine training people (participant-00..08)",
         "default_people": rows_default,
@@ -202,6 +221,7 @@ def regression_argv(out: Path, bodies: Path, seed: int, resolution: int) -> list
 def regression(cfg: PretrainConfig, run: Path) -> dict[str, Any]:
     """The figure the shipped weights' regression test reproduces: the first new body, recorded briefly,
     scored in fp32 (mean end-effector distance per axis, m)."""
+    from dirigent.data import load_meta
     from dirigent.evaluation.zero_shot import mean_pose, person_scores
 
     ev = cfg.out / "eval"
@@ -211,7 +231,8 @@ def regression(cfg: PretrainConfig, run: Path) -> dict[str, Any]:
     shutil.copy2(first, one / first.name)
     argv = regression_argv(ev / "regression", one, cfg.eval_seed, cfg.resolution)
     _cli(argv)
-    reference = mean_pose(ev / "default", [f"participant-{i:02d}" for i in range(9)])
+    people = load_meta(ev / "default").participants
+    reference = mean_pose(ev / "default", [p for p in people if p != UNSEEN])
     (person,) = person_scores(run, ev / "regression", reference, precision="fp32").values()
     shown = ["dirigent", *argv]
     shown[shown.index("--out") + 1], shown[shown.index("--participants-dir") + 1] = "DATA", "BODIES"
@@ -229,12 +250,18 @@ def package(cfg: PretrainConfig, run: Path, scores: dict[str, Any], info: dict[s
     shutil.rmtree(tmp, ignore_errors=True)
     (tmp / "checkpoints" / "last").mkdir(parents=True)
     shutil.copytree(resolve_checkpoint(run, "last") / PRETRAINED, tmp / "checkpoints" / "last" / PRETRAINED)
-    shutil.copy2(run / "train_config.json", tmp / "train_config.json")
+    saved = read_json(run / "train_config.json")  # no paths of the machine that trained it
+    saved.update(data=None, out=cfg.name, init_from=None)
+    write_json_atomic(tmp / "train_config.json", saved)
     if (run / "confidence").is_dir():
         shutil.copytree(run / "confidence", tmp / "confidence")
     write_card(tmp, cfg.name, scores, info)
-    shutil.rmtree(dest, ignore_errors=True)
+    old = cfg.out / ".model.old"
+    shutil.rmtree(old, ignore_errors=True)
+    if dest.exists():
+        dest.rename(old)
     tmp.rename(dest)
+    shutil.rmtree(old, ignore_errors=True)
     return dest
 
 
@@ -251,23 +278,33 @@ def pretrain(cfg: PretrainConfig) -> Path:
     train(cfg, data, run)
     if not (run / "confidence" / "calibration.json").exists():
         _cli(["calibrate", "--run", str(run)])
+    info_path = run / "pretrain_info.json"  # who trained it, when, on what: kept from the training's call
+    if not info_path.exists() or read_json(info_path).get("weights_sha256") != _weights_sha(run):
+        state = training_state(run) or {}
+        write_json_atomic(info_path, {
+            "weights_sha256": _weights_sha(run),
+            "config": to_dict(cfg),
+            "command": "dirigent pretrain " + " ".join(_flags(cfg)),
+            "cpu": cpu_info(),
+            "date": time.strftime("%Y-%m-%d"),
+            "steps": state.get("step"),
+            "train_minutes": round(float(state.get("train_seconds", 0.0)) / 60, 1),
+            "frames": _frames(data),
+        })  # fmt: skip
     scores = score(cfg, run)
-    state = training_state(run) or {}
-    info = {
-        "config": to_dict(cfg),
-        "command": "dirigent pretrain " + " ".join(_flags(cfg)),
-        "cpu": cpu_info(),
-        "date": time.strftime("%Y-%m-%d"),
-        "steps": state.get("step"),
-        "train_minutes": round(float(state.get("train_seconds", 0.0)) / 60, 1),
-        "frames": _frames(data),
-        "regression": regression(cfg, run),
-    }
+    info = {**read_json(info_path), "regression": regression(cfg, run)}
     dest = package(cfg, run, scores, info)
     # what the docs' results record holds: python -m dirigent.utils.records pretrained OUT/summary.json ...
     write_json_atomic(cfg.out / "summary.json", {"info": info, "scores": scores})
     print(f"pretrain: {dest} ({(time.time() - t0) / 60:.1f} min this call); model card {dest / 'README.md'}")
     return dest
+
+
+def _weights_sha(run: Path) -> str:
+    from dirigent.models.checkpoint import WEIGHTS_NAME, sha256
+    from dirigent.training.checkpoint import PRETRAINED, resolve_checkpoint
+
+    return sha256(resolve_checkpoint(run, "last") / PRETRAINED / WEIGHTS_NAME)
 
 
 def _frames(data: Path) -> int:

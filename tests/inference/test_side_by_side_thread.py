@@ -57,21 +57,22 @@ def test_background_writer_matches_the_inline_one(tmp_path):
 def test_live_never_waits_for_a_slow_writer(tmp_path, monkeypatch):
     robot = load_robot("nicol")
     real_add = sbs.SideBySideWriter.add
+    release = threading.Event()
 
     def slow_add(self, rec):
-        time.sleep(0.2)
+        release.wait(10)  # the writer is stuck until the caller has sent everything
         real_add(self, rec)
 
     monkeypatch.setattr(sbs.SideBySideWriter, "add", slow_add)
     video = sbs.BackgroundSideBySideWriter(
         tmp_path / "v.mp4", robot, fps=10, size=64, live=True, queue_size=2
     )
-    t = time.perf_counter()
     for r in _records(robot, 12):
-        video.add(r)
-    assert time.perf_counter() - t < 0.2  # the caller never waited for a picture
+        video.add(r)  # would block forever if add() waited for the stuck writer
+    release.set()
     video.close()
-    assert video.dropped >= 8 and video.frames + video.dropped == 12
+    # the writer holds at most one picture and the queue two more: the rest are left out of the video
+    assert video.frames + video.dropped == 12 and 2 <= video.frames <= 3
     assert (tmp_path / "v.mp4").stat().st_size > 0
 
 
@@ -86,7 +87,10 @@ def test_an_error_in_the_writer_reaches_the_caller(tmp_path, monkeypatch):
     recs = _records(robot, 3)
     video.add(recs[0])
     with pytest.raises(RuntimeError, match="disk full"):
-        for r in recs[1:]:
-            video.add(r)
-            time.sleep(0.05)
-        video.close()
+        try:
+            for r in recs[1:]:
+                video.add(r)
+                time.sleep(0.05)
+        finally:
+            video.close()  # ends the worker thread whatever happened
+    assert not video._thread.is_alive()

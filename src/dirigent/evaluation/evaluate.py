@@ -162,7 +162,8 @@ def evaluate(
     run_cfg = load_train_config(run_dir)
     data_dir = Path(data_dir) if data_dir is not None else None if shipped else run_cfg.data
     if data_dir is None:
-        raise ValueError(f"{run_dir}: no --data given and train_config.json names none")
+        why = "a shipped model needs --data" if shipped else "train_config.json names none"
+        raise ValueError(f"{run_dir}: no --data given and {why}")
     split = split or ("all" if shipped else run_cfg.split)  # a shipped model trained on none of D
     ckpt = resolve_checkpoint(run_dir, checkpoint)
     dev = default_device() if device == "auto" else torch.device(device)

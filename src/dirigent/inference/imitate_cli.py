@@ -27,6 +27,7 @@ retried for `--camera-retry-s` seconds, then the stream ends.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import signal
 import sys
@@ -467,7 +468,16 @@ def _stream(
                 if sink is not None:
                     sink.send(row)
                 if video is not None and not rec.gap:
-                    video.add(rec)
+                    try:
+                        video.add(rec)
+                    except Exception as e:  # live: the robot goes on without the video
+                        if not source.live:
+                            raise
+                        outcome["video_error"] = f"{type(e).__name__}: {e}"
+                        print(f"dirigent imitate: warning: video stopped ({e})", file=sys.stderr)
+                        with contextlib.suppress(Exception):
+                            video.close()  # ends its thread; the file keeps what was written
+                        video = None
                 if not rec.gap:
                     bar.update(1)
                     bar.set_postfix(ms=f"{rec.latency_ms:.1f}", refresh=False)
@@ -566,6 +576,7 @@ def _finish(
         "backend": None if args.method == "retarget" else args.backend,
         "video": None if video is None else str(video.path),
         "video_frames_dropped": None if video is None else getattr(video, "dropped", 0),
+        "video_error": outcome.get("video_error"),
         "interrupted": stop.signum is not None,
         "max_velocity_rad_s": args.max_velocity,
         "smoothing": args.smoothing,

@@ -29,10 +29,13 @@ _verified: set[Path] = set()
 def card_metadata(card: Path) -> dict:
     """The YAML front matter of a model card (between the leading '---' lines)."""
     text = card.read_text()
-    m = re.match(r"^---\n(.*?)\n---\n", text, flags=re.S)
+    m = re.match(r"^---\r?\n(.*?)\r?\n---\r?\n", text, flags=re.S)
     if not m:
         raise ValueError(f"{card}: no YAML front matter (a model card starts with '---')")
-    meta = yaml.safe_load(m.group(1))
+    try:
+        meta = yaml.safe_load(m.group(1))
+    except yaml.YAMLError as e:
+        raise ValueError(f"{card}: bad front matter: {e}") from None
     if not isinstance(meta, dict):
         raise ValueError(f"{card}: front matter is not a mapping")
     return meta
@@ -50,7 +53,9 @@ def verify(folder: Path) -> Path:
     for path in (weights, config, card):
         if not path.is_file():
             raise FileNotFoundError(f"{path}: missing from the shipped model (reinstall dirigent)")
-    expected = str(card_metadata(card).get("weights_sha256", ""))
+    expected = card_metadata(card).get("weights_sha256")
+    if not expected:
+        raise ValueError(f"{card}: the front matter has no weights_sha256")
     actual = sha256(weights)
     if actual != expected:
         raise ValueError(f"{weights}: sha256 {actual[:12]}... differs from {card}'s {expected[:12]}...")

@@ -87,8 +87,8 @@ def write_card(folder: Path, name: str, scores: dict[str, Any], info: dict[str, 
 
 # {name}: DIRIGENt for NICOL, pretrained on {cfg["bodies"]} simulated people
 
-One RGB frame of a person seen by NICOL's left eye in, NICOL's 26 joint values (2 arms x 8 joints + 5 hand
-motors) out, so that NICOL takes the person's arm pose. A `{cfg["preset"]}` DIRIGENt network
+One RGB frame of a person seen by NICOL's left eye in, NICOL's 26 joint values (2 arms x (8 arm joints + 5
+hand motors)) out, so that NICOL takes the person's arm pose. A `{cfg["preset"]}` DIRIGENt network
 (dirigent/models) trained on simulated people only: none of the ten people `make demo` records, none of
 the phenotype seeds the project's tests use, and none of the demo's robot motion.
 
