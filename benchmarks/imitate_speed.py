@@ -84,6 +84,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", type=Path, default=None, help="also write the summary + CPU here")
     parser.add_argument("extra", nargs="*", help="more `dirigent imitate` flags, after --")
     parser.add_argument("--record", action="store_true", help="write a record: docs/results/imitate_speed/")
+    parser.add_argument("--record-name", default=None, help="tells apart records of one day and CPU")
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     video = args.out / "episode.mp4"
@@ -112,7 +113,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.record:  # the docs' results tables are generated from these records
             from dirigent.utils.records import command_line, write_record
 
-            print(write_record("imitate_speed", summary, command_line(argv)))
+            print(write_record("imitate_speed", summary, command_line(argv), name=args.record_name))
     return code
 
 

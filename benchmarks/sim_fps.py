@@ -86,6 +86,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", type=str, default=None, help="also write the numbers to this file")
     ap.add_argument("--record", action="store_true", help="write a record: docs/results/sim_fps/")
+    ap.add_argument("--record-name", default=None, help="tells apart records of one day and CPU")
     args = ap.parse_args(argv)
 
     runs = []
@@ -120,7 +121,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.record:  # the docs' results tables are generated from these records
         from dirigent.utils.records import command_line, write_record
 
-        print(write_record("sim_fps", result, command_line(argv)))
+        print(write_record("sim_fps", result, command_line(argv), name=args.record_name))
     return 0
 
 

@@ -289,14 +289,19 @@ def dataset_layout(records: Records) -> str:
 @table("sim-speed")
 def sim_speed(records: Records) -> str:
     rows, used = [], []
-    for rec in newest(records.get("sim_fps", [])):
+    for rec in newest(records.get("sim_fps", []), by_name=True):
         f = rec["figures"]
-        stages = ", ".join(f"{k} {v:.2f}" for k, v in sorted(f.get("ms_per_frame", {}).items()))
-        rows.append([rec["cpu_kind"], f.get("frames", ""), f"{f['frames_per_s']:.1f}", stages])
+        workers = f.get("workers") or "auto"
+        for res, r in sorted(f.get("by_resolution", {"": f}).items(), key=lambda kv: int(kv[0] or 0)):
+            stages = ", ".join(f"{k} {v:.2f}" for k, v in sorted(r.get("ms_per_frame", {}).items()))
+            size = f"{res} px" if res else ""
+            fps = f"{r['frames_per_s']:.1f}"
+            rows.append([rec["cpu_kind"], size, workers, r.get("frames", ""), fps, stages])
         used.append(rec)
     if not rows:
         return "_No record yet: `python benchmarks/sim_fps.py --record`._\n"
-    return _md(["CPU kind", "frames", "frames/s", "ms per frame by stage"], rows) + _source(used)
+    head = ["CPU kind", "resolution", "workers", "frames", "frames/s", "ms per frame by stage"]
+    return _md(head, rows) + _source(used)
 
 
 def pages(root: Path) -> list[Path]:
@@ -372,10 +377,11 @@ def pretrained_table(records: Records) -> str:
     rows.append([f"average of the {len(s['new_people'])} new people", "", *_person_cells(average)])
     paper = " / ".join(f"{1000 * PAPER_FOLD10_M[a]:.0f}" for a in "xyz")
     rows.append(["paper: DIRI fold 10 (a real unseen person)", "", paper, "", ""])
-    head = ["person", "frames", "x (depth) / y / z mm", "mean pose mm", "x the mean pose"]
+    head = ["person", "frames", "x (depth) / y / z mm", "mean pose x / y / z mm", "x the mean pose"]
     cfg = info["config"]
     note = (
-        f"\n`{cfg['preset']}` network, {info['steps']} steps on {info['frames']} frames of {cfg['bodies']} "
+        f"\n`{cfg['preset']}` network, {info['steps']} steps of batch {cfg['batch_size']} on "
+        f"{info['frames']} recorded frames (90 % trained on) of {cfg['bodies']} "
         f"simulated people (phenotype seed {cfg['body_seed']}), {info['train_minutes']} min of training; "
         "the mean pose is that of the demo's nine training people.\n"
     )
