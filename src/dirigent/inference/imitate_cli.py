@@ -137,7 +137,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--video-inline",
         action="store_true",
-        help="render side_by_side.mp4 in the command loop, not in its own thread (to compare speed)",
+        help="live sources too: render side_by_side.mp4 in the command loop, not in its own thread",
     )
     parser.add_argument(
         "--fail-on-bad-frame",
@@ -438,10 +438,13 @@ def _stream(
                 from dirigent.inference import side_by_side as sbs
 
                 path = args.out / "side_by_side.mp4"
-                video = (  # rendered in a thread of its own unless --video-inline (the loop before 0.2.0)
-                    sbs.SideBySideWriter(path, robot, fps=source.fps)
-                    if args.video_inline
-                    else sbs.BackgroundSideBySideWriter(path, robot, fps=source.fps, live=source.live)
+                # Live, the video is rendered in a thread of its own, so a slow picture is dropped from the
+                # video rather than delaying a command; from a file inline, which is as fast on 2 cores
+                # (docs/research/speed.md: the thread competes with the model's threads).
+                video = (
+                    sbs.BackgroundSideBySideWriter(path, robot, fps=source.fps, live=True)
+                    if source.live and not args.video_inline
+                    else sbs.SideBySideWriter(path, robot, fps=source.fps)
                 )
         total = args.max_frames or source.frame_count or None
         bar = progress(total=total, unit="frame", desc="imitate", file=sys.stderr)
