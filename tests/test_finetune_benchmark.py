@@ -20,7 +20,7 @@ def test_finetune_tiny(tmp_path, monkeypatch):
 
     data = tmp_path / "data"
     assert main(["sim", "record", "--out", str(data), "--participants", "10", "--recordings", "1",
-                 "--seconds", "0.6", "--resolution", "64", "--camera-fps", "10"]) == 0  # fmt: skip
+                 "--seconds", "2", "--resolution", "64", "--camera-fps", "5"]) == 0  # fmt: skip
     run = tmp_path / "init"
     assert main(["train", "--data", str(data), "--out", str(run), "--preset", "tiny", "--max-steps", "2",
                  "--epochs", "1", "--no-calibrate", "--num-workers", "0",

@@ -93,7 +93,11 @@ def test_pretrain_tiny_resumes_at_every_stage(tmp_path, fake_anny, monkeypatch):
     with pytest.raises(KeyboardInterrupt):
         main(argv)
     assert calls == ["sim record"] and len(fake_anny) == 2
-    data_stamp = (out / "data" / "meta" / "info.json").stat().st_mtime
+    def stamps(folder):  # the recorded frames and labels (sim record rewrites its metadata on every call)
+        return {p: p.stat().st_mtime for p in sorted((folder / "data").rglob("*.parquet"))}
+
+    data_stamp = stamps(out / "data")
+    assert data_stamp
     # training is done; the scoring is interrupted at its first recording
     def scoring(a):
         return "--out" in a and a[a.index("--out") + 1].startswith(str(out / "eval"))
@@ -109,7 +113,7 @@ def test_pretrain_tiny_resumes_at_every_stage(tmp_path, fake_anny, monkeypatch):
     monkeypatch.setattr(pt, "_cli", interrupt_at(lambda a: False))
     calls.clear()
     assert main(argv) == 0
-    assert (out / "data" / "meta" / "info.json").stat().st_mtime == data_stamp
+    assert stamps(out / "data") == data_stamp
     assert weights.stat().st_mtime == w_stamp
     assert "train" not in calls and len(fake_anny) == 3  # + the one new person scored
 
