@@ -36,21 +36,22 @@ SPLIT = f"person={UNSEEN}+random"
 
 def scores(run: str | Path, data: Path, new: Path, reference: Any, test: Any) -> dict[str, Any]:
     """Seen people's held-out frames, the unseen person (the demo's split) and each new person."""
+    import numpy as np
+
+    from dirigent.demo import _aggregate
     from dirigent.evaluation.evaluate import evaluate
     from dirigent.evaluation.zero_shot import AXES, average, end_effectors, person_scores
 
     m = evaluate(run, data, split=SPLIT, test_indices=test, figures=False, write=False)
     pos, who = end_effectors(data)
+    seen = [p for p in m["per_participant"] if p != UNSEEN]
     rows: dict[str, Any] = {}
-    for group, people in (("seen people (held-out frames)", None), (UNSEEN, [UNSEEN])):
-        chosen = [p for p in m["per_participant"] if (p == UNSEEN) == (people is not None)]
-        n = sum(m["per_participant"][p]["n_frames"] for p in chosen)
-        model = {a: sum(m["per_participant"][p]["axis_error_m"][a] * m["per_participant"][p]["n_frames"]
-                        for p in chosen) / n for a in AXES}  # fmt: skip
-        idx = [i for i in test if who[i] in chosen]
-        err = abs(pos[idx] - reference).reshape(-1, 3).mean(axis=0)
-        ref = dict(zip(AXES, err.tolist(), strict=True))
-        rows[group] = {"n_frames": n, "model_m": model, "mean_pose_m": ref,
+    for group, people in (("seen people (held-out frames)", seen), (UNSEEN, [UNSEEN])):
+        agg = _aggregate(m["per_participant"], people)  # frame-weighted, as the demo's report
+        model = agg["axis_error_m"]
+        idx = test[np.isin(who[test], people)]
+        ref = dict(zip(AXES, np.abs(pos[idx] - reference).reshape(-1, 3).mean(axis=0).tolist(), strict=True))
+        rows[group] = {"n_frames": agg["n_frames"], "model_m": model, "mean_pose_m": ref,
                        "ratio": {a: model[a] / ref[a] for a in AXES}}  # fmt: skip
     per_new = person_scores(run, new, reference)
     rows["new people (average)"] = average(per_new, sorted(per_new))

@@ -239,14 +239,12 @@ def _zero_shot_groups(cfg: DemoConfig, data: Path, meta: Any, split: str, unseen
     (the split the training run makes: same spec, same seed). Cached in OUT/zero_shot.json."""
     from dirigent.data import make_split
     from dirigent.evaluation.evaluate import evaluate
-    from dirigent.inference.imitator import resolve_checkpoint
-    from dirigent.models.checkpoint import WEIGHTS_NAME, sha256
+    from dirigent.pretrained import weights_sha256
     from dirigent.training.loop import index_hash
 
     path = cfg.out / "zero_shot.json"
     _, test = make_split(meta, split, cfg.seed)
-    weights = resolve_checkpoint(cfg.init_from) / WEIGHTS_NAME
-    key = {"init_from": str(cfg.init_from), "weights_sha256": sha256(weights)}
+    key = {"init_from": str(cfg.init_from), "weights_sha256": weights_sha256(cfg.init_from)}
     key["test_sha256"] = index_hash(test)
     if path.exists() and read_json(path).get("key") == key:
         return read_json(path)["groups"]

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from dirigent.pretrained import weights_sha256
 from dirigent.utils.config import add_dataclass_arguments, dataclass_from_args, to_dict
 from dirigent.utils.io import read_json, write_json_atomic
 
@@ -134,12 +135,19 @@ def build_bodies(folder: Path, count: int, seed: int, prefix: str) -> list[Path]
     return paths
 
 
-def record(out: Path, bodies: Path, count: int, recordings: int, seconds: float, res: int, seed: int) -> None:
-    """`dirigent sim record` with the demo's protocol (it resumes finished recordings)."""
+def record_argv(
+    out: Path, count: int, recordings: int, seconds: float, res: int, seed: int, bodies: Path | None = None
+) -> list[str]:
+    """The `dirigent sim record` line of the demo's protocol (15 Hz; the shipped people unless `bodies`)."""
     argv = ["sim", "record", "--out", str(out), "--participants", str(count),
             "--recordings", str(recordings), "--seconds", f"{seconds:g}", "--resolution", str(res),
             "--camera-fps", "15", "--seed", str(seed)]  # fmt: skip
-    _cli(argv + (["--participants-dir", str(bodies)] if bodies else []))
+    return argv + (["--participants-dir", str(bodies)] if bodies else [])
+
+
+def record(out: Path, bodies: Path, count: int, recordings: int, seconds: float, res: int, seed: int) -> None:
+    """`dirigent sim record` with the demo's protocol (it resumes finished recordings)."""
+    _cli(record_argv(out, count, recordings, seconds, res, seed, bodies))
 
 
 def train(cfg: PretrainConfig, data: Path, run: Path) -> None:
@@ -164,10 +172,7 @@ def demo_recording(out: Path, seconds: float, resolution: int) -> Path:
     from dirigent.demo import DemoConfig
 
     d = DemoConfig()
-    argv = ["sim", "record", "--out", str(out), "--participants", str(d.participants),
-            "--recordings", str(d.recordings), "--seconds", f"{seconds:g}", "--resolution",
-            str(resolution), "--camera-fps", f"{d.camera_fps:g}", "--seed", str(d.seed)]  # fmt: skip
-    _cli(argv)
+    _cli(record_argv(out, d.participants, d.recordings, seconds, resolution, d.seed))
     return out
 
 
@@ -179,7 +184,7 @@ def score(cfg: PretrainConfig, run: Path) -> dict[str, Any]:
 
     ev = cfg.out / "eval"
     path = ev / "zero_shot.json"
-    key = {"run": str(run), "weights_sha256": _weights_sha(run)}
+    key = {"run": str(run), "weights_sha256": weights_sha256(run)}
     key.update({k: getattr(cfg, k) for k in ("eval_body_seed", "eval_bodies", "eval_seconds", "eval_seed")})
     key["resolution"] = cfg.resolution
     if path.exists() and read_json(path).get("key") == key:
@@ -211,13 +216,6 @@ REGRESSION_SECONDS = 3.0
 """Length of the regression recording of one new body (tests/test_pretrained.py)."""
 
 
-def regression_argv(out: Path, bodies: Path, seed: int, resolution: int) -> list[str]:
-    """The `dirigent sim record` line of the regression recording (one body, one short recording)."""
-    return ["sim", "record", "--out", str(out), "--participants", "1", "--participants-dir", str(bodies),
-            "--recordings", "1", "--seconds", f"{REGRESSION_SECONDS:g}", "--resolution", str(resolution),
-            "--camera-fps", "15", "--seed", str(seed)]  # fmt: skip
-
-
 def regression(cfg: PretrainConfig, run: Path) -> dict[str, Any]:
     """The figure the shipped weights' regression test reproduces: the first new body, recorded briefly,
     scored in fp32 (mean end-effector distance per axis, m)."""
@@ -229,7 +227,7 @@ def regression(cfg: PretrainConfig, run: Path) -> dict[str, Any]:
     first = sorted((ev / f"bodies-s{cfg.eval_body_seed}").glob("*.npz"))[0]
     one.mkdir(parents=True, exist_ok=True)
     shutil.copy2(first, one / first.name)
-    argv = regression_argv(ev / "regression", one, cfg.eval_seed, cfg.resolution)
+    argv = record_argv(ev / "regression", 1, 1, REGRESSION_SECONDS, cfg.resolution, cfg.eval_seed, one)
     _cli(argv)
     people = load_meta(ev / "default").participants
     reference = mean_pose(ev / "default", [p for p in people if p != UNSEEN])
@@ -279,10 +277,11 @@ def pretrain(cfg: PretrainConfig) -> Path:
     if not (run / "confidence" / "calibration.json").exists():
         _cli(["calibrate", "--run", str(run)])
     info_path = run / "pretrain_info.json"  # who trained it, when, on what: kept from the training's call
-    if not info_path.exists() or read_json(info_path).get("weights_sha256") != _weights_sha(run):
+    sha = weights_sha256(run)
+    if not info_path.exists() or read_json(info_path).get("weights_sha256") != sha:
         state = training_state(run) or {}
         write_json_atomic(info_path, {
-            "weights_sha256": _weights_sha(run),
+            "weights_sha256": sha,
             "config": to_dict(cfg),
             "command": "dirigent pretrain " + " ".join(_flags(cfg)),
             "cpu": cpu_info(),
@@ -298,13 +297,6 @@ def pretrain(cfg: PretrainConfig) -> Path:
     write_json_atomic(cfg.out / "summary.json", {"info": info, "scores": scores})
     print(f"pretrain: {dest} ({(time.time() - t0) / 60:.1f} min this call); model card {dest / 'README.md'}")
     return dest
-
-
-def _weights_sha(run: Path) -> str:
-    from dirigent.models.checkpoint import WEIGHTS_NAME, sha256
-    from dirigent.training.checkpoint import PRETRAINED, resolve_checkpoint
-
-    return sha256(resolve_checkpoint(run, "last") / PRETRAINED / WEIGHTS_NAME)
 
 
 def _frames(data: Path) -> int:

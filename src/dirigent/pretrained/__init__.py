@@ -66,6 +66,15 @@ def verify(folder: Path) -> Path:
     return folder
 
 
+def weights_sha256(run: str | os.PathLike) -> str:
+    """The sha256 of the weights `Imitator.from_pretrained(run)` loads (a run, checkpoint or shipped name):
+    what caches of a model's scores are keyed on."""
+    from dirigent.inference.imitator import resolve_checkpoint
+    from dirigent.models.checkpoint import WEIGHTS_NAME, sha256
+
+    return sha256(resolve_checkpoint(run) / WEIGHTS_NAME)
+
+
 def is_name(path: str | os.PathLike) -> bool:
     """A shipped model's name (and no file or folder of that name here)."""
     return str(path) in NAMES and not Path(path).exists()
