@@ -69,10 +69,13 @@ def verify(folder: Path) -> Path:
 def weights_sha256(run: str | os.PathLike) -> str:
     """The sha256 of the weights `Imitator.from_pretrained(run)` loads (a run, checkpoint or shipped name):
     what caches of a model's scores are keyed on."""
-    from dirigent.inference.imitator import resolve_checkpoint
     from dirigent.models.checkpoint import WEIGHTS_NAME, sha256
 
-    return sha256(resolve_checkpoint(run) / WEIGHTS_NAME)
+    folder = resolve_run(run)
+    for candidate in (folder / POLICY, folder / "pretrained_model", folder):  # as Imitator looks
+        if (candidate / WEIGHTS_NAME).is_file():
+            return sha256(candidate / WEIGHTS_NAME)
+    raise FileNotFoundError(f"{folder}: no {WEIGHTS_NAME} in it, in pretrained_model/ or in {POLICY}/")
 
 
 def is_name(path: str | os.PathLike) -> bool:
