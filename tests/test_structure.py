@@ -108,10 +108,9 @@ def test_inference_imports_nothing_from_sim():
     )
 
 
-# Known, pending: sim.parallel's workers import sim.recorder's stages and recorder.record imports
-# parallel (both lazily; e54c273, `sim record --workers`). The owner of recorder.py breaks it; delete the
-# entry then (the test below fails once it is gone, so the list cannot go stale).
-KNOWN_CYCLES = [["dirigent.sim.parallel", "dirigent.sim.recorder"]]
+# Cycles allowed for now (each entry fails the test below once it is gone, so the list cannot go stale).
+# The last, sim.parallel <-> sim.recorder, went when one recording's simulation moved to sim.recording.
+KNOWN_CYCLES: list[list[str]] = []
 
 
 def test_no_import_cycles_in_src():

@@ -27,7 +27,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     from dirigent.robots import load_robot
     from dirigent.sim.emil import PAPER_RANGE_CM, TASKS, simulate_emil
-    from dirigent.sim.recorder import StreamConfig, recording_seed
+    from dirigent.sim.recording import StreamConfig, recording_seed
 
     robot = load_robot("nico")
     points = []

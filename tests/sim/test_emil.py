@@ -15,7 +15,7 @@ from dirigent.cli import main
 from dirigent.data import DatasetError, load_meta, make_split
 from dirigent.robots import load_robot
 from dirigent.sim.emil import TASKS, simulate_emil
-from dirigent.sim.recorder import StreamConfig
+from dirigent.sim.recording import StreamConfig
 
 _spec = importlib.util.spec_from_file_location(
     "tinyrun_emil", Path(__file__).parents[1] / "training" / "tinyrun.py"

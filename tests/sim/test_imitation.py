@@ -5,7 +5,7 @@ import numpy as np
 from dirigent.sim.human import HIGH, LOW, ArmModel, sway_rotations
 from dirigent.sim.imitation import imitate
 from dirigent.sim.participants import SIDES
-from dirigent.sim.recorder import robot_reference
+from dirigent.sim.recording import robot_reference
 from dirigent.sim.scene import person_transform
 
 

@@ -10,14 +10,8 @@ from dirigent.cli import main
 from dirigent.data.keypoints import COCO17
 from dirigent.models.conditions import DEPTH_FAR_M, DEPTH_NEAR_M
 from dirigent.sim.demonstration import joint_values
-from dirigent.sim.recorder import (
-    KEYPOINTS_DEPTH_KEY,
-    KEYPOINTS_KEY,
-    RecordSettings,
-    person_demonstrations,
-    record,
-    simulate_recording,
-)
+from dirigent.sim.recorder import KEYPOINTS_DEPTH_KEY, KEYPOINTS_KEY, RecordSettings, record
+from dirigent.sim.recording import person_demonstrations, simulate_recording
 
 
 def digest(root: Path) -> dict[str, str]:

@@ -21,7 +21,8 @@ import numpy as np
 from dirigent.robots.ik import arm_ik
 from dirigent.robots.render import RobotRenderer
 
-from .recorder import SETTINGS_FILE, StageTimer, StreamConfig, camera_times, record_summary, recording_seed
+from .recorder import SETTINGS_FILE, record_summary
+from .recording import StageTimer, StreamConfig, camera_times, recording_seed
 
 TASKS = ("lift", "push", "pull", "scoot")
 EMIL_VERSION = 1

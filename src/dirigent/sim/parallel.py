@@ -56,7 +56,7 @@ def recordings(
 
 def _in_process(robot, settings, people, todo, plans, ref, camera_pose, timer, bar):
     from .demonstration import solve_demonstrations
-    from .recorder import render_frames, simulate_recording
+    from .recording import render_frames, simulate_recording
 
     for i, person in enumerate(people):
         mine = [r for (pi, r) in todo if pi == i]
@@ -169,7 +169,7 @@ def _work(robot, settings, people, jobs, plans, ref, camera_pose, out) -> None:
     import torch
 
     from .demonstration import solve_demonstrations
-    from .recorder import StageTimer, render_frames, simulate_recording
+    from .recording import StageTimer, render_frames, simulate_recording
 
     torch.set_num_threads(1)
     try:

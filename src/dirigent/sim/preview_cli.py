@@ -68,7 +68,7 @@ def rows_from_simulation(cfg: PreviewConfig, robot) -> list[Row]:
     """Simulate a short recording per participant and render only the frames shown."""
     from .demonstration import make_plan, solve_demonstrations
     from .participants import load_participants
-    from .recorder import StageTimer, StreamConfig, recording_seed, robot_reference, simulate
+    from .recording import StageTimer, StreamConfig, recording_seed, robot_reference, simulate
 
     people = load_participants(None, cfg.participants)
     plans = [make_plan(robot, recording_seed(cfg.seed, i, 0), None, cfg.seconds) for i in range(len(people))]

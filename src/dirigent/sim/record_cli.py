@@ -56,7 +56,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def settings_from(cfg: RecordConfig):
-    from .recorder import RecordSettings, StreamConfig
+    from .recording import RecordSettings, StreamConfig
 
     if cfg.seconds is not None and cfg.targets is not None:
         raise ValueError("give either --seconds or --targets, not both")
@@ -79,7 +79,7 @@ def settings_from(cfg: RecordConfig):
 
 def emil_settings_from(cfg: RecordConfig):
     from .emil import TASKS, EmilSettings
-    from .recorder import StreamConfig
+    from .recording import StreamConfig
 
     if cfg.targets is not None:
         raise ValueError("--targets is for DIRI recordings; EMIL recordings take --seconds")
