@@ -15,6 +15,7 @@ import sys
 COMMANDS: dict[str, tuple[str, str]] = {
     "robots show": ("dirigent.robots.cli", "Print a robot's action vector, limits and end effectors."),
     "robots draw": ("dirigent.robots.draw_cli", "Draw a robot in a few poses to a PNG."),
+    "robots import": ("dirigent.robots.import_cli", "A robot folder (spec, URDF, meshes) from a URDF."),
     "data import": ("dirigent.data.import_cli", "Import a real recording (frames + joint log CSV)."),
     "data check": ("dirigent.data.check_cli", "Validate a dataset and print a summary."),
     "data detect-poses": ("dirigent.data.detect_poses", "Add a real pose detector's keypoints (BlazePose)."),

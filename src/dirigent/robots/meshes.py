@@ -1,0 +1,41 @@
+"""Mesh files for robot folders: copied as they are when MuJoCo reads them (STL, OBJ), converted once to
+binary STL otherwise (Collada .dae, with trimesh + pycollada), and measured (bounds, vertices)."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+
+READABLE = (".stl", ".obj")  # what MuJoCo loads directly
+
+
+def load_mesh(path: Path):
+    """A trimesh.Trimesh of the file (scenes flattened into one mesh in the file's own units)."""
+    import trimesh
+
+    try:
+        mesh = trimesh.load(str(path), force="mesh")
+    except Exception as e:  # trimesh raises assorted types per format
+        raise ValueError(f"{path}: cannot read the mesh: {e}") from None
+    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.vertices) == 0:
+        raise ValueError(f"{path}: the mesh has no triangles")
+    return mesh
+
+
+def bring(src: Path, dest: Path) -> Path:
+    """Copy `src` to `dest` (STL / OBJ) or convert it to `dest` with suffix .stl; returns the path written."""
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    if src.suffix.lower() in READABLE:
+        shutil.copyfile(src, dest)
+        return dest
+    out = dest.with_suffix(".stl")
+    load_mesh(src).export(str(out), file_type="stl")
+    return out
+
+
+def vertices(path: Path, scale: np.ndarray | None = None) -> np.ndarray:
+    """[N, 3] float64 vertices of a mesh file, times `scale` (per axis)."""
+    v = np.asarray(load_mesh(path).vertices, dtype=np.float64)
+    return v * (np.ones(3) if scale is None else np.asarray(scale, dtype=np.float64))

@@ -1,0 +1,148 @@
+"""`dirigent robots import` on real URDFs of example-robot-data (a test dependency): G1 with hands, TALOS,
+Baxter. The imported spec's FK must equal pytorch-kinematics on the *original* file (its locked joints at
+their lock values, mimic joints from the original's <mimic> tags) to 0.1 mm over 1000 random poses."""
+
+from __future__ import annotations
+
+import json
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import pytest
+import torch
+
+from dirigent.cli import main
+from dirigent.robots import load_robot
+from dirigent.robots.examples import example_urdf
+from dirigent.robots.importer import ImportOptions, import_urdf
+from dirigent.robots.robot import build_chain
+
+ROBOTS = ("g1", "talos", "baxter")
+
+
+@pytest.fixture(scope="module")
+def imported(tmp_path_factory):
+    root = tmp_path_factory.mktemp("robots")
+    return {
+        r: import_urdf(example_urdf(f"example-robot-data:{r}"), root / r, ImportOptions(name=r))
+        for r in ROBOTS
+    }
+
+
+def reference_poses(info: dict, robot, q: torch.Tensor) -> dict[str, torch.Tensor]:
+    """Link poses from the original URDF (pytorch-kinematics), moved into the imported base frame."""
+    src = Path(info["source"]).read_text()
+    chain = build_chain(src).to(dtype=torch.float64)
+    names = chain.get_joint_parameter_names()
+    mimic = {
+        j.get("name"): (m.get("joint"), float(m.get("multiplier", 1)), float(m.get("offset", 0)))
+        for j in ET.fromstring(src).findall("joint")
+        if (m := j.find("mimic")) is not None
+    }
+    th = robot.urdf_joint_values(q)
+    vals = {n: th[:, i] for i, n in enumerate(robot.urdf_joint_names) if n not in mimic}
+    vals.update({n: torch.full((len(q),), v, dtype=torch.float64) for n, v in info["locks"].items()})
+    for n, (master, mult, off) in mimic.items():
+        if n not in vals:
+            vals[n] = mult * vals[master] + off
+    full = torch.stack([vals[n] for n in names], dim=-1)
+    T = chain.forward_kinematics(full)
+    base = torch.tensor(info["root"]["T_old_root"], dtype=torch.float64)
+    return {k: base @ v.get_matrix() for k, v in T.items()}
+
+
+@pytest.mark.parametrize("name", ROBOTS)
+def test_fk_equals_the_original_urdf(imported, name):
+    result = imported[name]
+    robot = load_robot(result.spec_path)
+    q = robot.sample(1000, torch.Generator().manual_seed(0), dtype=torch.float64)
+    ref = reference_poses(result.info, robot, q)
+    links = [x for x in robot.link_names if x in ref]
+    assert len(links) >= 40  # every link of the original, the imported root and camera aside
+    mine = robot.link_poses(q, links)
+    for x in links:
+        err = (ref[x][:, :3, 3] - mine[x][:, :3, 3]).norm(dim=-1).max().item()
+        rot = (ref[x][:, :3, :3] - mine[x][:, :3, :3]).abs().max().item()
+        assert err < 1e-4 and rot < 1e-6, f"{name} {x}: {err * 1000:.4f} mm, rotation {rot:.2e}"
+
+
+def test_the_reference_notices_a_wrong_lock(imported):
+    """The FK comparison fails when the locked pose differs (the test can fail)."""
+    result = imported["g1"]
+    robot = load_robot(result.spec_path)
+    info = json.loads(json.dumps(result.info))
+    info["locks"]["waist_pitch_joint"] += 0.05
+    q = robot.sample(10, torch.Generator().manual_seed(1), dtype=torch.float64)
+    ref = reference_poses(info, robot, q)
+    hand = robot.link_poses(q, ["left_hand_palm_link"])["left_hand_palm_link"]
+    assert (ref["left_hand_palm_link"][:, :3, 3] - hand[:, :3, 3]).norm(dim=-1).min() > 0.01
+
+
+def test_decisions(imported):
+    g1, talos, baxter = (load_robot(imported[r].spec_path) for r in ROBOTS)
+    # G1: 7 arm joints + 7 finger joints per side; waist and legs locked; feet on the floor.
+    assert g1.n_actions == 28 and g1.arms == ["right", "left"]
+    assert {"waist_yaw_joint", "waist_roll_joint", "waist_pitch_joint", "left_knee_joint"} <= set(
+        imported["g1"].info["locks"]
+    )
+    assert 0.75 < imported["g1"].info["root"]["T_old_root"][2][3] < 0.85  # pelvis height
+    # TALOS: the gripper's six mimic joints become one motor with the original's multipliers.
+    motor = talos.spec.hand_motors["gripper_left"]
+    assert len(motor.joints) == 7 and "torso_2_joint" in imported["talos"].info["locks"]
+    # Baxter: Collada meshes converted to STL.
+    folder = imported["baxter"].spec_path.parent
+    assert list(folder.rglob("*.stl")) and not list(folder.rglob("*.DAE"))
+    for robot in (g1, talos, baxter):
+        fk = robot.forward_kinematics(robot.mid_configuration())
+        assert fk.position[0, 1, 1] > fk.position[0, 0, 1]  # left hand on +y
+        cam = robot.camera_pose()
+        assert cam[2, 3] > fk.position[0, :, 2].max() - 0.3
+        assert torch.allclose(cam[:3, 2], torch.tensor([1.0, 0.0, 0.0]), atol=1e-5)  # looking forward
+
+
+def test_cli_prints_decisions_and_refuses_bad_choices(tmp_path, capsys):
+    out = tmp_path / "talos"
+    assert (
+        main(
+            ["robots", "import", "example-robot-data:talos", "--out", str(out), "--lock", "torso_2_joint=0.1"]
+        )
+        == 0
+    )
+    text = capsys.readouterr().out
+    assert "decided:" in text and "please check:" in text and "torso_2_joint" in text
+    assert json.loads((out / "import.json").read_text())["locks"]["torso_2_joint"] == pytest.approx(0.1)
+    assert main(["robots", "show", str(out / "robot.yaml")]) == 0
+    # An arm joint cannot be locked; a hand that does not exist is named.
+    assert (
+        main(
+            [
+                "robots",
+                "import",
+                "example-robot-data:talos",
+                "--out",
+                str(tmp_path / "b"),
+                "--lock",
+                "arm_left_4_joint=0",
+            ]
+        )
+        == 2
+    )
+    assert "arm_left_4_joint" in capsys.readouterr().err
+    assert (
+        main(
+            [
+                "robots",
+                "import",
+                "example-robot-data:talos",
+                "--out",
+                str(tmp_path / "c"),
+                "--hand",
+                "left=no_such_link",
+            ]
+        )
+        == 2
+    )
+    assert "no_such_link" in capsys.readouterr().err
+    # Romeo has four eye cameras: the importer asks instead of guessing.
+    assert main(["robots", "import", "example-robot-data:romeo", "--out", str(tmp_path / "d")]) == 2
+    assert "--camera" in capsys.readouterr().err
