@@ -8,6 +8,7 @@ import json
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
@@ -146,3 +147,27 @@ def test_cli_prints_decisions_and_refuses_bad_choices(tmp_path, capsys):
     # Romeo has four eye cameras: the importer asks instead of guessing.
     assert main(["robots", "import", "example-robot-data:romeo", "--out", str(tmp_path / "d")]) == 2
     assert "--camera" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("name", ["g1", "baxter"])
+def test_meshes_render(imported, name):
+    """The renderer draws the imported meshes (G1: STL as shipped, Baxter: converted from Collada)."""
+    from dirigent.robots.render import RobotRenderer
+
+    robot = load_robot(imported[name].spec_path)
+    renderer = RobotRenderer(robot, 96, ghost=False)
+    assert renderer.model.nmesh > 10
+    q = robot.mid_configuration().reshape(-1).numpy()
+    a = renderer.render(q).astype(int)
+    for i in range(renderer.model.nmocap):  # the same room with the robot moved out of it
+        renderer.data.mocap_pos[i] = (0.0, 0.0, -50.0)
+    import mujoco
+
+    mujoco.mj_kinematics(renderer.model, renderer.data)
+    renderer.renderer.update_scene(renderer.data, camera="front")
+    empty = renderer.renderer.render().astype(int)
+    assert (np.abs(a - empty).max(axis=2) > 40).mean() > 0.05  # the robot covers part of the picture
+    moved = q.copy()
+    moved[robot.arm_joint_indices("left")[0]] += 0.8
+    assert np.abs(renderer.render(moved).astype(int) - a).mean() > 0.3  # and its arm moves in it
+    renderer.close()

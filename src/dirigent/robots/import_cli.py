@@ -70,6 +70,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
         metavar="PKG=PATH",
         help="where package://PKG/ mesh paths point (default: found above the URDF)",
     )
+    parser.add_argument(
+        "--max-faces",
+        type=int,
+        default=60_000,
+        help="decimate the visual meshes to about this many faces in all (0: keep them)",
+    )
     parser.add_argument("--list-examples", action="store_true", help="list the example-robot-data humanoids")
 
 
@@ -101,6 +107,7 @@ def run(args: argparse.Namespace) -> int:
         locks=locks,
         root_rpy=_vector(args.root_rpy, "--root-rpy"),
         package_dirs={k: Path(v) for k, v in _pairs(args.package_dir, "--package-dir").items()},
+        max_faces=args.max_faces or None,
     )
     try:
         result = import_urdf(urdf, args.out, opts)

@@ -26,7 +26,7 @@ import numpy as np
 import yaml
 from scipy.spatial.transform import Rotation
 
-from .meshes import bring, vertices
+from .meshes import bring, face_count, vertices
 from .urdf_tree import UrdfTree, origin_matrix
 
 SIDES = ("right", "left")
@@ -58,6 +58,7 @@ class ImportOptions:
     locks: dict[str, float] = field(default_factory=dict)
     root_rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
     package_dirs: dict[str, Path] = field(default_factory=dict)
+    max_faces: int | None = 60_000  # visual faces in all (None: keep them; fewer broke Baxter's pedestal)
 
 
 @dataclass
@@ -335,16 +336,23 @@ def import_urdf(urdf: str | Path, out: str | Path, opts: ImportOptions | None = 
         shutil.rmtree(out)
     (out / "meshes").mkdir(parents=True)
     top = _common_dir([files[k] for k in files])
+    faces = {f: face_count(f) for f in set(files.values())}
+    total = sum(faces.values())
+    budget: dict[Path, int | None] = dict.fromkeys(faces)
+    if opts.max_faces is not None and total > opts.max_faces:
+        budget = {f: max(200, int(opts.max_faces * n / total)) for f, n in faces.items()}
     written: dict[Path, Path] = {}
     for _, _, m in tree.mesh_elements():
         f = files[id(m)]
         if f not in written:
-            written[f] = bring(f, out / "meshes" / f.relative_to(top))
+            written[f] = bring(f, out / "meshes" / f.relative_to(top), budget[f])
         m.set("filename", written[f].relative_to(out).as_posix())
     converted = sum(1 for a, b in written.items() if a.suffix.lower() != b.suffix.lower())
+    after = sum(face_count(p) for p in written.values())
     decisions.append(
         f"meshes: {len(written)} files copied to meshes/"
         + (f", {converted} converted to STL" if converted else "")
+        + (f", decimated from {total:,} to {after:,} faces (--max-faces)" if after < total else "")
     )
 
     for j, v in locks.items():

@@ -24,14 +24,22 @@ def load_mesh(path: Path):
     return mesh
 
 
-def bring(src: Path, dest: Path) -> Path:
-    """Copy `src` to `dest` (STL / OBJ) or convert it to `dest` with suffix .stl; returns the path written."""
+def face_count(path: Path) -> int:
+    return len(load_mesh(path).faces)
+
+
+def bring(src: Path, dest: Path, max_faces: int | None = None) -> Path:
+    """`src` as `dest`: copied (STL / OBJ within `max_faces`), else converted to binary STL and decimated
+    to `max_faces` (quadric decimation: rendering time grows with the faces); returns the path written."""
     dest.parent.mkdir(parents=True, exist_ok=True)
-    if src.suffix.lower() in READABLE:
+    if src.suffix.lower() in READABLE and (max_faces is None or face_count(src) <= max_faces):
         shutil.copyfile(src, dest)
         return dest
+    mesh = load_mesh(src)
+    if max_faces is not None and len(mesh.faces) > max_faces:
+        mesh = mesh.simplify_quadric_decimation(face_count=max_faces)
     out = dest.with_suffix(".stl")
-    load_mesh(src).export(str(out), file_type="stl")
+    mesh.export(str(out), file_type="stl")
     return out
 
 

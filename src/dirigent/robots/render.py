@@ -9,6 +9,7 @@ where the demonstrator stands, so the picture reads like a mirror of the person.
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -31,8 +32,12 @@ def _floats(text: str | None, default: str) -> list[float]:
     return [float(v) for v in (text or default).split()]
 
 
-def _visuals(urdf: str) -> dict[str, list[dict[str, Any]]]:
-    """link -> [{type, size, pos, quat (w, x, y, z), rgba}] from the URDF's visual elements."""
+def _visuals(urdf: str, folder: Path | None = None) -> dict[str, list[dict[str, Any]]]:
+    """link -> [{type, size, pos, quat (w, x, y, z), rgba[, file, scale]}] from the URDF's visual elements.
+
+    Mesh files are relative to `folder` (the URDF's); a robot folder made by `robots import` has only
+    STL / OBJ, which MuJoCo reads.
+    """
     root = ET.fromstring(urdf)
     colors = {
         m.get("name"): _floats(m.find("color").get("rgba"), "0.7 0.7 0.7 1")
@@ -56,13 +61,25 @@ def _visuals(urdf: str) -> dict[str, list[dict[str, Any]]]:
                 kind, size = "cylinder", [float(shape.get("radius")), float(shape.get("length")) / 2]
             elif shape.tag == "sphere":
                 kind, size = "sphere", [float(shape.get("radius"))]
+            elif shape.tag == "mesh" and folder is not None:
+                path = folder / shape.get("filename", "")
+                if path.suffix.lower() not in (".stl", ".obj") or not path.is_file():
+                    raise ValueError(
+                        f"{folder}: mesh {shape.get('filename')!r} is not an STL / OBJ file here "
+                        "(`dirigent robots import` copies and converts a URDF's meshes)"
+                    )
+                kind, size = "mesh", []
             else:
-                continue  # meshes: the project's URDFs have none
+                continue
             mat = vis.find("material")
             rgba = colors.get(mat.get("name") if mat is not None else None, [0.7, 0.7, 0.7, 1.0])
-            out.setdefault(link.get("name"), []).append(
-                {"type": kind, "size": size, "pos": xyz, "quat": [w, x, y, z], "rgba": rgba}
-            )
+            if mat is not None and mat.find("color") is not None:
+                rgba = _floats(mat.find("color").get("rgba"), "0.7 0.7 0.7 1")
+            g = {"type": kind, "size": size, "pos": xyz, "quat": [w, x, y, z], "rgba": rgba}
+            if kind == "mesh":
+                g["file"] = str(path.resolve())
+                g["scale"] = _floats(shape.get("scale"), "1 1 1")
+            out.setdefault(link.get("name"), []).append(g)
     return out
 
 
@@ -75,16 +92,31 @@ def _mjcf(
     extra: str = "",
     fovy: float = 40,
 ) -> str:
+    meshes: dict[tuple[str, tuple[float, ...]], str] = {}
+    for gs in visuals.values():
+        for g in gs:
+            if g["type"] == "mesh":
+                meshes.setdefault((g["file"], tuple(g["scale"])), f"mesh{len(meshes)}")
+
     def geoms(link: str, alpha: float | None) -> str:
         parts = []
         for g in visuals[link]:
             rgba = list(g["rgba"][:3]) + [g["rgba"][3] if alpha is None else alpha]
+            shape = (
+                f'type="mesh" mesh="{meshes[(g["file"], tuple(g["scale"]))]}"'
+                if g["type"] == "mesh"
+                else f'type="{g["type"]}" size="{" ".join(map(str, g["size"]))}"'
+            )
             parts.append(
-                f'<geom type="{g["type"]}" size="{" ".join(map(str, g["size"]))}" '
-                f'pos="{" ".join(map(str, g["pos"]))}" quat="{" ".join(map(str, g["quat"]))}" '
-                f'rgba="{" ".join(map(str, rgba))}" contype="0" conaffinity="0"/>'
+                f'<geom {shape} pos="{" ".join(map(str, g["pos"]))}" quat="{" ".join(map(str, g["quat"]))}" '
+                f'rgba="{" ".join(map(str, rgba))}" contype="0" conaffinity="0" mass="0"/>'
             )
         return "".join(parts)
+
+    mesh_assets = "".join(
+        f'<mesh name="{name}" file="{file}" scale="{" ".join(map(str, scale))}"/>'
+        for (file, scale), name in meshes.items()
+    )
 
     bodies = "".join(f'<body name="{link}" mocap="true">{geoms(link, None)}</body>' for link in visuals)
     if ghost:
@@ -103,7 +135,7 @@ def _mjcf(
   <asset><texture type="skybox" builtin="gradient" rgb1="0.93 0.94 0.96" rgb2="0.72 0.75 0.8" width="64"
      height="64"/>
     <texture name="grid" type="2d" builtin="checker" rgb1="0.86 0.86 0.84" rgb2="0.78 0.78 0.76"
-     width="256" height="256"/><material name="grid" texture="grid" texrepeat="8 8"/></asset>
+     width="256" height="256"/><material name="grid" texture="grid" texrepeat="8 8"/>{mesh_assets}</asset>
   <worldbody>
     <light pos="2 -1 3" dir="-0.5 0.3 -1" diffuse="0.6 0.6 0.6" castshadow="false"/>
     <geom type="plane" size="4 4 0.1" material="grid" contype="0" conaffinity="0"/>
@@ -112,6 +144,19 @@ def _mjcf(
     {extra}
   </worldbody>
 </mujoco>"""
+
+
+def default_view(robot: Any) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """(eye, aim) in front of any robot: aimed between its shoulders and hands, far enough for both arms."""
+    with torch.no_grad():
+        fk = robot.forward_kinematics(robot.mid_configuration().double())
+    kp = fk.keypoints[0].numpy().reshape(-1, 3)
+    shoulders = fk.keypoints[0, :, 0].numpy()
+    reach = float(np.linalg.norm(kp - shoulders.mean(0), axis=1).max())
+    target = shoulders.mean(0) - (0.0, 0.0, 0.15 * reach)
+    d = 3.2 * max(reach, 0.3)
+    eye = target + np.array([1.0, -0.15, 0.2]) * d
+    return tuple(map(float, eye)), tuple(map(float, target))
 
 
 class RobotRenderer:
@@ -130,9 +175,9 @@ class RobotRenderer:
         """`extra_xml`: more MJCF worldbody elements (a table, objects as mocap bodies: see `set_body`)."""
         self.robot = robot
         self.size = int(size)
-        view = VIEWS.get(robot.name, VIEWS["nicol"])
+        view = VIEWS.get(robot.name) or default_view(robot)
         eye, target = eye or view[0], target or view[1]
-        visuals = _visuals(robot.urdf_path.read_text())
+        visuals = _visuals(robot.urdf_path.read_text(), robot.urdf_path.parent)
         self.links = [link for link in visuals if link in robot.link_names]
         visuals = {link: visuals[link] for link in self.links}
         self.model = mujoco.MjModel.from_xml_string(
