@@ -17,6 +17,8 @@ from .spec import RobotSpec, load_spec
 
 ASSETS = Path(__file__).resolve().parent / "assets"
 BUILTIN = ("nicol", "nico")
+BUNDLE_SPEC = "robot.yaml"
+"""The spec file of a robot bundle folder (`dirigent.robots.bundle`)."""
 
 
 @contextlib.contextmanager
@@ -301,15 +303,22 @@ def _inward_float32(x: torch.Tensor, up: bool) -> torch.Tensor:
 
 
 def load_robot(name_or_path: str | Path) -> Robot:
-    """A built-in robot ("nicol", "nico") or one from a spec file (.yaml/.yml/.json)."""
+    """A built-in robot ("nicol", "nico"), one from a spec file (.yaml/.yml/.json), or one from a robot
+    bundle folder (a folder holding `robot.yaml`, see `dirigent.robots.bundle`; not hash-checked here:
+    `load_bundle` checks a copy against its record)."""
     s = str(name_or_path)
     if s in BUILTIN:
         path = ASSETS / f"{s}.yaml"
     else:
         path = Path(s)
-        if path.suffix.lower() not in (".yaml", ".yml", ".json"):
+        if path.is_dir():
+            if not (path / BUNDLE_SPEC).is_file():
+                raise ValueError(f"{path}: a folder, but not a robot bundle ({BUNDLE_SPEC} not found in it)")
+            path = path / BUNDLE_SPEC
+        elif path.suffix.lower() not in (".yaml", ".yml", ".json"):
             raise ValueError(
-                f"unknown robot {s!r}: use a built-in name {list(BUILTIN)} or a spec .yaml/.json path"
+                f"unknown robot {s!r}: use a built-in name {list(BUILTIN)}, a spec .yaml/.json path or a "
+                f"robot bundle folder (holding {BUNDLE_SPEC})"
             )
         if not path.exists():
             raise ValueError(f"{path}: robot spec file not found")
