@@ -171,3 +171,31 @@ def test_meshes_render(imported, name):
     moved[robot.arm_joint_indices("left")[0]] += 0.8
     assert np.abs(renderer.render(moved).astype(int) - a).mean() > 0.3  # and its arm moves in it
     renderer.close()
+
+
+@pytest.mark.parametrize("name", ROBOTS)
+def test_self_collision_properties(imported, name):
+    """The fitted capsules, with NICOL's property tests: home free, hands together collide, and no command
+    `SafeCommand` emits towards random (often colliding) targets collides."""
+    from dirigent.inference.collision import SelfCollision
+    from dirigent.inference.safety import SafeCommand
+
+    robot = load_robot(imported[name].spec_path)
+    checker = SelfCollision(robot)
+    assert checker.free(checker.home) and len(checker.pair_names) > 100
+    q = robot.sample(4000, torch.Generator().manual_seed(0))
+    ee = robot.forward_kinematics(q).position
+    k = int((ee[:, 0] - ee[:, 1]).norm(dim=-1).argmin())
+    rep = checker.check(q.numpy())
+    assert not rep.free[k] and 0.05 < rep.free.mean() < 0.95
+    rng = np.random.default_rng(0)
+    low, high = (t.numpy() for t in robot.limits)
+    safe = SafeCommand.for_robot(robot, max_velocity=3.0, dt=1 / 15, collision=checker)
+    emitted, target = [], rng.uniform(low, high)
+    for i in range(120):
+        if i % 10 == 0:
+            target = rng.uniform(low, high)
+        emitted.append(safe(target + rng.normal(0, 0.05, target.shape)))
+    emitted = np.stack(emitted)
+    assert checker.check(emitted).free.all() and safe.collisions > 0
+    assert (emitted >= low).all() and (emitted <= high).all()

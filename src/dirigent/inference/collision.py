@@ -17,6 +17,11 @@ from typing import Any
 import numpy as np
 import torch
 
+from dirigent.robots.capsules import CapsuleChecker, segment_distance
+from dirigent.robots.capsules import load as load_model
+
+__all__ = ["CAPSULES", "CollisionReport", "SelfCollision", "collision_model", "segment_distance"]
+
 # name -> (start, end, radius m); a start/end is a link name or a fixed point in the base frame.
 Point = str | tuple[float, float, float]
 CAPSULES: dict[str, dict[str, tuple[Point, Point, float]]] = {
@@ -39,36 +44,34 @@ CAPSULES: dict[str, dict[str, tuple[Point, Point, float]]] = {
 DISTAL = ("elbow", "forearm", "hand", "thumb")
 
 
-def _pairs(names: list[str]) -> list[tuple[int, int]]:
-    idx = {n: i for i, n in enumerate(names)}
+def _pairs(names: list[str]) -> list[tuple[str, str]]:
     left = [n for n in names if n.startswith("l_")]
     right = [n for n in names if n.startswith("r_")]
-    pairs = [(idx[a], idx[b]) for a in left for b in right]
+    pairs = [(a, b) for a in left for b in right]
     for arm in (left, right):
         for n in arm:
             if n.split("_", 1)[1] in DISTAL:
-                pairs += [(idx[n], idx[body]) for body in ("torso", "head") if body in idx]
+                pairs += [(n, body) for body in ("torso", "head") if body in names]
     return pairs
 
 
-def segment_distance(p1: torch.Tensor, q1: torch.Tensor, p2: torch.Tensor, q2: torch.Tensor) -> torch.Tensor:
-    """Closest distance between segments p1-q1 and p2-q2 ([..., 3] each) -> [...] (Ericson, RTCD 5.1.9)."""
-    d1, d2, r = q1 - p1, q2 - p2, p1 - p2
-    a, e = (d1 * d1).sum(-1), (d2 * d2).sum(-1)
-    b, c, f = (d1 * d2).sum(-1), (d1 * r).sum(-1), (d2 * r).sum(-1)
-    eps = 1e-12
-    denom = a * e - b * b
-    s = torch.where(denom > eps, ((b * f - c * e) / denom.clamp_min(eps)).clamp(0, 1), torch.zeros_like(a))
-    t = (b * s + f) / e.clamp_min(eps)
-    s = torch.where(
-        t < 0,
-        (-c / a.clamp_min(eps)).clamp(0, 1),
-        torch.where(t > 1, ((b - c) / a.clamp_min(eps)).clamp(0, 1), s),
-    )
-    t = t.clamp(0, 1)
-    s = torch.where(a <= eps, torch.zeros_like(s), s)
-    t = torch.where(e <= eps, torch.zeros_like(t), t)
-    return (p1 + d1 * s[..., None] - p2 - d2 * t[..., None]).norm(dim=-1)
+def builtin_model(robot: Any) -> dict:
+    """CAPSULES[robot.name] in the collision.json form: link origins and fixed base points as ends."""
+    spec = CAPSULES[robot.name]
+
+    def end(p: Point) -> list:
+        return [p, [0.0, 0.0, 0.0]] if isinstance(p, str) else [robot.base_link, list(p)]
+
+    caps = {n: {"a": end(a), "b": end(b), "radius": r} for n, (a, b, r) in spec.items()}
+    return {"capsules": caps, "pairs": [list(p) for p in _pairs(list(spec))]}
+
+
+def collision_model(robot: Any) -> dict | None:
+    """The robot's capsule model: built in (NICOL), its spec's `collision` file, or None."""
+    if robot.name in CAPSULES:
+        return builtin_model(robot)
+    path = getattr(getattr(robot, "spec", None), "collision_path", None)
+    return None if path is None else load_model(path)
 
 
 @dataclasses.dataclass
@@ -85,42 +88,24 @@ class SelfCollision:
     """See the module docstring. `margin`: the clearance (m) a free command keeps between capsule surfaces."""
 
     def __init__(self, robot: Any, margin: float = 0.01) -> None:
-        if robot.name not in CAPSULES:
-            raise ValueError(f"no self-collision model for robot {robot.name!r} (have {sorted(CAPSULES)})")
         self.robot = robot
         self.margin = float(margin)
-        spec = CAPSULES[robot.name]
-        self.names = list(spec)
-        links = sorted({p for a, b, _ in spec.values() for p in (a, b) if isinstance(p, str)})
-        self.links = links
-        self.radius = torch.tensor([r for _, _, r in spec.values()], dtype=torch.float32)
-        self._ends = [(a, b) for a, b, _ in spec.values()]
-        pairs = _pairs(self.names)
-        self.pairs = torch.tensor(pairs, dtype=torch.long)
-        self.pair_names = [f"{self.names[i]}|{self.names[j]}" for i, j in pairs]
+        self.model = collision_model(robot)
+        if self.model is None:
+            raise ValueError(
+                f"no self-collision model for robot {robot.name!r}: built in for {sorted(CAPSULES)}; "
+                "`dirigent robots import` fits one from a URDF (the spec's `collision` file)"
+            )
+        self._checker = CapsuleChecker(robot, self.model)
+        self.names = self._checker.names
+        self.pair_names = self._checker.pair_names
         self.home = self._home()
-
-    def _points(self, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        poses = self.robot.link_poses(q, self.links)
-        n = q.shape[0]
-
-        def point(p: Point) -> torch.Tensor:
-            if isinstance(p, str):
-                return poses[p][..., :3, 3].float()
-            return torch.tensor(p, dtype=torch.float32).expand(n, 3)
-
-        starts = torch.stack([point(a) for a, _ in self._ends], dim=1)
-        ends = torch.stack([point(b) for _, b in self._ends], dim=1)
-        return starts, ends  # [N, C, 3]
 
     @torch.no_grad()
     def check(self, q: np.ndarray | torch.Tensor) -> CollisionReport:
         """Commands [N, n] (or [n]) -> which are free, their clearance and closest pair."""
         qt = torch.from_numpy(np.array(q, dtype=np.float32)).reshape(-1, len(self.robot.action_names))
-        starts, ends = self._points(qt)
-        i, j = self.pairs[:, 0], self.pairs[:, 1]
-        dist = segment_distance(starts[:, i], ends[:, i], starts[:, j], ends[:, j])  # [N, P]
-        gap = dist - self.radius[i] - self.radius[j]
+        gap = self._checker.gaps(qt)  # [N, P]
         clearance, which = gap.min(dim=1)
         return CollisionReport(
             free=(clearance >= self.margin).numpy(),
@@ -136,7 +121,9 @@ class SelfCollision:
         """A free command to start paths from when there is no last command: the middle of the limits."""
         home = self.robot.mid_configuration().reshape(-1).float().numpy()
         if not self.check(home).free[0]:
-            raise ValueError(f"{self.robot.name}: the middle of the joint limits collides; fix CAPSULES")
+            raise ValueError(
+                f"{self.robot.name}: the middle of the joint limits collides; fix its collision model"
+            )
         return home
 
     def first_free(

@@ -366,9 +366,20 @@ def import_urdf(urdf: str | Path, out: str | Path, opts: ImportOptions | None = 
     name = opts.name or re.sub(r"[^a-z0-9_-]+", "_", tree.name.lower()).strip("_") or "robot"
     spec, limit_notes = _spec(tree, name, hands, arm_joints, motors)
     checks.extend(limit_notes)
-    (out / "robot.yaml").write_text(
-        f"# {name}: imported by `dirigent robots import` from {src.name} (see import.json)\n"
-        + yaml.safe_dump(spec, sort_keys=False, width=110)
+    header = f"# {name}: imported by `dirigent robots import` from {src.name} (see import.json)\n"
+    (out / "robot.yaml").write_text(header + yaml.safe_dump(spec, sort_keys=False, width=110))
+
+    from .capsules import build_model, save
+    from .robot import load_robot
+
+    model = build_model(load_robot(out / "robot.yaml"), tree)
+    save(model, out / "collision.json")
+    spec["collision"] = "collision.json"
+    (out / "robot.yaml").write_text(header + yaml.safe_dump(spec, sort_keys=False, width=110))
+    dropped = ", ".join(f"{v} {k}" for k, v in model.get("dropped_pairs", {}).items())
+    decisions.append(
+        f"self-collision: {len(model['capsules'])} capsules fitted to the links' collision geometry, "
+        f"{len(model['pairs'])} pairs checked" + (f" (dropped: {dropped})" if dropped else "")
     )
     info = {
         "source": str(src),
@@ -383,9 +394,6 @@ def import_urdf(urdf: str | Path, out: str | Path, opts: ImportOptions | None = 
         "checks": checks,
     }
     (out / "import.json").write_text(json.dumps(info, indent=2) + "\n")
-
-    from .robot import load_robot
-
     load_robot(out / "robot.yaml")  # the spec checks itself against the URDF
     return ImportResult(out / "robot.yaml", decisions, checks, info)
 

@@ -3,6 +3,7 @@ binary STL otherwise (Collada .dae, with trimesh + pycollada), and measured (bou
 
 from __future__ import annotations
 
+import functools
 import shutil
 from pathlib import Path
 
@@ -12,7 +13,14 @@ READABLE = (".stl", ".obj")  # what MuJoCo loads directly
 
 
 def load_mesh(path: Path):
-    """A trimesh.Trimesh of the file (scenes flattened into one mesh in the file's own units)."""
+    """A trimesh.Trimesh of the file (scenes flattened into one mesh in the file's own units); cached, so
+    do not modify it."""
+    p = Path(path).resolve()
+    return _load(str(p), p.stat().st_mtime_ns)
+
+
+@functools.lru_cache(maxsize=512)
+def _load(path: str, mtime: int):
     import trimesh
 
     try:

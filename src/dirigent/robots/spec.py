@@ -13,6 +13,7 @@ arms:
 hand_motors:                    # urdf_joint = gain * motor + offset
   r_T0: {range: [-pi, pi], gain: 1/4, offset: pi/4, joints: [r_jointT0]}
 limits: {r_joint1: [0, 2.5]}    # optional overrides of the URDF's limits
+collision: collision.json       # optional self-collision capsules (robots/capsules.py)
 ```
 Numbers may be written as simple expressions of `pi` ("pi/6", "-pi", "1/4").
 """
@@ -73,6 +74,7 @@ class RobotSpec:
     arms: tuple[ArmSpec, ...]
     hand_motors: dict[str, HandMotor]
     limits: dict[str, tuple[float, float]]  # resolved, for every action
+    collision_path: Path | None = None  # a self-collision capsule model (robots/capsules.py), if any
 
 
 _OPS = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul, ast.Div: operator.truediv}
@@ -198,6 +200,7 @@ def load_spec(path: str | Path) -> RobotSpec:
             "arms",
             "hand_motors",
             "limits",
+            "collision",
             "description",
         }
     )
@@ -331,7 +334,15 @@ def load_spec(path: str | Path) -> RobotSpec:
     bad = sorted(set(overrides) - set(actions))
     if bad:
         raise ValueError(f"{p}: field 'limits': {bad} are not in 'actions'")
-    return RobotSpec(name, path, urdf_path, base, camera, actions, tuple(arms), motors, limits)
+    collision = d.get("collision")
+    collision_path = None
+    if collision is not None:
+        collision_path = (path.parent / str(collision)).resolve()
+        if not collision_path.is_file():
+            raise ValueError(f"{p}: field 'collision': file {collision_path} not found")
+    return RobotSpec(
+        name, path, urdf_path, base, camera, actions, tuple(arms), motors, limits, collision_path
+    )
 
 
 def _pair_any(value: Any, where: str) -> tuple[float, float]:

@@ -11,3 +11,5 @@ arms:
     end_effector: right_tcp
     keypoints: ["right_shoulder:11", "right_collarbone:11", "right_upper_arm:11", "right_lower_arm:11",
                 "right_wrist:11", "right_palm:11", right_tcp]
+collision: nico_collision.json
+
