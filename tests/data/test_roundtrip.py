@@ -20,7 +20,10 @@ def test_layout_and_info(dataset, robot):
     assert info["codebase_version"] == "v3.0"
     assert info["robot_type"] == "nicol" and info["fps"] == 10
     assert info["total_episodes"] == 5 and info["total_frames"] == 19 and info["total_tasks"] == 2
-    assert info["chunks_size"] == 1000 and info["camera"] == "left_eye"
+    assert info["chunks_size"] == 1000
+    own = json.loads((root / "meta/dirigent.json").read_text())  # the dataset's own fields
+    assert own["camera"] == "left_eye" and own["image_key"] == "observation.images.left_eye"
+    assert own["total_participants"] == 3 and own["robot"]["bundle"] == "meta/robot"
     feats = info["features"]
     assert feats["action"] == {"dtype": "float32", "shape": [26], "names": list(robot.action_names)}
     img = feats["observation.images.left_eye"]

@@ -1,6 +1,9 @@
 """The dataset: LeRobotDataset v3.0 layout on disk, writer, reader, training cache, splits, sync, importer.
 
-    DIR/meta/info.json                      fps, robot_type, features (dtype/shape/names), totals, images
+    DIR/meta/info.json                      lerobot's fields only: fps, robot_type, features, totals, paths
+    DIR/meta/dirigent.json                  the dataset's own: camera, image key and storage, participants,
+                                            the record (sha256) of the robot's copy
+    DIR/meta/robot/                         the robot's copy: robot.yaml, URDF, meshes (dataset_robot(DIR))
     DIR/meta/stats.json                     min/max/mean/std/count per feature, the camera's per channel
     DIR/meta/tasks.parquet                  task_index, task (pandas index: task, as lerobot reads it)
     DIR/meta/episodes/chunk-000/file-000.parquet   one row per episode (the commit point of each episode)
@@ -31,6 +34,7 @@ _EXPORTS = {
     "DatasetWriter": "dirigent.data.writer",
     "DatasetMeta": "dirigent.data.meta",
     "load_meta": "dirigent.data.meta",
+    "dataset_robot": "dirigent.data.meta",
     "DiriDataset": "dirigent.data.reader",
     "make_split": "dirigent.data.splits",
     "all_folds": "dirigent.data.splits",

@@ -6,6 +6,7 @@ import dataclasses
 import io
 import json
 import os
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +27,8 @@ UPGRADE = "run `dirigent data upgrade DIR`"
 class CheckReport:
     root: Path
     problems: list[str] = dataclasses.field(default_factory=list)
+    notes: list[str] = dataclasses.field(default_factory=list)
+    """What is fine but worth knowing (an older layout, a robot copy that differs from the built-in)."""
     episodes: int = 0
     frames: int = 0
     participants: list[str] = dataclasses.field(default_factory=list)
@@ -61,6 +64,7 @@ class CheckReport:
                 )
                 lo_hi = f"{self.action_min[i]:>9.4f} {self.action_max[i]:>9.4f} {lo:>9.4f} {hi:>9.4f}"
                 lines.append(f"  {name:<24} {lo_hi}{out}")
+        lines += [f"  note: {n}" for n in self.notes]
         if self.problems:
             lines.append(f"PROBLEMS ({len(self.problems)}):")
             lines += [f"  {p}" for p in self.problems[:max_problems]]
@@ -124,10 +128,24 @@ def _check(report: CheckReport, quick: bool, rng: np.random.Generator) -> None:
     n = len(names)
     if feats["action"]["shape"] != [n]:
         problems.append(f"{root / fmt.INFO_PATH}: action shape {feats['action']['shape']} but {n} names")
+    moved = fmt.fields_to_move(root)
+    if moved:  # accepted: a dataset written before meta/dirigent.json
+        report.notes.append(
+            f"{root / fmt.INFO_PATH}: fields {moved} are not lerobot's (it warns and drops them when it "
+            f"rewrites info.json); `dirigent data upgrade DIR` moves them to {fmt.DIRIGENT_PATH}"
+        )
+    if not info.get("robot"):
+        report.notes.append(
+            f"{root}: no copy of the robot in {fmt.ROBOT_PATH} (written before robots travelled with their "
+            f"data): the built-in robot {info['robot_type']!r} is used"
+        )
     try:
-        from dirigent.robots import load_robot
+        from dirigent.data.meta import dataset_robot
 
-        robot = load_robot(info["robot_type"])
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            robot = dataset_robot(root)
+        report.notes += [str(w.message) for w in caught]
         if list(robot.action_names) != names:
             problems.append(
                 f"{root / fmt.INFO_PATH}: action names differ from robot {robot.name!r}'s "

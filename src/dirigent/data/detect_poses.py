@@ -267,7 +267,7 @@ def detect_poses(root: str | Path, detector: Detector, size: int = 128, progress
     info = fmt.read_info(root)
     for name in (DETECTED_KEY, DETECTED_3D_KEY):
         info["features"][name] = {"dtype": "float32", "shape": [51], "names": None}
-    write_json_atomic(root / fmt.INFO_PATH, info)
+    fmt.write_info(root, info)
     write_json_atomic(root / fmt.STATS_PATH, compute_stats(root))
     return {"episodes_detected": done, "frames_with_person": found, "size": size}
 

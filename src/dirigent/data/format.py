@@ -4,6 +4,11 @@ Frames are stored as lerobot stores `dtype: "image"` features: the encoded JPEG/
 as a struct {bytes, path} with the Hugging Face `datasets` Image type in the schema metadata, so that
 `LeRobotDataset` (and `datasets`) decode them from any working directory. Datasets written before this
 layout kept the frames as files under images/ (`storage: "file"`); `dirigent data upgrade DIR` converts them.
+
+meta/info.json holds lerobot's own fields only (`LEROBOT_INFO_FIELDS`); the dataset's own (camera, image key
+and storage, participants, the record of the robot's copy in meta/robot/) are in meta/dirigent.json, and
+`read_info` / `write_info` read and write the two as one dict. Datasets written before meta/dirigent.json kept
+those fields in info.json: they read the same, and `dirigent data upgrade DIR` moves the fields.
 """
 
 from __future__ import annotations
@@ -17,6 +22,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from dirigent.data.errors import DatasetError
+from dirigent.utils.io import write_json_atomic
 
 CODEBASE_VERSION = "v3.0"
 CHUNKS_SIZE = 1000
@@ -24,6 +30,27 @@ DATA_PATH = "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
 # The legacy layout's frame files (read only by `dirigent data upgrade`).
 IMAGE_PATH = "images/{image_key}/episode-{episode_index:06d}/frame-{frame_index:06d}.{ext}"
 INFO_PATH = "meta/info.json"
+# The dataset's own fields (camera, image key and storage, participants, the robot's copy): lerobot warns
+# about unknown fields in info.json and drops them when one of its tools rewrites the file.
+DIRIGENT_PATH = "meta/dirigent.json"
+# The copy of the robot the dataset was recorded for (a dirigent.robots.bundle folder).
+ROBOT_PATH = "meta/robot"
+# info.json holds lerobot's own fields (its DatasetInfo, v3.0) only; everything else is in DIRIGENT_PATH.
+LEROBOT_INFO_FIELDS = (
+    "codebase_version",
+    "robot_type",
+    "total_episodes",
+    "total_frames",
+    "total_tasks",
+    "chunks_size",
+    "data_files_size_in_mb",
+    "video_files_size_in_mb",
+    "fps",
+    "splits",
+    "data_path",
+    "video_path",
+    "features",
+)
 STATS_PATH = "meta/stats.json"
 TASKS_PATH = "meta/tasks.parquet"
 EPISODES_PATH = "meta/episodes/chunk-000/file-000.parquet"
@@ -189,21 +216,55 @@ def extra_features(info: dict[str, Any]) -> dict[str, int]:
     }
 
 
+def info_file(field: str) -> str:
+    """The file (relative to the dataset) that holds an info field: info.json for lerobot's, else ours."""
+    return INFO_PATH if field in LEROBOT_INFO_FIELDS else DIRIGENT_PATH
+
+
+def _read_json(path: Path) -> dict[str, Any]:
+    try:
+        data = json.loads(path.read_text())
+    except json.JSONDecodeError as e:
+        raise DatasetError(f"{path}: invalid JSON at line {e.lineno}, column {e.colno}: {e.msg}") from None
+    if not isinstance(data, dict):
+        raise DatasetError(f"{path}: not a JSON object")
+    return data
+
+
 def read_info(root: Path) -> dict[str, Any]:
+    """info.json and meta/dirigent.json as one dict (lerobot's fields and the dataset's own).
+
+    Datasets written before meta/dirigent.json kept the dataset's own fields in info.json; they read the same
+    (`dirigent data upgrade` moves the fields). Where both files hold a field, meta/dirigent.json wins.
+    """
     path = root / INFO_PATH
     if not path.exists():
         raise DatasetError(f"{root}: not a dataset ({INFO_PATH} not found)")
-    try:
-        info = json.loads(path.read_text())
-    except json.JSONDecodeError as e:
-        raise DatasetError(f"{path}: invalid JSON at line {e.lineno}, column {e.colno}: {e.msg}") from None
+    info = _read_json(path)
     version = info.get("codebase_version")
     if version != CODEBASE_VERSION:
         raise DatasetError(f"{path}: codebase_version is {version!r}, expected {CODEBASE_VERSION!r}")
+    own = root / DIRIGENT_PATH
+    if own.exists():
+        info.update(_read_json(own))
     for field in ("fps", "robot_type", "features", "image_key", "camera"):
         if field not in info:
-            raise DatasetError(f"{path}: missing field {field!r}")
+            where = path if field in LEROBOT_INFO_FIELDS or not own.exists() else own
+            raise DatasetError(f"{where}: missing field {field!r}")
     return info
+
+
+def write_info(root: Path, info: dict[str, Any]) -> None:
+    """Write `info` (as `read_info` returns it) back: lerobot's fields to info.json, the rest to
+    meta/dirigent.json (written first: an interrupted write leaves a dataset that reads the same)."""
+    write_json_atomic(root / DIRIGENT_PATH, {k: v for k, v in info.items() if k not in LEROBOT_INFO_FIELDS})
+    write_json_atomic(root / INFO_PATH, {k: v for k, v in info.items() if k in LEROBOT_INFO_FIELDS})
+
+
+def fields_to_move(root: Path) -> list[str]:
+    """Fields of info.json that lerobot does not know (a dataset written before meta/dirigent.json)."""
+    path = root / INFO_PATH
+    return sorted(k for k in _read_json(path) if k not in LEROBOT_INFO_FIELDS) if path.exists() else []
 
 
 def read_parquet(path: Path, what: str) -> pa.Table:

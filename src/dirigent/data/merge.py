@@ -138,9 +138,10 @@ def _check_together(shards: list[_ShardIn]) -> None:
                 )
         for key in sorted(set(s.info) | set(ref.info)):
             if key not in INFO_TOTALS and s.info.get(key) != ref.info.get(key):
+                file = fmt.info_file(key)
                 raise DatasetError(
-                    f"{s.root / fmt.INFO_PATH}: field {key!r} is {s.info.get(key)!r}, "
-                    f"{ref.root / fmt.INFO_PATH} has {ref.info.get(key)!r}: not shards of one recording"
+                    f"{s.root / file}: field {key!r} is {s.info.get(key)!r}, "
+                    f"{ref.root / file} has {ref.info.get(key)!r}: not shards of one recording"
                 )
     count = ref.shard.count
     seen: dict[int, Path] = {}
@@ -259,7 +260,16 @@ def merge_shards(
             total_participants=len({r["participant"] for r in rows}),
             splits={"train": f"0:{len(rows)}"},
         )
-        write_json_atomic(tmp / fmt.INFO_PATH, info)
+        record = info.get("robot")
+        if record and record.get("bundle"):  # the robot's copy (the same in every shard: checked above)
+            from dirigent.robots.bundle import BundleError, check_bundle
+
+            try:
+                check_bundle(ref.root / record["bundle"], record.get("sha256"), record.get("files"))
+            except BundleError as e:
+                raise DatasetError(str(e)) from None
+            shutil.copytree(ref.root / record["bundle"], tmp / record["bundle"])
+        fmt.write_info(tmp, info)
         write_json_atomic(tmp / fmt.STATS_PATH, compute_stats(tmp))
         write_json_atomic(tmp / SETTINGS_PATH, settings)
         if check:

@@ -39,7 +39,13 @@ class DatasetMeta:
 
     @property
     def robot(self) -> str:
+        """The robot's name (info.json `robot_type`); `dataset_robot(meta)` gives the robot itself."""
         return self.info["robot_type"]
+
+    @property
+    def robot_record(self) -> dict[str, Any] | None:
+        """meta/dirigent.json's record of the robot's copy (meta/robot/), None for a dataset without one."""
+        return self.info.get("robot")
 
     @property
     def action_names(self) -> list[str]:
@@ -165,3 +171,21 @@ def load_meta(root: str | os.PathLike) -> DatasetMeta:
         frame_participant=participants[frame_episode],
         frame_task=task_names[frame_episode],
     )
+
+
+def dataset_robot(meta: DatasetMeta | str | os.PathLike) -> Any:
+    """The robot a dataset was recorded for: its copy in meta/robot/ (checked against the recorded sha256),
+    or, for a dataset without one, the built-in robot of its `robot_type` (`dirigent.robots.bundle.
+    recorded_robot`). Works from the dataset folder alone, wherever the robot's spec file was."""
+    from dirigent.robots.bundle import recorded_robot
+
+    if not isinstance(meta, DatasetMeta):
+        root = Path(meta)
+        info = fmt.read_info(root)
+    else:
+        root, info = meta.root, meta.info
+    where = root / (fmt.DIRIGENT_PATH if info.get("robot") else fmt.INFO_PATH)
+    try:
+        return recorded_robot(info["robot_type"], info.get("robot"), root, str(where))
+    except ValueError as e:
+        raise DatasetError(str(e)) from None

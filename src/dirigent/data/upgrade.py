@@ -4,7 +4,12 @@ What it changes (each step is idempotent, so an interrupted upgrade is finished 
   1. frames kept as files under images/ are embedded, byte for byte, in each episode's data file;
   2. meta/episodes gains `meta/episodes/chunk_index` / `file_index`; meta/tasks.parquet is indexed by the
      task string; info.json gains lerobot's file-size fields and `storage: "embedded"`;
-  3. meta/stats.json is recomputed (now with the camera's entry); then images/ is removed.
+  3. meta/stats.json is recomputed (now with the camera's entry); then images/ is removed;
+  4. the dataset's own fields (camera, image_key, image_storage, total_participants, ...) move from info.json,
+     which keeps lerobot's fields only, to meta/dirigent.json.
+
+It adds no copy of the robot (meta/robot/): which version of a built-in robot the data were recorded with is
+not known afterwards, so such a dataset goes on using the installed built-in robot of its `robot_type`.
 """
 
 from __future__ import annotations
@@ -136,9 +141,12 @@ def upgrade_dataset(root: str | Path) -> UpgradeReport:
         new_info.pop("image_path", None)
         new_info.setdefault("data_files_size_in_mb", fmt.DATA_FILES_SIZE_IN_MB)
         new_info.setdefault("video_files_size_in_mb", fmt.VIDEO_FILES_SIZE_IN_MB)
-        if new_info != info:
-            write_json_atomic(root / fmt.INFO_PATH, new_info)
+        moved = fmt.fields_to_move(root)
+        if new_info != info or moved or not (root / fmt.DIRIGENT_PATH).exists():
+            fmt.write_info(root, new_info)
             report.changed_meta.append("info.json")
+            if moved:
+                report.changed_meta.append(f"fields {', '.join(moved)} moved to {fmt.DIRIGENT_PATH}")
 
         stats_path = root / fmt.STATS_PATH
         stale = not stats_path.exists() or key not in json.loads(stats_path.read_text())

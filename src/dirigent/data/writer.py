@@ -74,6 +74,8 @@ class DatasetWriter:
         self.image_shape: list[int] | None = None
         self.extras: dict[str, int] | None = None
         self.recovered: list[str] = []
+        self.robot_record: dict[str, Any] | None = None
+        """meta/dirigent.json's record of the robot's copy in meta/robot/ (dirigent.robots.bundle)."""
         (self.root / "meta").mkdir(parents=True, exist_ok=True)
         self.episodes: list[dict[str, Any]] = []
         self._lock()
@@ -81,6 +83,7 @@ class DatasetWriter:
             if (self.root / fmt.INFO_PATH).exists():
                 self._open_existing()
             self._clean_partial()
+            self._copy_robot()
             self._write_info()
         except BaseException:
             self.close()
@@ -111,6 +114,7 @@ class DatasetWriter:
             if have != want:
                 raise DatasetError(f"{path}: existing dataset has {what} {have!r}, writer was given {want!r}")
         self.image_shape = info["features"][self.image_key]["shape"]
+        self.robot_record = info.get("robot")
         self.episodes = fmt.read_episodes(self.root)
         if self.episodes:
             self.extras = fmt.extra_features(info)
@@ -143,6 +147,31 @@ class DatasetWriter:
                 + ", ".join(self.recovered[:5]),
                 file=sys.stderr,
             )
+
+    def _copy_robot(self) -> None:
+        """Write meta/robot/, the copy of the robot the dataset is recorded for (every robot, built-in ones
+        too: docs/architecture.md), or check that the copy already there is of the writer's robot."""
+        if getattr(self.robot, "spec", None) is None:  # a stand-in with names only: nothing to copy
+            return
+        from dirigent.robots import bundle
+
+        dest = self.root / fmt.ROBOT_PATH
+        try:
+            have = self.robot_record
+            if have and have.get("bundle"):
+                want = bundle.content_sha(bundle.bundle_files(self.robot))
+                if want != have.get("sha256"):
+                    raise DatasetError(
+                        f"{self.root / fmt.DIRIGENT_PATH}: the dataset's copy of robot {self.robot.name!r} "
+                        f"({fmt.ROBOT_PATH}, sha256 {str(have.get('sha256'))[:12]}) is another version than "
+                        f"the writer's ({self.robot.spec.path}, sha256 {want[:12]}); write into a new folder"
+                    )
+                bundle.check_bundle(self.root / have["bundle"], have.get("sha256"), have.get("files"))
+                return
+            bundle.write_bundle(self.robot, dest)
+        except bundle.BundleError as e:
+            raise DatasetError(str(e)) from None
+        self.robot_record = bundle.bundle_record(dest, self.root)
 
     # ------------------------------------------------------------------ queries
     @property
@@ -364,7 +393,9 @@ class DatasetWriter:
                 self.action_names, self.image_key, self.image_shape, self.image_format, self.extras or {}
             ),
         }
-        write_json_atomic(self.root / fmt.INFO_PATH, info)
+        if self.robot_record is not None:
+            info["robot"] = self.robot_record
+        fmt.write_info(self.root, info)  # lerobot's fields to info.json, the rest to meta/dirigent.json
 
     # ------------------------------------------------------------------ closing
     def finalize(self) -> dict[str, Any]:
