@@ -40,6 +40,12 @@ def write_spec_robot(folder: Path, name: str = "mini_nico", mesh: bool = False) 
     return path
 
 
+@pytest.fixture(scope="session")
+def spec_robot_writer():
+    """`write_spec_robot` itself, for fixtures of a wider scope than `spec_robot`."""
+    return write_spec_robot
+
+
 @pytest.fixture
 def spec_robot(tmp_path: Path):
     """A factory: spec_robot(folder=None, **kw) -> the spec path of a robot that is no built-in."""

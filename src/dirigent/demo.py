@@ -213,11 +213,11 @@ def _mean_pose_groups(meta: Any, run: Path, unseen: str) -> dict[str, dict[str, 
     ignores the image). Anything that learned from the image must beat these."""
     import torch
 
-    from dirigent.robots import load_robot
+    from dirigent.data.meta import dataset_robot
     from dirigent.training.loop import SPLIT_FILE
 
     actions = torch.tensor(np.stack(meta.read_column("action")), dtype=torch.float32)
-    pos = load_robot(meta.robot).forward_kinematics(actions).position.numpy()
+    pos = dataset_robot(meta).forward_kinematics(actions).position.numpy()
     test = np.asarray(read_json(run / SPLIT_FILE)["test_indices"], dtype=np.int64)
     train = np.setdiff1d(np.arange(meta.n_frames), test)
     mean = pos[train].mean(axis=0)

@@ -586,9 +586,9 @@ def reference_rows(cfg: StudyConfig, meta: Any, fold_participant: str | None) ->
     import torch
 
     from dirigent.data import make_split
-    from dirigent.robots import load_robot
+    from dirigent.data.meta import dataset_robot
 
-    robot = load_robot(meta.robot)
+    robot = dataset_robot(meta)
     q = torch.as_tensor(np.array(meta.read_column("action"), dtype=np.float64))
     with torch.no_grad():
         ee = torch.cat([robot.forward_kinematics(c).position for c in q.split(8192)]).numpy()

@@ -65,6 +65,11 @@ def test_predict_refuses_another_robots_and_truncated_checkpoints(run_dir, tmp_p
     meta = json.loads((ckpt / "config.json").read_text())
     meta["robot"]["name"] = "nicol"
     (ckpt / "config.json").write_text(json.dumps(meta))
+    assert main(["predict", "--run", str(ckpt), str(images[0])]) == 2  # its copy of the robot is nico
+    assert "records robot 'nicol', but its copy" in capsys.readouterr().err
+    for key in ("bundle", "sha256", "files"):  # as checkpoints before robots travelled: only the name
+        meta["robot"].pop(key)
+    (ckpt / "config.json").write_text(json.dumps(meta))
     assert main(["predict", "--run", str(ckpt), str(images[0])]) == 2
     assert "checkpoint is for robot 'nicol'" in capsys.readouterr().err
     # A truncated weights file.

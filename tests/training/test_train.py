@@ -77,7 +77,13 @@ def test_run_folder_has_the_promised_files(full_run: Path, tiny_data: Path):
 def test_checkpoints_are_safetensors_and_json_only(full_run: Path):
     files = [p for p in (full_run / "checkpoints").rglob("*") if p.is_file()]
     assert files
-    for p in files:
+    robot = [p for p in files if p.parent.name == "robot" and p.parent.parent.name == "pretrained_model"]
+    # the copy of the robot next to config.json: its spec and URDF, text
+    assert sorted({p.name for p in robot}) == ["nicol.urdf", "robot.yaml"]
+    for p in robot:
+        assert not p.read_bytes().startswith(b"\x80"), f"{p} looks like a pickle"
+        p.read_text()
+    for p in (p for p in files if p not in robot):
         assert p.suffix in (".safetensors", ".json"), p
         if p.suffix == ".json":
             json.loads(p.read_text())

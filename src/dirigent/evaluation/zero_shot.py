@@ -20,12 +20,11 @@ def end_effectors(data: str | Path, people: list[str] | None = None) -> tuple[np
     """(positions [frames, arms, 3] in m, participant name per frame) of a dataset's labels."""
     import torch
 
-    from dirigent.data import load_meta
-    from dirigent.robots import load_robot
+    from dirigent.data.meta import dataset_robot, load_meta
 
     meta = load_meta(data)
     actions = torch.tensor(np.stack(meta.read_column("action")), dtype=torch.float32)
-    pos = load_robot(meta.robot).forward_kinematics(actions).position.numpy()
+    pos = dataset_robot(meta).forward_kinematics(actions).position.numpy()
     who = np.asarray(meta.frame_participant)
     if people is not None:
         keep = np.isin(who, people)

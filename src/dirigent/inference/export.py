@@ -7,9 +7,11 @@ Writes two graphs, so that K samples of one frame run the image path once:
 
 and `deploy.json` with what turns x0 into joint commands without the package (action names, the
 normalisation's low/high, the robot's float32 limits, the top noise level, the starting noise rows the
-PyTorch `Imitator` uses) plus the checkpoint's `config.json`. The export is checked against PyTorch on random
-inputs (the largest difference goes into deploy.json). `--format openvino` also converts both graphs to
-OpenVINO IR (`*.xml` + `*.bin`) where the `openvino` package is installed.
+PyTorch `Imitator` uses) plus the checkpoint's `config.json` and its copy of the robot, `robot/` (spec, URDF,
+meshes; `deploy.json` "robot_bundle" holds its path and sha256), so the folder alone drives the robot. The
+export is checked against PyTorch on random inputs (the largest difference goes into deploy.json).
+`--format openvino` also converts both graphs to OpenVINO IR (`*.xml` + `*.bin`) where the `openvino`
+package is installed.
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ import torch
 from torch import nn
 
 from dirigent.inference.imitator import resolve_checkpoint, starting_noise
-from dirigent.models.checkpoint import CONFIG_NAME, load_pretrained
+from dirigent.models.checkpoint import CONFIG_NAME, ROBOT_DIR, load_pretrained
 from dirigent.utils.io import write_json_atomic
 
 DEPLOY_FORMAT = "dirigent-onnx/1"
@@ -129,6 +131,12 @@ def export_onnx(run: str | Path, out: str | Path | None = None, seed: int = 0, c
         "export_s": round(time.perf_counter() - t0, 2),
     }
     shutil.copyfile(ckpt / CONFIG_NAME, out / CONFIG_NAME)
+    record = json.loads((ckpt / CONFIG_NAME).read_text())["robot"]
+    if (out / ROBOT_DIR).exists():  # an earlier export's
+        shutil.rmtree(out / ROBOT_DIR)
+    if record.get("bundle"):  # the robot's copy travels with the export (limits, FK, rendering)
+        shutil.copytree(ckpt / record["bundle"], out / record["bundle"])
+        deploy["robot_bundle"] = {"path": record["bundle"], "sha256": record["sha256"]}
     write_json_atomic(out / DEPLOY_NAME, deploy)
     if check:
         deploy["max_abs_diff_vs_torch"] = check_export(out, policy)

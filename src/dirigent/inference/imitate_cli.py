@@ -325,10 +325,10 @@ def _run(args: argparse.Namespace, stop: _Stop) -> int:
                 return fail(e)
             imitator = None  # made once the source's frame rate is known (the One-Euro filter's period)
         elif args.backend == "onnxruntime":  # the exported graphs; the robot for limits, FK and rendering
-            from dirigent.robots import load_robot
+            from dirigent.models.checkpoint import checkpoint_robot
 
             imitator = Imitator.from_pretrained(args.run, backend="onnxruntime")
-            robot = load_robot(imitator.meta["robot"])  # export only takes RGB models
+            robot = checkpoint_robot(imitator.directory)  # export only takes RGB models
         else:
             imitator = Imitator.from_pretrained(
                 args.run, steps=args.steps, device=args.device or str(default_device()), seed=args.seed

@@ -130,10 +130,10 @@ def evaluate_retarget(
     """The paper's metrics of retargeting on the frames `test` (global indices), per episode: its first
     `calibration_s` seconds calibrate, the rest are scored."""
     from dirigent.data.keypoints import DETECTED_3D_KEY, DETECTED_KEY
+    from dirigent.data.meta import dataset_robot
     from dirigent.evaluation.metrics import compute_metrics
-    from dirigent.robots import load_robot
 
-    robot = load_robot(meta.robot)
+    robot = dataset_robot(meta)
     actions = meta.read_column("action").astype(np.float32)
     world = meta.read_column(DETECTED_3D_KEY).reshape(-1, 17, 3)
     scores = meta.read_column(DETECTED_KEY).reshape(-1, 17, 3)[:, :, 2].max(axis=1)

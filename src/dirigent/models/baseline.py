@@ -321,7 +321,7 @@ class BaselinePolicy(nn.Module):
             "robot": {"name": self.robot.name, "action_names": self.action_names},
             "normalization": self.normalization,
         }
-        return save_checkpoint(directory, self.network, meta)
+        return save_checkpoint(directory, self.network, meta, robot=self.robot)
 
     @classmethod
     def from_pretrained(

@@ -1,9 +1,15 @@
-"""Policy checkpoint folders: model.safetensors + config.json, written atomically, read without pickles.
+"""Policy checkpoint folders: model.safetensors, config.json and robot/, written atomically, read without
+pickles.
 
 config.json holds ``format`` (which policy class), ``format_version``, ``dirigent_version``, ``model`` (the
-config dataclass), ``robot`` (name + action names), ``normalization`` (the limits used), optionally
-``scheduler``, and ``weights`` (file name, size in bytes, sha256), so a truncated or corrupt weights file is
-refused with an error naming it. `load_pretrained` picks the policy class from ``format``.
+config dataclass), ``robot`` (name + action names, and the record of the robot's copy: ``bundle`` "robot",
+``sha256``, ``files``), ``normalization`` (the limits used), optionally ``scheduler``, and ``weights`` (file
+name, size in bytes, sha256), so a truncated or corrupt weights file is refused with an error naming it.
+`load_pretrained` picks the policy class from ``format``.
+
+robot/ is the copy of the robot the policy was made for (a `dirigent.robots.bundle` folder: spec, URDF,
+meshes), so a checkpoint loads from its folder alone on any machine. Checkpoints written before it (the
+shipped nicol-sim among them) have none and name a built-in robot, which they go on loading.
 """
 
 from __future__ import annotations
@@ -23,6 +29,8 @@ from dirigent.utils.io import atomic_path, read_json, write_json_atomic
 FORMAT_VERSION = 1
 WEIGHTS_NAME = "model.safetensors"
 CONFIG_NAME = "config.json"
+ROBOT_DIR = "robot"
+"""The copy of the robot next to config.json (a dirigent.robots.bundle folder)."""
 TOP_LEVEL = {
     "format",
     "format_version",
@@ -43,10 +51,19 @@ def sha256(path: Path) -> str:
     return h.hexdigest()
 
 
-def save_checkpoint(directory: str | Path, module: nn.Module, meta: dict[str, Any]) -> Path:
-    """Write `module`'s state dict to model.safetensors, then `meta` + the weights record to config.json."""
+def save_checkpoint(
+    directory: str | Path, module: nn.Module, meta: dict[str, Any], robot: Any = None
+) -> Path:
+    """Write `robot`'s copy to robot/ (when it is a `Robot`), `module`'s state dict to model.safetensors, then
+    `meta` + the records of both to config.json (the commit: written last)."""
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
+    meta = dict(meta)
+    if getattr(robot, "spec", None) is not None:  # a stand-in robot with names only gets no copy
+        from dirigent.robots.bundle import bundle_record, write_bundle
+
+        write_bundle(robot, directory / ROBOT_DIR)
+        meta["robot"] = {**meta["robot"], **bundle_record(directory / ROBOT_DIR, directory)}
     state = {k: v.detach().to("cpu").contiguous() for k, v in module.state_dict().items()}
     with atomic_path(directory / WEIGHTS_NAME) as tmp:
         save_file(state, str(tmp), metadata={"format": "pt", "dirigent": str(meta.get("format"))})
@@ -87,11 +104,13 @@ def read_meta(directory: str | Path, formats: tuple[str, ...] | None = None) -> 
 
 
 def check_robot(config_path: Path, saved: dict[str, Any], robot: Any = None) -> Any:
-    """The robot to use: `robot`, or the built-in one the checkpoint names; refuses a mismatch."""
+    """The robot to use: `robot`, or the checkpoint's own: its copy in robot/ next to config.json (checked
+    against the recorded sha256), else the built-in robot it names (`dirigent.robots.bundle.recorded_robot`);
+    refuses a robot of another name or other action names."""
     if robot is None:
-        from dirigent.robots import load_robot
+        from dirigent.robots.bundle import recorded_robot
 
-        robot = load_robot(saved["name"])
+        robot = recorded_robot(saved["name"], saved, Path(config_path).parent, str(config_path))
     names = list(saved.get("action_names", []))
     if robot.name != saved.get("name") or list(robot.action_names) != names:
         diff = ""
@@ -104,6 +123,13 @@ def check_robot(config_path: Path, saved: dict[str, Any], robot: Any = None) -> 
             f"robot {robot.name!r} ({len(robot.action_names)} actions{diff})"
         )
     return robot
+
+
+def checkpoint_robot(directory: str | Path) -> Any:
+    """The robot of a checkpoint folder (or of an export folder, which keeps the checkpoint's config.json and
+    robot/): what `from_pretrained` loads when given no robot."""
+    config_path, meta = read_meta(directory)
+    return check_robot(config_path, meta["robot"])
 
 
 def load_weights(directory: str | Path, meta: dict[str, Any], module: nn.Module) -> None:

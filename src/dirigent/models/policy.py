@@ -19,9 +19,10 @@ Loss and units (what `compute_loss` returns in `info`):
 
 FK runs in float32 outside autocast; the network runs under bf16 autocast where `precision` allows.
 
-Checkpoint folder (`save_pretrained`): ``model.safetensors`` (network weights) and ``config.json`` (format and
-version, model config, robot name + action names, normalisation = the limits used, scheduler config, size and
-sha256 of the weights). `from_pretrained` reads only these (no pickles, no code).
+Checkpoint folder (`save_pretrained`): ``model.safetensors`` (network weights), ``config.json`` (format and
+version, model config, robot name + action names + the sha256 of its copy, normalisation = the limits used,
+scheduler config, size and sha256 of the weights) and ``robot/`` (the copy of the robot: spec, URDF, meshes;
+`dirigent.robots.bundle`). `from_pretrained` reads only these (no pickles, no code).
 """
 
 from __future__ import annotations
@@ -437,7 +438,7 @@ class DirigentPolicy(nn.Module):
 
     def save_pretrained(self, directory: str | Path) -> Path:
         """Write model.safetensors then config.json (each atomically) into `directory`; returns it."""
-        return save_checkpoint(directory, self.network, self.checkpoint_config())
+        return save_checkpoint(directory, self.network, self.checkpoint_config(), robot=self.robot)
 
     @classmethod
     def from_pretrained(
@@ -447,8 +448,9 @@ class DirigentPolicy(nn.Module):
         device: torch.device | str | None = None,
         precision: str | None = None,
     ) -> DirigentPolicy:
-        """Load a `save_pretrained` folder. `robot` defaults to the checkpoint's built-in robot; a robot whose
-        name or action names differ is refused, as are unknown config fields and truncated/corrupt weights."""
+        """Load a `save_pretrained` folder. `robot` defaults to the checkpoint's own (its copy in robot/, else
+        the built-in robot it names); a robot whose name or action names differ is refused, as are unknown
+        config fields, a changed robot copy and truncated/corrupt weights."""
         config_path, meta = read_meta(directory, (FORMAT,))
         model = upgrade_model_dict(meta["model"]) if isinstance(meta["model"], dict) else meta["model"]
         cfg = from_dict(DirigentConfig, model, source=f"{config_path} model")

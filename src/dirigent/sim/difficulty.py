@@ -193,11 +193,10 @@ def axis_mean(r: dict[str, Any]) -> float:
 def load_labels(root: str | Path, robot=None) -> Labels:
     """Keypoints, end-effector positions and normalised joints of every frame of a dataset."""
     from dirigent.data.errors import DatasetError
-    from dirigent.data.meta import load_meta
-    from dirigent.robots import load_robot
+    from dirigent.data.meta import dataset_robot, load_meta
 
     meta = load_meta(root)
-    robot = robot if robot is not None else load_robot(meta.robot)
+    robot = robot if robot is not None else dataset_robot(meta)
     for key in (KEYPOINTS_KEY, KEYPOINTS_DEPTH_KEY):
         if key not in meta.info["features"]:
             raise DatasetError(

@@ -353,11 +353,10 @@ def motion_range(root: str | Path) -> dict[str, float]:
     25.64 cm for EMIL)."""
     import torch
 
-    from dirigent.data import load_meta
-    from dirigent.robots import load_robot
+    from dirigent.data.meta import dataset_robot, load_meta
 
     meta = load_meta(root)
-    robot = load_robot(meta.robot)
+    robot = dataset_robot(meta)
     with torch.no_grad():
         p = (
             robot.forward_kinematics(torch.from_numpy(meta.read_column("action").copy()))

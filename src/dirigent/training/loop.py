@@ -327,9 +327,8 @@ def train(cfg: TrainConfig) -> TrainResult:
     """Train (or resume) the run in `cfg.out`; see the module docstring and `TrainConfig`."""
     from torch.utils.data import DataLoader
 
-    from dirigent.data import DiriDataset, load_meta, make_split
+    from dirigent.data import DiriDataset, dataset_robot, load_meta, make_split
     from dirigent.models import BaselinePolicy, DirigentPolicy
-    from dirigent.robots import load_robot
 
     cfg.validate()
     run_dir = Path(cfg.out)  # type: ignore[arg-type]
@@ -349,7 +348,7 @@ def train(cfg: TrainConfig) -> TrainResult:
         )
 
     meta = load_meta(cfg.data)
-    robot = load_robot(meta.robot)
+    robot = dataset_robot(meta)
     train_idx, test_idx = make_split(meta, cfg.split, cfg.seed)
     if len(test_idx) == 0:
         raise ValueError(f"split {cfg.split!r} holds out no frames of {cfg.data}")
