@@ -30,8 +30,8 @@ class RobotSetup:
     """robot arm -> the person's arm that imitates it (facing each other, as in a mirror)."""
     arm_points: dict[str, tuple[str, str, str, str]]
     """arm -> links the person sees as its shoulder, elbow, wrist and hand tip."""
-    hand_rest: float
-    """Hand motor value of the relaxed hand (all motors)."""
+    hand_rest: float | tuple[float, ...]
+    """Hand motor value of the relaxed hand (all motors, or one per motor in action order)."""
 
 
 # The paper's range of motion: 40 cm on its x-axis, 50 on y, 30 on z, where its x is up-down and its z
@@ -64,9 +64,24 @@ SETUPS = {
 
 
 def robot_setup(robot) -> RobotSetup:
-    if robot.name not in SETUPS:
-        raise ValueError(f"no simulated recording setup for robot {robot.name!r}; known: {sorted(SETUPS)}")
-    return SETUPS[robot.name]
+    """The built-in setup of NICOL / NICO, or the one in the robot's spec (`sim:`, which `robots import`
+    writes)."""
+    if robot.name in SETUPS and getattr(robot.spec, "sim", None) is None:
+        return SETUPS[robot.name]
+    sim = getattr(getattr(robot, "spec", None), "sim", None)
+    if sim is None:
+        raise ValueError(
+            f"no simulated recording setup for robot {robot.name!r}: built in for {sorted(SETUPS)}; a spec "
+            "gives one in its `sim:` section (`dirigent robots import` writes it)"
+        )
+    motors = [robot.action_names[i] for a in robot.arms for i in robot.hand_motor_indices(a)]
+    return RobotSetup(
+        boxes=dict(sim["boxes"]),
+        shoulder_link=dict(sim["shoulder_link"]),
+        mirror=dict(sim["mirror"]),
+        arm_points=dict(sim["arm_points"]),
+        hand_rest=tuple(sim["hand_rest"][m] for m in motors),
+    )
 
 
 class PostureIK:

@@ -328,13 +328,60 @@ def import_urdf(urdf: str | Path, out: str | Path, opts: ImportOptions | None = 
         checks.append("the camera is far below the hands: check --root-rpy (z must point up)")
 
     # Write: meshes, URDF, spec, provenance.
-    if out.exists() and any(out.iterdir()):
-        if not (out / "import.json").exists():
-            raise ValueError(
-                f"{out}: exists and is not a robot folder made by `robots import`; choose another"
-            )
+    final = out
+    if final.exists() and any(final.iterdir()) and not (final / "import.json").exists():
+        raise ValueError(f"{final}: exists and is not a robot folder made by `robots import`; choose another")
+    # Everything is written into a sibling folder first and moved into place at the end: an interrupted
+    # or failed import leaves the old folder (or none), never half of one.
+    out = final.parent / f".{final.name}.partial"
+    if out.exists():
         shutil.rmtree(out)
     (out / "meshes").mkdir(parents=True)
+    try:
+        return _write(
+            tree,
+            out,
+            final,
+            opts,
+            files,
+            hands,
+            torso,
+            arm_joints,
+            motors,
+            locks,
+            world,
+            T_root,
+            cam_link,
+            T_cam,
+            decisions,
+            checks,
+            src,
+        )
+    finally:
+        if out.exists():
+            shutil.rmtree(out)
+
+
+def _write(
+    tree,
+    out,
+    final,
+    opts,
+    files,
+    hands,
+    torso,
+    arm_joints,
+    motors,
+    locks,
+    world,
+    T_root,
+    cam_link,
+    T_cam,
+    decisions,
+    checks,
+    src,
+) -> ImportResult:
+    """The writing half of `import_urdf` (into `out`, moved to `final` at the end)."""
     top = _common_dir([files[k] for k in files])
     faces = {f: face_count(f) for f in set(files.values())}
     total = sum(faces.values())
@@ -372,9 +419,13 @@ def import_urdf(urdf: str | Path, out: str | Path, opts: ImportOptions | None = 
     from .capsules import build_model, save
     from .robot import load_robot
 
-    model = build_model(load_robot(out / "robot.yaml"), tree)
+    first = load_robot(out / "robot.yaml")
+    model = build_model(first, tree)
     save(model, out / "collision.json")
     spec["collision"] = "collision.json"
+    spec["sim"], sim_notes = sim_setup(first, tree, arm_joints, hands)
+    decisions.extend(sim_notes)
+    checks.append("the sim boxes (robot.yaml sim.boxes) are where the robot should move in a recording")
     (out / "robot.yaml").write_text(header + yaml.safe_dump(spec, sort_keys=False, width=110))
     dropped = ", ".join(f"{v} {k}" for k, v in model.get("dropped_pairs", {}).items())
     decisions.append(
@@ -395,7 +446,99 @@ def import_urdf(urdf: str | Path, out: str | Path, opts: ImportOptions | None = 
     }
     (out / "import.json").write_text(json.dumps(info, indent=2) + "\n")
     load_robot(out / "robot.yaml")  # the spec checks itself against the URDF
-    return ImportResult(out / "robot.yaml", decisions, checks, info)
+    if final.exists():
+        shutil.rmtree(final)
+    out.rename(final)
+    return ImportResult(final / "robot.yaml", decisions, checks, info)
+
+
+# NICOL's DIRI boxes relative to its right shoulder, in units of its arm length (shoulder -> hand tip,
+# 0.92 m): 0.36-0.68 ahead, 0.015 inwards to 0.56 outwards, 0.28 below to 0.16 above.
+BOX_AHEAD, BOX_OUT, BOX_UP = (0.36, 0.68), (-0.015, 0.56), (-0.28, 0.16)
+
+
+def _point(tree: UrdfTree, arm: list[str], word: str, fallback: int) -> str:
+    links = [tree.joints[j].child for j in arm]
+    hits = [x for j, x in zip(arm, links, strict=True) if word in words(j) or word in words(x)]
+    return hits[0] if hits else links[fallback]
+
+
+def _reach_error(robot, arm: str, goals: np.ndarray, starts: int = 8, iterations: int = 80) -> np.ndarray:
+    """[G] the smallest position error (m) IK reaches for each goal from `starts` random arm poses."""
+    import torch
+
+    chain = robot.arm_chain(arm).to(dtype=torch.float64)
+    idx = robot.arm_joint_indices(arm)
+    low, high = (t[idx].double() for t in robot.limits)
+    g = torch.as_tensor(goals, dtype=torch.float64).repeat_interleave(starts, 0)
+    gen = torch.Generator().manual_seed(0)
+    q = low + torch.rand(len(g), len(idx), generator=gen, dtype=torch.float64) * (high - low)
+    eye = torch.eye(len(idx), dtype=torch.float64)
+    for _ in range(iterations):
+        J, m = chain.jacobian(q, ret_eef_pose=True)
+        e = g - m[:, :3, 3]
+        Jp = J[:, :3]
+        step = torch.linalg.solve(Jp.transpose(1, 2) @ Jp + 1e-3 * eye, (Jp.transpose(1, 2) @ e[..., None]))
+        q = torch.clamp(q + step[..., 0], low, high)
+    err = (g - chain.forward_kinematics(q).get_matrix()[:, :3, 3]).norm(dim=1)
+    return err.reshape(len(goals), starts).min(1).values.numpy()
+
+
+def sim_setup(
+    robot, tree: UrdfTree, arm_joints: dict[str, list[str]], hands: dict[str, str]
+) -> tuple[dict, list[str]]:
+    """The spec's `sim` section: NICOL's boxes scaled by the arm's length, shrunk until 20k random arm
+    poses reach every corner (within 3 % of the arm's length); the person mirrors each arm."""
+    import torch
+
+    zero = robot.link_poses(torch.zeros(1, robot.n_actions, dtype=torch.float64))
+    pos = {k: v[0, :3, 3].numpy() for k, v in zero.items()}
+    boxes, points, shoulders, notes = {}, {}, {}, []
+    for s in SIDES:
+        joints = arm_joints[s]
+        pts = [
+            tree.joints[joints[0]].child,
+            _point(tree, joints, "elbow", len(joints) // 2),
+            _point(tree, joints, "wrist", max(len(joints) - 3, 1)),
+            hands[s],
+        ]
+        points[s], shoulders[s] = pts, pts[0]
+        length = sum(np.linalg.norm(pos[b] - pos[a]) for a, b in zip(pts, pts[1:], strict=False))
+        sh = pos[pts[0]]
+        out = -1.0 if s == "right" else 1.0
+        y = sorted(sh[1] + out * np.array(BOX_OUT) * length)
+        lo = np.array([sh[0] + BOX_AHEAD[0] * length, y[0], sh[2] + BOX_UP[0] * length])
+        hi = np.array([sh[0] + BOX_AHEAD[1] * length, y[1], sh[2] + BOX_UP[1] * length])
+        for shrink in range(8):
+            c, h = (lo + hi) / 2, (hi - lo) / 2 * 0.9**shrink
+            corners = np.array(
+                [c + h * np.array([a, b, d]) for a in (-1, 1) for b in (-1, 1) for d in (-1, 1)]
+            )
+            if (_reach_error(robot, s, np.concatenate([corners, c[None]])) < 0.005).all():
+                break
+        else:
+            raise ValueError(f"{tree.path}: the {s} arm cannot reach a box in front of its shoulder")
+        boxes[s] = [[float(v) for v in c - h], [float(v) for v in c + h]]
+        notes.append(
+            f"sim {s} box: {np.round(c - h, 3).tolist()} - {np.round(c + h, 3).tolist()} m "
+            f"(arm {length:.2f} m"
+            + (f", shrunk to {0.9**shrink:.0%}" if shrink else "")
+            + f"); the person sees {pts}"
+        )
+    motors = [m for s in SIDES for m in robot.spec.arms[SIDES.index(s)].hand_motors]
+    low, high = (t.numpy() for t in robot.limits)
+    rest = {
+        m: float(np.clip(0.0, low[robot.action_names.index(m)], high[robot.action_names.index(m)]))
+        for m in motors
+    }
+    sim = {
+        "boxes": boxes,
+        "shoulder_link": shoulders,
+        "mirror": {"right": "l", "left": "r"},
+        "arm_points": points,
+        "hand_rest": rest,
+    }
+    return sim, notes
 
 
 def _common_dir(paths: list[Path]) -> Path:

@@ -75,6 +75,7 @@ class RobotSpec:
     hand_motors: dict[str, HandMotor]
     limits: dict[str, tuple[float, float]]  # resolved, for every action
     collision_path: Path | None = None  # a self-collision capsule model (robots/capsules.py), if any
+    sim: dict | None = None  # the simulator's setup (robots/ik.py RobotSetup), checked by `sim_setup`
 
 
 _OPS = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul, ast.Div: operator.truediv}
@@ -201,6 +202,7 @@ def load_spec(path: str | Path) -> RobotSpec:
             "hand_motors",
             "limits",
             "collision",
+            "sim",
             "description",
         }
     )
@@ -340,9 +342,54 @@ def load_spec(path: str | Path) -> RobotSpec:
         collision_path = (path.parent / str(collision)).resolve()
         if not collision_path.is_file():
             raise ValueError(f"{p}: field 'collision': file {collision_path} not found")
+    sim = _sim(d.get("sim"), p, {a.name for a in arms}, link_set, motors)
     return RobotSpec(
-        name, path, urdf_path, base, camera, actions, tuple(arms), motors, limits, collision_path
+        name, path, urdf_path, base, camera, actions, tuple(arms), motors, limits, collision_path, sim
     )
+
+
+def _sim(raw: Any, p: str, arms: set[str], links: set[str], motors: dict[str, HandMotor]) -> dict | None:
+    """The `sim` section: boxes, shoulder_link, mirror, arm_points (per arm), hand_rest (per motor)."""
+    if raw is None:
+        return None
+    if not isinstance(raw, dict):
+        raise ValueError(f"{p}: field 'sim' must be a mapping")
+    unknown = sorted(set(raw) - {"boxes", "shoulder_link", "mirror", "arm_points", "hand_rest"})
+    if unknown:
+        raise ValueError(f"{p}: field 'sim': unknown fields {unknown}")
+    out: dict[str, Any] = {}
+    for key in ("boxes", "shoulder_link", "mirror", "arm_points"):
+        v = raw.get(key)
+        if not isinstance(v, dict) or set(v) != arms:
+            raise ValueError(f"{p}: field 'sim.{key}' must map every arm {sorted(arms)}")
+        out[key] = {}
+        for arm, x in v.items():
+            where = f"{p}: field 'sim.{key}.{arm}'"
+            if key == "boxes":
+                if not isinstance(x, list | tuple) or len(x) != 2:
+                    raise ValueError(f"{where}: expected [[x, y, z], [x, y, z]] (low, high corner)")
+                lo = tuple(_number(c, where) for c in x[0])
+                hi = tuple(_number(c, where) for c in x[1])
+                if len(lo) != 3 or len(hi) != 3 or not all(a < b for a, b in zip(lo, hi, strict=True)):
+                    raise ValueError(f"{where}: the low corner must be below the high corner on x, y, z")
+                out[key][arm] = (lo, hi)
+            elif key == "mirror":
+                if x not in ("l", "r"):
+                    raise ValueError(f"{where}: the person's arm, l or r, got {x!r}")
+                out[key][arm] = x
+            else:
+                names = (x,) if key == "shoulder_link" else _names(x, where)
+                if key == "arm_points" and len(names) != 4:
+                    raise ValueError(f"{where}: four links (shoulder, elbow, wrist, hand tip)")
+                for n in names:
+                    if n not in links:
+                        raise ValueError(f"{where}: unknown link {n!r}")
+                out[key][arm] = x if key == "shoulder_link" else tuple(names)
+    rest = raw.get("hand_rest", {})
+    if not isinstance(rest, dict) or set(rest) != set(motors):
+        raise ValueError(f"{p}: field 'sim.hand_rest' must give every hand motor {sorted(motors)} a value")
+    out["hand_rest"] = {m: _number(v, f"{p}: field 'sim.hand_rest.{m}'") for m, v in rest.items()}
+    return out
 
 
 def _pair_any(value: Any, where: str) -> tuple[float, float]:

@@ -110,7 +110,7 @@ def make_plan(
         posture[arm] = rng.normal(0.0, spread.joint_sd, len(robot.arm_joint_indices(arm)))
         tilt[arm] = rng.normal(0.0, spread.orientation_sd, 3)
     n_motors = sum(len(robot.hand_motor_indices(a)) for a in robot.arms)
-    hand = setup.hand_rest + rng.normal(0.0, spread.hand_sd, n_motors)
+    hand = np.asarray(setup.hand_rest, dtype=np.float64) + rng.normal(0.0, spread.hand_sd, n_motors)
     return DemoPlan(
         seed=seed,
         n_targets=n_targets,

@@ -16,8 +16,9 @@ from dirigent.utils.config import add_dataclass_arguments, dataclass_from_args
 class RecordConfig:
     out: Path = Path("data/sim")
     """Dataset folder (created, or resumed if it holds finished recordings)."""
-    robot: Literal["nicol", "nico"] = "nicol"
-    """nicol: DIRI (people imitating NICOL, its eye camera); nico: EMIL (NICO at a table, external camera)."""
+    robot: str = "nicol"
+    """nicol: DIRI (people imitating NICOL, its eye camera); nico: EMIL (NICO at a table, external camera);
+    or a robot spec / folder (`dirigent robots import`): DIRI with that robot (its spec's `sim:` setup)."""
     participants: int = 10
     """Number of simulated people (the shipped ten, reused with new stances beyond that; DIRI only)."""
     recordings: int | None = None
@@ -114,7 +115,14 @@ def run(args: argparse.Namespace) -> int:
 
             summary = record_emil(cfg.out, emil_settings_from(cfg))
         else:
-            summary = record(cfg.out, settings_from(cfg), shard=shard, workers=cfg.workers)
+            robot = None
+            if cfg.robot != "nicol":
+                from dirigent.robots import load_robot
+                from dirigent.robots.ik import robot_setup
+
+                robot = load_robot(cfg.robot)
+                robot_setup(robot)  # a clear error now if the spec has no `sim:` section
+            summary = record(cfg.out, settings_from(cfg), robot=robot, shard=shard, workers=cfg.workers)
     except (ValueError, FileNotFoundError) as e:
         print(f"dirigent sim record: {e}", file=sys.stderr)
         return 2
