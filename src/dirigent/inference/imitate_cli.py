@@ -129,7 +129,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "--collision",
         choices=("on", "off"),
         default="on",
-        help="self-collision check of every command (NICOL)",
+        help="self-collision check of every command (on: a robot without a collision model is refused)",
+    )
+    parser.add_argument(
+        "--no-collision-check",
+        action="store_true",
+        help="run without the self-collision check (the same as --collision off; summary.json says so)",
     )
     parser.add_argument("--zmq", default=None, metavar="ADDRESS", help="also publish on a ZeroMQ PUB socket")
     parser.add_argument("--zmq-warmup", type=float, default=0.5, help="seconds to wait for subscribers")
@@ -234,6 +239,20 @@ def _run_folder(path: Path, resolve: Any) -> Path:
     return Path(path)
 
 
+def _collision_checker(args: argparse.Namespace, robot: Any) -> Any:
+    """The self-collision checker, None when switched off; a robot without a model is refused."""
+    if args.collision == "off" or args.no_collision_check:
+        return None
+    from dirigent.inference.collision import SelfCollision, collision_model
+
+    if collision_model(robot) is None:
+        raise ValueError(
+            f"robot {robot.name!r} has no self-collision model (a spec's `collision:` file, which "
+            "`dirigent robots import` writes); give --no-collision-check to run without the check"
+        )
+    return SelfCollision(robot)
+
+
 def fail(msg: Any) -> int:
     print(f"dirigent imitate: error: {msg}", file=sys.stderr)
     return 2
@@ -319,6 +338,7 @@ def _run(args: argparse.Namespace, stop: _Stop) -> int:
             from dirigent.robots import load_robot
 
             robot = load_robot(args.robot)
+            _collision_checker(args, robot)  # refuse a robot without a collision model before the detector
             try:
                 detector = StreamDetector(args.pose_env)
             except DatasetError as e:
@@ -341,11 +361,7 @@ def _run(args: argparse.Namespace, stop: _Stop) -> int:
         names = list(robot.action_names) if imitator is None else imitator.action_names
         initial = _initial(args.initial, names)
         monitor, hold = _monitor(args, robot)
-        collision = None
-        if args.collision == "on":
-            from dirigent.inference.collision import CAPSULES, SelfCollision
-
-            collision = SelfCollision(robot) if robot.name in CAPSULES else None
+        collision = _collision_checker(args, robot)
         source = open_source(
             video=args.video,
             camera=args.camera,
@@ -576,6 +592,7 @@ def _finish(
         "self_collisions_stopped": safe.collisions,
         "hold": hold,
         "collision_check": collision is not None,
+        "collision_check_off_because": None if collision is not None else "--no-collision-check",
         "backend": None if args.method == "retarget" else args.backend,
         "video": None if video is None else str(video.path),
         "video_frames_dropped": None if video is None else getattr(video, "dropped", 0),

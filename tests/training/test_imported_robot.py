@@ -1,0 +1,60 @@
+"""A robot of example-robot-data that nobody wrote a spec for (TALOS) goes through the whole pipeline with
+only the importer's own choices: `robots import`, `sim record`, `train`, `imitate --video` with the
+side-by-side video and the self-collision check; a robot without a collision model is refused."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+from tinyrun import TINY
+
+from dirigent.cli import main
+from dirigent.data import load_meta
+
+
+def test_talos_end_to_end(tmp_path: Path, capsys):
+    robot = tmp_path / "talos"
+    assert main(["robots", "import", "example-robot-data:talos", "--out", str(robot)]) == 0
+    spec = robot / "robot.yaml"
+    data = tmp_path / "data"
+    record = ["sim", "record", "--robot", str(spec), "--out", str(data), "--participants", "2"]
+    assert main([*record, "--recordings", "1", "--seconds", "3", "--resolution", "64"]) == 0
+    meta = load_meta(data)
+    assert meta.n_actions == 16 and meta.n_frames > 50
+    run = tmp_path / "run"
+    train = ["train", "--data", str(data), "--out", str(run), "--split", "random", "--epochs", "1"]
+    assert main([*train, "--batch-size", "8", "--max-steps", "3", *TINY]) == 0
+    # A video of the recorded person, imitated with the side-by-side video and the collision check.
+    video = tmp_path / "person.mp4"
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"mp4v"), 10, (64, 64))
+    for i in range(8):
+        writer.write(meta.image(i)[:, :, ::-1].copy())
+    writer.release()
+    out = tmp_path / "imitation"
+    capsys.readouterr()
+    assert main(["imitate", "--run", str(run), "--video", str(video), "--out", str(out), "--no-hold"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["frames"] == 8 and summary["collision_check"] is True
+    side = cv2.VideoCapture(str(out / "side_by_side.mp4"))
+    ok, frame = side.read()
+    assert ok and frame.shape[1] > frame.shape[0]  # the frame beside the robot
+    assert np.asarray(frame).std() > 10
+
+
+def test_imitate_refuses_a_robot_without_collision_model(tmp_path: Path, capsys):
+    """NICO-like spec without `collision:`: imitate names the missing model and the flag."""
+    from dirigent.inference.collision import collision_model
+    from dirigent.robots import load_robot
+
+    robot = tmp_path / "talos"
+    assert main(["robots", "import", "example-robot-data:talos", "--out", str(robot)]) == 0
+    text = (robot / "robot.yaml").read_text().replace("collision: collision.json\n", "")
+    (robot / "bare.yaml").write_text(text)
+    assert collision_model(load_robot(robot / "bare.yaml")) is None
+    out = tmp_path / "o"
+    args = ["imitate", "--method", "retarget", "--robot", str(robot / "bare.yaml"), "--frames", str(tmp_path)]
+    code = main([*args, "--out", str(out), "--no-hold"])
+    assert code == 2 and "--no-collision-check" in capsys.readouterr().err
