@@ -36,6 +36,9 @@ from dirigent.utils.io import read_json, write_json_atomic, write_text_atomic
 class DemoConfig:
     out: Path = Path("outputs/demo")
     """Demo folder: data/, run/ and report/ are written inside it."""
+    robot: str = "nicol"
+    """The robot: nicol, or a robot folder / spec from `dirigent robots import` (its own simulated data, no
+    paper rows in the report, trained from scratch unless --init-from names a run of that robot)."""
     participants: int = 10
     """Simulated people to record; the last one is never seen in training."""
     recordings: int = 2
@@ -131,7 +134,7 @@ def make_plan(cfg: DemoConfig, n_train: int) -> dict[str, Any]:
     else:
         tried = []
         for name in auto_candidates(cfg.preset):
-            plan = calibrate(name, cfg.recipe, cfg.batch_size)
+            plan = calibrate(name, cfg.recipe, cfg.batch_size, robot=cfg.robot)
             samples = 0.85 * plan["samples_per_s"] * 60 * cfg.train_minutes
             plan.update(steps=max(int(samples / plan["batch_size"]), 1), epochs=samples / max(n_train, 1))
             tried.append({"preset": name, "samples_per_s": plan["samples_per_s"], "epochs": plan["epochs"]})
@@ -156,7 +159,9 @@ def _run_preset(run: Path) -> str:
     return str(preset)
 
 
-def calibrate(preset: str, recipe: str, batch_size: int | None, seconds: float = 20.0) -> dict[str, Any]:
+def calibrate(
+    preset: str, recipe: str, batch_size: int | None, seconds: float = 20.0, robot: str = "nicol"
+) -> dict[str, Any]:
     """Time training steps of this preset and recipe on random frames; returns samples/s and the batch."""
     import torch
 
@@ -169,7 +174,7 @@ def calibrate(preset: str, recipe: str, batch_size: int | None, seconds: float =
 
     cfg = apply_recipe(TrainConfig(model=DirigentConfig.preset(preset)), recipe)
     batch = batch_size or cfg.batch_size
-    robot = load_robot("nicol")
+    robot = load_robot(robot)
     with torch.random.fork_rng():
         torch.manual_seed(0)
         policy = DirigentPolicy(cfg.model, robot).train()
@@ -281,7 +286,8 @@ def _oracle_groups(data: Path, meta: Any, run: Path, unseen: str) -> dict[str, d
     return out
 
 
-def _metrics_table(groups: dict[str, dict[str, Any] | None]) -> str:
+def _metrics_table(groups: dict[str, dict[str, Any] | None], paper: bool = True) -> str:
+    """The report's table; the paper's DIRI rows only where they apply (`paper`: NICOL)."""
     from dirigent.evaluation.paper_numbers import TABLE1
 
     lines = [
@@ -298,7 +304,7 @@ def _metrics_table(groups: dict[str, dict[str, Any] | None]) -> str:
             f"| {name} | {m['n_frames']} | {joint} | {m['cartesian_mse']:.4f} "
             f"| {ax['x']:.3f} | {ax['y']:.3f} | {ax['z']:.3f} |"
         )
-    for row in TABLE1:
+    for row in TABLE1 if paper else ():
         if row.name in ("DIRI random 90:10", "DIRI fold 10", "DIRI average from all folds"):
             lines.append(
                 f"| paper: {row.name} | | {row.joint_loss} | {row.cartesian_loss} "
@@ -358,6 +364,13 @@ def _index_html(report: Path, table_md: str, info: dict[str, Any]) -> None:
         f'<h2>{html.escape(title)}</h2><img src="{html.escape(name)}" style="max-width:100%">'
         for title, name in info["figures"]
     )
+    paper_note = (
+        "The paper's rows are from its Table 1 (real DIRI data of NICOL, 20 epochs on a GPU), its x "
+        "(up-down) and z (depth) swapped into our axes; ours come from a small simulated dataset and a "
+        "short CPU training, so they show the pipeline, not the paper's scale."
+        if info.get("paper", True)
+        else "The paper has no rows for this robot (its numbers are NICOL's): the reference rows are the bar."
+    )
     page = f"""<!doctype html><html><head><meta charset="utf-8"><title>DIRIGENt demo report</title>
 <style>body{{font-family:sans-serif;max-width:1100px;margin:2em auto}}table{{border-collapse:collapse}}
 td,th{{border:1px solid #ccc;padding:4px 8px;text-align:right}}</style></head><body>
@@ -366,11 +379,10 @@ td,th{{border:1px solid #ccc;padding:4px 8px;text-align:right}}</style></head><b
 <table><tr>{head}</tr>{body}</table>
 <p>Joint MSE: mean squared error of the actions normalised to [-1, 1] by the joint limits.
 Cartesian MSE: mean squared end-effector position error in m². x, y, z: mean absolute end-effector
-distance per axis in metres, averaged over both arms, in NICOL's base frame (x forward: the depth the
-camera sees; y lateral; z up). The paper's rows are from its Table 1 (real DIRI data, 20 epochs on a GPU),
-its x (up-down) and z (depth) swapped into our axes; ours come from a small simulated dataset and a short
-CPU training, so they show the pipeline, not the paper's scale. The reference rows answer the training
-frames' mean pose for every image: a model that learned from the images must beat them. The pose-oracle
+distance per axis in metres, averaged over both arms, in {html.escape(info.get("robot", "nicol"))}'s base
+frame (x forward: the depth the camera sees; y lateral; z up). {paper_note}
+The reference rows answer the training frames' mean pose for every image: a model that learned from the
+images must beat them. The pose-oracle
 floor rows are what a small model on the simulator's exact keypoints of the person reaches on the same
 split (`dirigent sim difficulty`): perfect perception, the human imitation error left in; the 2D-only row
 is the same from the keypoints' image positions alone, without their depths.</p>
@@ -386,6 +398,9 @@ def demo(cfg: DemoConfig) -> Path:
 
     t0 = time.time()
     if str(cfg.init_from).lower() in ("none", ""):
+        cfg = replace(cfg, init_from=None)
+    if cfg.robot != "nicol" and cfg.init_from == "nicol-sim":
+        print(f"demo: nicol-sim is a NICOL model; robot {cfg.robot} is trained from scratch", file=sys.stderr)
         cfg = replace(cfg, init_from=None)
     if cfg.train_minutes is None:
         cfg = replace(cfg, train_minutes=FINETUNE_MINUTES if cfg.init_from else SCRATCH_MINUTES)
@@ -413,6 +428,7 @@ def demo(cfg: DemoConfig) -> Path:
             "--seed",
             str(cfg.seed),
         ]
+        + (["--robot", str(cfg.robot)] if cfg.robot != "nicol" else [])
     )
 
     from dirigent.data import load_meta
@@ -472,7 +488,8 @@ def demo(cfg: DemoConfig) -> Path:
     groups.update(zero_shot)
     groups.update(_mean_pose_groups(meta, run, unseen))
     groups.update(_oracle_groups(data, meta, run, unseen))
-    table = _metrics_table(groups)
+    paper = meta.robot == "nicol"
+    table = _metrics_table(groups, paper=paper)
     report.mkdir(parents=True, exist_ok=True)
     write_text_atomic(report / "metrics.md", table)
     write_json_atomic(
@@ -495,7 +512,7 @@ def demo(cfg: DemoConfig) -> Path:
         rng.choice(test[is_unseen], size=min(k, int(is_unseen.sum())), replace=False),
     ]
     _frames_figure(run, data, np.sort(np.concatenate(picks)), unseen, report / "frames.png")
-    figures.insert(0, ("The person (left) and NICOL in the predicted pose (right)", "frames.png"))
+    figures.insert(0, (f"The person (left) and {meta.robot} in the predicted pose (right)", "frames.png"))
     minutes = (time.time() - t0) / 60
     summary = (
         f"{meta.n_frames} simulated frames of {len(meta.participants)} people; "
@@ -505,7 +522,7 @@ def demo(cfg: DemoConfig) -> Path:
         f"min), evaluated with {metrics['steps']} denoising step(s). Machine: {cpu_label(plan['cpu'])}. "
         f"Whole demo: {minutes:.1f} min."
     )
-    _index_html(report, table, {"summary": summary, "figures": figures})
+    _index_html(report, table, {"summary": summary, "figures": figures, "robot": meta.robot, "paper": paper})
     print("\n" + table)
     print(summary)
     print(f"\nreport: {(report / 'index.html').resolve()}")

@@ -58,3 +58,23 @@ def test_imitate_refuses_a_robot_without_collision_model(tmp_path: Path, capsys)
     args = ["imitate", "--method", "retarget", "--robot", str(robot / "bare.yaml"), "--frames", str(tmp_path)]
     code = main([*args, "--out", str(out), "--no-hold"])
     assert code == 2 and "--no-collision-check" in capsys.readouterr().err
+
+
+def test_demo_on_an_imported_robot(tmp_path: Path, monkeypatch):
+    """`dirigent demo --robot FOLDER` at a tiny budget: the robot's own data, the reference rows (mean pose,
+    oracle floors) and no paper rows (the paper's numbers are NICOL's); nicol-sim is not used for it."""
+    monkeypatch.setenv("DIRIGENT_PROGRESS", "0")
+    robot = tmp_path / "talos"
+    assert main(["robots", "import", "example-robot-data:talos", "--out", str(robot)]) == 0
+    out = tmp_path / "demo"
+    argv = ["demo", "--robot", str(robot), "--out", str(out), "--participants", "2", "--recordings", "1",
+            "--seconds", "4", "--camera-fps", "10", "--resolution", "64", "--preset", "tiny", "--epochs", "1",
+            "--report-frames", "2", "--steps", "6"]  # fmt: skip
+    assert main(argv) == 0
+    groups = json.loads((out / "report" / "metrics.json").read_text())["groups"]
+    assert any(k.startswith("reference, mean pose") for k in groups), list(groups)
+    assert any(k.startswith("reference, pose-oracle floor") for k in groups), list(groups)
+    page = (out / "report" / "index.html").read_text()
+    assert "paper: DIRI" not in page and "talos" in page
+    assert load_meta(out / "data").n_actions == 16
+    assert not (out / "zero_shot.json").exists()  # trained from scratch, not from nicol-sim
