@@ -98,8 +98,10 @@ def references(data: Path, run: Path, unseen: str) -> dict[str, Any]:
     rows = {**_mean_pose_groups(meta, run, unseen), **_oracle_groups(data, meta, run, unseen)}
     for name, row in rows.items():
         group = "unseen" if "unseen" in name else "seen"
-        kind = "mean pose" if "mean pose" in name else "pose-oracle floor"
-        out[f"{kind}: {group}"] = {k: 1000 * v for k, v in row["axis_error_m"].items() if k in "xyz"}
+        kinds = [k for k in ("mean pose", "pose-oracle floor") if k in name]
+        if not kinds:  # e.g. the demo report's pose oracle on 2D keypoints only: not one of these lines
+            continue
+        out[f"{kinds[0]}: {group}"] = {k: 1000 * v for k, v in row["axis_error_m"].items() if k in "xyz"}
     return out
 
 

@@ -12,7 +12,8 @@
 3. In the lerobot environment, from another working directory, with HF_HUB_OFFLINE=1 and a scratch
    HF_DATASETS_CACHE: `LeRobotDataset("local/sim", root=DIR)`; every frame equals dirigent's decoded frame
    exactly; `task` is the task string; `delta_timestamps` gives the neighbouring frames' actions with padding
-   at the episode's start; `episodes=[1]` selects one episode; a DataLoader batch of 64; the camera's stats.
+   at the episode's start; `episodes=[1]` selects one episode; a DataLoader batch of 64 (or of every frame,
+   if fewer); the camera's stats.
 4. `lerobot-dataset-viz --save 1` writes an .rrd, which rerun reads back (one row per frame).
 
 Writes OUT/lerobot_interop.json (and --json, if given); exit code 1 if any check fails.
@@ -93,10 +94,11 @@ ok = (len(ds1) == int(ref["len1"]) and it0["action_is_pad"].tolist() == [True, F
       and np.array_equal(it5["action"].numpy(), ref["actions"][first1 + 4: first1 + 7])
       and int(it0["episode_index"]) == 1)
 res["checks"]["delta_timestamps_and_episodes"] = {"ok": bool(ok), "episode_1_frames": len(ds1)}
-dl = torch.utils.data.DataLoader(ds, batch_size=64, shuffle=True, num_workers=0)
+batch = min(64, n)  # a dataset of fewer frames gives one smaller batch
+dl = torch.utils.data.DataLoader(ds, batch_size=batch, shuffle=True, num_workers=0)
 b = next(iter(dl))
-res["checks"]["dataloader_batch"] = {"ok": tuple(b[key].shape) == (64, 3, *ref["frames"].shape[1:3])
-                                     and len(b["task"]) == 64, "shape": list(b[key].shape)}
+res["checks"]["dataloader_batch"] = {"ok": tuple(b[key].shape) == (batch, 3, *ref["frames"].shape[1:3])
+                                     and len(b["task"]) == batch, "shape": list(b[key].shape)}
 st = ds.meta.stats[key]
 res["checks"]["camera_stats"] = {"ok": tuple(st["mean"].shape) == (3, 1, 1),
                                  "mean": st["mean"].reshape(3).tolist()}
@@ -169,6 +171,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--resolution", type=int, default=128)
     ap.add_argument("--record", action="store_true", help="write a record: docs/results/lerobot_interop/")
     args = ap.parse_args(argv)
+    if args.participants < 2:
+        ap.error("--participants: at least 2 (the checks select episode 1 and read its neighbours)")
 
     from dirigent.cli import main as cli
     from dirigent.data import load_meta

@@ -5,7 +5,7 @@
 
 Builds `--count` people with `dirigent sim build-participants --seed SEED` (body shape, colours, stance and
 imitation habits all drawn from that seed), records them imitating NICOL with the run's recording settings
-(`--recordings` x `--seconds` at `--camera-fps`, 128 px, `--shadows`), predicts every frame with
+(`--recordings` x `--seconds` at `--camera-fps`, `--resolution` px, `--shadows`), predicts every frame with
 `Imitator.from_pretrained(RUN)` (what a user runs, one frame at a time) and compares the end-effector error
 per axis with the mean-pose reference (the run's training frames' mean end-effector positions). Writes
 OUT/new_person.json and prints the table.
@@ -34,6 +34,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--recordings", type=int, default=2)
     ap.add_argument("--seconds", type=float, default=20.0)
     ap.add_argument("--camera-fps", type=float, default=15.0, help="camera rate (Hz)")
+    ap.add_argument("--resolution", type=int, default=128, help="camera image size (px)")
     ap.add_argument(
         "--shadows",
         choices=("true", "false"),
@@ -65,7 +66,7 @@ def main(argv: list[str] | None = None) -> int:
             return rc
     rc = cli(["sim", "record", "--out", str(data), "--participants", str(args.count), "--participants-dir",
               str(people), "--recordings", str(args.recordings), "--seconds", str(args.seconds),
-              "--camera-fps", str(args.camera_fps), "--resolution", "128",
+              "--camera-fps", str(args.camera_fps), "--resolution", str(args.resolution),
               "--seed", str(args.seed), "--shadows", args.shadows])  # fmt: skip
     if rc:
         return rc

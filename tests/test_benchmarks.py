@@ -1,18 +1,21 @@
 """benchmarks/: the top level holds only maintained benchmarks, each answers --help and can write a results
-record (--record); the simulator benchmark runs at a tiny size and writes one. The others' tiny runs are in
-tests/models/test_speed_benchmark.py (model_speed), tests/inference/test_imitate.py (imitate_speed) and
-tests/test_pretrain.py (`dirigent pretrain`, which replaced pretrain_bodies); imitate_soak and finetune have
-their own smoke tests."""
+record (--record). Each runs its real code at a tiny size somewhere: sim_fps, learning_curve, new_person,
+dataset_layout and lerobot_interop (its lerobot environment stubbed) here; model_speed in
+tests/models/test_speed_benchmark.py, imitate_speed in tests/inference/test_imitate.py, finetune in
+tests/test_finetune_benchmark.py, imitate_soak in tests/inference/test_stream_faults.py, and `dirigent
+pretrain` (which replaced pretrain_bodies) in tests/test_pretrain.py."""
 
 from __future__ import annotations
 
 import json
+import math
 import re
 import runpy
 import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
@@ -57,3 +60,285 @@ def test_sim_fps_tiny_writes_a_record(tmp_path, monkeypatch, capsys):
     record = json.loads(path.read_text())
     assert record["benchmark"] == "sim_fps" and record["cpu"]["isa"] and record["figures"]
     assert "--participants 1" in record["command"]
+
+
+# --- the benchmarks that train, score or record, at a tiny size -------------------------------------------
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _one_thread():
+    """One intra-op thread: on a busy 2-core CPU two spinning threads make tiny steps many times slower."""
+    import torch
+
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+@pytest.fixture
+def quiet_results(tmp_path, monkeypatch) -> Path:
+    """No progress bars; records go to tmp_path/results (the benchmarks' --record)."""
+    monkeypatch.setenv("DIRIGENT_PROGRESS", "0")  # before the benchmark's own setdefault: undone afterwards
+    monkeypatch.setenv("DIRIGENT_RESULTS_DIR", str(tmp_path / "results"))
+    monkeypatch.chdir(tmp_path)
+    return tmp_path / "results"
+
+
+@pytest.fixture(scope="module")
+def sim_data(tmp_path_factory) -> Path:
+    """Two simulated people, one 3 s recording each at 64 px (~80 frames)."""
+    from dirigent.cli import main
+
+    out = tmp_path_factory.mktemp("bench") / "data"
+    mp = pytest.MonkeyPatch()
+    mp.setenv("DIRIGENT_PROGRESS", "0")
+    try:
+        assert main(["sim", "record", "--out", str(out), "--participants", "2", "--recordings", "1",
+                     "--seconds", "3", "--resolution", "64"]) == 0  # fmt: skip
+    finally:
+        mp.undo()
+    return out
+
+
+def _record(results: Path, benchmark: str) -> dict:
+    from dirigent.utils.records import read_records
+
+    (record,) = read_records(results)[benchmark]
+    assert record["benchmark"] == benchmark and record["cpu"]["isa"] and "git_commit" in record
+    return record
+
+
+def _table(results: Path, name: str) -> str:
+    """The docs' results table `name` rendered from the records under `results`."""
+    from dirigent.docs_tables import TABLES
+    from dirigent.utils.records import read_records
+
+    return TABLES[name](read_records(results))
+
+
+def _real(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def test_learning_curve_tiny(sim_data, quiet_results, tmp_path, monkeypatch):
+    """Two chunks of one variant (the second resumes the first's run), each evaluated on every held-out frame
+    of the seen people and of the unseen one; the mean-pose and pose-oracle references; a rerun finds the
+    chunks done; --replot. The pose oracle (sim/difficulty's MLP, tested in tests/sim) fits 50 steps instead
+    of 2000: its four fits would be most of this test's minute."""
+    from dirigent.sim import difficulty
+
+    real_oracle = difficulty.OracleConfig
+    monkeypatch.setattr(difficulty, "OracleConfig", lambda: real_oracle(steps=50))
+    main = runpy.run_path(str(BENCHMARKS / "learning_curve.py"))["main"]
+    out = tmp_path / "lc"
+    argv = ["--out", str(out), "--data", str(sim_data), "--variants", "small:2", "--chunks", "2",
+            "--eval-frames", "1000", "--record"]  # fmt: skip
+    assert main(argv) == 0
+    result = json.loads((out / "learning_curve.json").read_text())
+    assert result["split"] == "person=participant-01+random" and result["cpu"]["isa"]
+    assert result["definitions"]["small"] == {"preset": "small", "recipe": "cpu", "steps": 2}
+    points = result["variants"]["small"]
+    assert [p["step"] for p in points] == [1, 2]
+    assert 0 < points[0]["minutes"] < points[1]["minutes"] and all(p["samples_per_s"] > 0 for p in points)
+    for p in points:
+        assert p["seen"]["n_frames"] > 0 and p["unseen"]["n_frames"] > p["seen"]["n_frames"]
+        for group in (p["seen"], p["unseen"]):
+            assert set(group["axis_mm"]) == set("xyz")
+            assert all(_real(v) and v > 0 for v in group["axis_mm"].values())
+            assert _real(group["joint_mse"]) and _real(group["arm_joint_mse"])
+    refs = result["references"]
+    assert set(refs) == {f"{k}: {g}" for k in ("mean pose", "pose-oracle floor") for g in ("seen", "unseen")}
+    assert all(_real(v) and v >= 0 for ref in refs.values() for v in ref.values())
+    # the unseen person's floor is the 2D + depth oracle's, not the 2D-only row the demo's report adds
+    from dirigent.data import load_meta
+    from dirigent.demo import _oracle_groups
+
+    rows = _oracle_groups(sim_data, load_meta(sim_data), out / "runs" / "small", "participant-01")
+    floor = rows["reference, pose-oracle floor (MLP): unseen person (participant-01)"]["axis_error_m"]
+    assert refs["pose-oracle floor: unseen"] == pytest.approx({a: 1000 * floor[a] for a in "xyz"})
+    assert (out / "learning_curve.png").stat().st_size > 10_000
+    record = _record(quiet_results, "learning_curve")
+    assert record["figures"]["variants"] == result["variants"] and "--variants small:2" in record["command"]
+    # a rerun continues where it stopped: both chunks are done, nothing trains again
+    assert main(argv) == 0
+    again = json.loads((out / "learning_curve.json").read_text())["variants"]["small"]
+    assert [p["step"] for p in again] == [1, 2]
+    (out / "learning_curve.png").unlink()
+    assert main(["--out", str(out), "--replot"]) == 0 and (out / "learning_curve.png").exists()
+
+
+@pytest.fixture(scope="module")
+def tiny_run(sim_data, tmp_path_factory) -> Path:
+    """A tiny run trained two steps on sim_data (random split)."""
+    from dirigent.cli import main
+
+    run = tmp_path_factory.mktemp("bench") / "run"
+    mp = pytest.MonkeyPatch()
+    mp.setenv("DIRIGENT_PROGRESS", "0")
+    try:
+        assert main(["train", "--data", str(sim_data), "--out", str(run), "--preset", "tiny",
+                     "--max-steps", "2", "--epochs", "1", "--no-calibrate", "--num-workers", "0",
+                     "--val-frames", "0"]) == 0  # fmt: skip
+    finally:
+        mp.undo()
+    return run
+
+
+def test_new_person_tiny(tiny_run, quiet_results, tmp_path):
+    """One new person built with Anny (a dependency; phenotype seed 7), recorded 2 s at 64 px, every frame
+    predicted by `Imitator.from_pretrained(run)` and scored against the mean pose of the run's training
+    frames. Anny's first use on a machine builds its cache (~90 s, once; tests/sim builds a person too)."""
+    main = runpy.run_path(str(BENCHMARKS / "new_person.py"))["main"]
+    out = tmp_path / "np"
+    argv = ["--run", str(tiny_run), "--out", str(out), "--seed", "7", "--count", "1", "--recordings", "1",
+            "--seconds", "2", "--resolution", "64", "--record"]  # fmt: skip
+    assert main(argv) == 0
+    from dirigent.data import load_meta
+
+    meta = load_meta(out / "data")
+    assert meta.image(0).shape == (64, 64, 3) and len(list((out / "participants").glob("*.npz"))) == 1
+    result = json.loads((out / "new_person.json").read_text())
+    assert result["run"] == str(tiny_run) and result["seed"] == 7 and result["frames_per_s"] > 0
+    ((name, row),) = result["people"].items()
+    assert name.startswith("newperson-s7") and row["frames"] == meta.n_frames > 10
+    for key in ("ours_mm", "mean_pose_mm", "ratio"):
+        assert set(row[key]) == set("xyz") and all(_real(v) and v > 0 for v in row[key].values())
+    assert _real(row["arm_joint_mse"]) and row["arm_joint_mse"] > 0
+    assert _record(quiet_results, "new_person")["figures"] == result
+    assert name in _table(quiet_results, "new-person")
+
+
+def _baseline_in_clone(commit: str) -> bool:
+    git = ["git", "-C", str(BENCHMARKS.parent), "cat-file", "-e", f"{commit}^{{commit}}"]
+    run = subprocess.run(git, capture_output=True)
+    return run.returncode == 0
+
+
+@pytest.mark.slow
+def test_dataset_layout_tiny(quiet_results, tmp_path, monkeypatch):
+    """The whole benchmark on one 2 s recording at 64 px, one round of one training step: the baseline
+    commit is checked out in a git worktree of this clone (CI's fresh clone has the history) and records the
+    frames as files; this checkout's `data upgrade` embeds them in a copy; the JPEG bytes are compared; each
+    layout's code builds its cache, loads and trains; the worktree is gone afterwards. Six subprocesses (each
+    imports torch) make most of its time."""
+    monkeypatch.setenv("OMP_NUM_THREADS", "1")  # the subprocesses' torch: one thread, as in this process
+    main = runpy.run_path(str(BENCHMARKS / "dataset_layout.py"))["main"]
+    baseline = "32b5adf"
+    if not _baseline_in_clone(baseline):
+        pytest.skip(f"baseline commit {baseline} not in this clone (shallow?): git fetch --unshallow")
+    out = tmp_path / "dl"
+    argv = ["--baseline", baseline, "--out", str(out), "--participants", "1", "--seconds", "2",
+            "--resolution", "64", "--steps", "1", "--rounds", "1", "--record"]  # fmt: skip
+    assert main(argv) == 0
+    git = ["git", "-C", str(BENCHMARKS.parent), "worktree", "list"]
+    worktrees = subprocess.run(git, capture_output=True, text=True, check=True).stdout
+    assert str(out) not in worktrees and not (out / "baseline_src").exists()
+    result = json.loads((out / "dataset_layout.json").read_text())
+    assert result["same_frames"] is True and result["frames"] > 10 and result["jpeg_bytes"] > 0
+    files, embedded = result["layouts"]["files"], result["layouts"]["embedded"]
+    assert files["images_bytes"] > 0 and embedded["images_bytes"] == 0
+    assert embedded["data_bytes"] > files["data_bytes"] and result["jpeg_bytes"] > files["data_bytes"]
+    assert result["growth_bytes"] == embedded["total_bytes"] - files["total_bytes"]
+    for layout in (files, embedded):
+        assert len(layout["timings"]) == 1
+        for k in ("cache_s", "loader_sps", "train_s", "train_samples_per_s"):
+            assert _real(layout[f"median_{k}"]) and layout[f"median_{k}"] > 0
+    assert _record(quiet_results, "dataset_layout")["figures"] == result
+    table = _table(quiet_results, "dataset-layout")
+    assert "| embedded |" in table and "| files |" in table
+
+
+# A stand-in for the lerobot environment (its python and lerobot-dataset-viz), used by the test below. The
+# "checks" compare the reference with the dataset as dirigent reads it, so what our side prepares is checked.
+STUB_PYTHON = r"""
+import json, os, sys
+from pathlib import Path
+import numpy as np
+from dirigent.data import load_meta
+if os.environ.get("STUB_LEROBOT_FAILS"):
+    sys.exit("lerobot: stub failure")
+script = Path(sys.argv[1]).name
+if script == "check.py":
+    root, ref_path, out_path = sys.argv[2:5]
+    assert Path.cwd() != Path(root) and os.environ["HF_HUB_OFFLINE"] == "1"
+    meta, ref = load_meta(root), np.load(ref_path)
+    frames = np.stack([meta.image(i) for i in range(meta.n_frames)])
+    ep1 = meta.episodes[1]
+    checks = {
+        "frames_equal": {"ok": bool(np.array_equal(frames, ref["frames"]))},
+        "task_is_string": {"ok": str(ref["task"]) == meta.tasks[0]},
+        "actions_equal": {"ok": bool(np.array_equal(np.stack(meta.read_column("action")), ref["actions"]))},
+        "delta_timestamps_and_episodes": {"ok": (int(ref["first1"]), int(ref["len1"]))
+                                          == (ep1["dataset_from_index"], ep1["length"])},
+        "dataloader_batch": {"ok": str(ref["key"]) == meta.image_key},
+        "camera_stats": {"ok": True},
+    }
+    res = {"lerobot": "stub", "open_s": 0.25, "read_all_s": 0.5, "frames": meta.n_frames,
+           "episodes": meta.n_episodes, "checks": checks}
+    Path(out_path).write_text(json.dumps(res))
+elif script == "rrd.py":
+    Path(sys.argv[3]).write_text(json.dumps({"rows": int(Path(sys.argv[2]).read_text()), "rerun": "stub"}))
+else:
+    sys.exit(f"stub python: unexpected {sys.argv}")
+"""
+STUB_VIZ = r"""
+import sys
+from pathlib import Path
+from dirigent.data import load_meta
+a = sys.argv[1:]
+root, out = Path(a[a.index("--root") + 1]), Path(a[a.index("--output-dir") + 1])
+ep = a[a.index("--episode-index") + 1]
+out.mkdir(parents=True, exist_ok=True)
+(out / f"local_sim_episode_{ep}.rrd").write_text(str(load_meta(root).episodes[int(ep)]["length"]))
+"""
+
+
+def _stub_lerobot_env(env: Path) -> None:
+    env.joinpath("bin").mkdir(parents=True)
+    for name, code in (("python", STUB_PYTHON), ("lerobot-dataset-viz", STUB_VIZ)):
+        (env / f"{name}.py").write_text(code)
+        exe = env / "bin" / name
+        exe.write_text(f'#!/bin/sh\nexec "{sys.executable}" "{env / f"{name}.py"}" "$@"\n')
+        exe.chmod(0o755)
+    # build_env finds its stamp and installs nothing
+    (env / ".dirigent-interop.json").write_text(json.dumps({"versions": {"lerobot": "stub"}, "build_s": 0.0}))
+
+
+def test_lerobot_interop_our_side_tiny(quiet_results, tmp_path, monkeypatch):
+    """Everything on this project's side at a tiny size (2 people x 2 s, 64 px): the recording, `data
+    check`, the reference the lerobot side compares with, the calls into the environment, the verdict, the
+    JSON, the record and its docs table. Not in CI: the lerobot environment itself (`build_env` pip-installs
+    lerobot 0.4.4 and its dependencies from PyPI, ~1 min and network), so its python and lerobot-dataset-viz
+    are stubs here; the lerobot side (the CHECK and RRD_CHECK scripts) is only compiled. Run the benchmark
+    itself for the real check."""
+    ns = runpy.run_path(str(BENCHMARKS / "lerobot_interop.py"))
+    for name in ("CHECK", "RRD_CHECK"):
+        compile(ns[name], name, "exec")
+    env = tmp_path / "lerobot-env"
+    _stub_lerobot_env(env)
+    out = tmp_path / "li"
+    argv = ["--env", str(env), "--out", str(out), "--participants", "2", "--seconds", "2",
+            "--resolution", "64", "--record"]  # fmt: skip
+    assert ns["main"](argv) == 0
+    result = json.loads((out / "lerobot_interop.json").read_text())
+    assert result["ok"] is True and result["data_check_ok"] is True
+    assert result["env"]["versions"]["lerobot"] == "stub"
+    assert result["episodes"] == 2 and result["resolution"] == 64 and result["frames"] > 20
+    assert set(result["checks"]) == {"frames_equal", "task_is_string", "actions_equal",
+                                     "delta_timestamps_and_episodes", "dataloader_batch", "camera_stats",
+                                     "lerobot_dataset_viz_rrd"}  # fmt: skip
+    assert all(c["ok"] for c in result["checks"].values()), result["checks"]
+    rrd = result["checks"]["lerobot_dataset_viz_rrd"]
+    assert rrd["rows"] > 10 and rrd["path"] == str((out / "rrd" / "local_sim_episode_0.rrd").resolve())
+    ref = np.load(out / "reference.npz")
+    assert ref["frames"].shape == (result["frames"], 64, 64, 3) and ref["frames"].dtype == np.uint8
+    assert _record(quiet_results, "lerobot_interop")["figures"] == result
+    assert "| 7 of 7 |" in _table(quiet_results, "lerobot-interop")
+    # a failure on the lerobot side fails the run (the dataset is kept: not recorded again)
+    monkeypatch.setenv("STUB_LEROBOT_FAILS", "1")
+    assert ns["main"](argv[:-1]) == 1
+    failed = json.loads((out / "lerobot_interop.json").read_text())
+    assert failed["ok"] is False and "stub failure" in failed["lerobot_error"]
+    with pytest.raises(SystemExit):
+        ns["main"](["--env", str(env), "--out", str(out), "--participants", "1"])
