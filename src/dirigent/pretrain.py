@@ -45,7 +45,8 @@ class PretrainConfig:
     out: Path = Path("outputs/pretrain")
     """Folder: bodies/, data/, run/, eval/ and model/ are written inside it."""
     robot: str = "nicol"
-    """Robot (nicol: DIRI-style recordings from its eye camera)."""
+    """Robot: nicol (DIRI-style recordings from its eye camera), or a robot folder / spec from
+    `dirigent robots import` (the same protocol with that robot's `sim:` setup)."""
     bodies: int = 150
     """Simulated people to build and record."""
     body_seed: int = 11
@@ -92,8 +93,15 @@ def _cli(argv: list[str]) -> None:
 
 def check(cfg: PretrainConfig) -> None:
     """Refuse settings that would leak the people or robot motion the project evaluates on."""
+    if cfg.robot == "nico":
+        raise ValueError("--robot nico: NICO's simulated data are EMIL's tasks, not people imitating it")
     if cfg.robot != "nicol":
-        raise ValueError(f"--robot {cfg.robot}: pretraining on simulated people is for nicol (DIRI) only")
+        from dirigent.robots import load_robot
+        from dirigent.robots.ik import robot_setup
+
+        robot_setup(load_robot(cfg.robot))  # names what is missing (no such robot, no `sim:` section)
+        if cfg.name == "nicol-sim":
+            raise ValueError(f"--robot {cfg.robot}: give the model its own --name (nicol-sim is NICOL's)")
     for flag, seed in (("--body-seed", cfg.body_seed), ("--eval-body-seed", cfg.eval_body_seed)):
         if seed in TEST_SEEDS:
             raise ValueError(f"{flag} {seed} builds people the project tests on ({TEST_SEEDS}); pick another")
@@ -136,18 +144,28 @@ def build_bodies(folder: Path, count: int, seed: int, prefix: str) -> list[Path]
 
 
 def record_argv(
-    out: Path, count: int, recordings: int, seconds: float, res: int, seed: int, bodies: Path | None = None
+    out: Path,
+    count: int,
+    recordings: int,
+    seconds: float,
+    res: int,
+    seed: int,
+    bodies: Path | None = None,
+    robot: str = "nicol",
 ) -> list[str]:
     """The `dirigent sim record` line of the demo's protocol (15 Hz; the shipped people unless `bodies`)."""
     argv = ["sim", "record", "--out", str(out), "--participants", str(count),
             "--recordings", str(recordings), "--seconds", f"{seconds:g}", "--resolution", str(res),
             "--camera-fps", "15", "--seed", str(seed)]  # fmt: skip
+    argv += ["--robot", str(robot)] if robot != "nicol" else []
     return argv + (["--participants-dir", str(bodies)] if bodies else [])
 
 
-def record(out: Path, bodies: Path, count: int, recordings: int, seconds: float, res: int, seed: int) -> None:
+def record(
+    out: Path, bodies: Path, count: int, recordings: int, seconds: float, res: int, seed: int, robot: str
+) -> None:
     """`dirigent sim record` with the demo's protocol (it resumes finished recordings)."""
-    _cli(record_argv(out, count, recordings, seconds, res, seed, bodies))
+    _cli(record_argv(out, count, recordings, seconds, res, seed, bodies, robot))
 
 
 def train(cfg: PretrainConfig, data: Path, run: Path) -> None:
@@ -166,13 +184,13 @@ def train(cfg: PretrainConfig, data: Path, run: Path) -> None:
     train_within_budget(argv, run, cfg.minutes, _cli)
 
 
-def demo_recording(out: Path, seconds: float, resolution: int) -> Path:
+def demo_recording(out: Path, seconds: float, resolution: int, robot: str = "nicol") -> Path:
     """The ten default people as `make demo` records them (seed 0, 2 recordings at 15 Hz; with seconds=20 and
     resolution=128 exactly the demo's frames)."""
     from dirigent.demo import DemoConfig
 
     d = DemoConfig()
-    _cli(record_argv(out, d.participants, d.recordings, seconds, resolution, d.seed))
+    _cli(record_argv(out, d.participants, d.recordings, seconds, resolution, d.seed, robot=robot))
     return out
 
 
@@ -189,13 +207,13 @@ def score(cfg: PretrainConfig, run: Path) -> dict[str, Any]:
     key["resolution"] = cfg.resolution
     if path.exists() and read_json(path).get("key") == key:
         return read_json(path)
-    default = demo_recording(ev / "default", cfg.eval_seconds, cfg.resolution)
+    default = demo_recording(ev / "default", cfg.eval_seconds, cfg.resolution, cfg.robot)
     people = load_meta(default).participants
     reference = mean_pose(default, [p for p in people if p != UNSEEN])
     bodies = ev / f"bodies-s{cfg.eval_body_seed}"
     build_bodies(bodies, cfg.eval_bodies, cfg.eval_body_seed, f"new-s{cfg.eval_body_seed}")
     new = ev / "new"
-    record(new, bodies, cfg.eval_bodies, 2, cfg.eval_seconds, cfg.resolution, cfg.eval_seed)
+    record(new, bodies, cfg.eval_bodies, 2, cfg.eval_seconds, cfg.resolution, cfg.eval_seed, cfg.robot)
     rows_default = person_scores(run, default, reference)
     rows_new = person_scores(run, new, reference)
     result = {
@@ -227,7 +245,9 @@ def regression(cfg: PretrainConfig, run: Path) -> dict[str, Any]:
     first = sorted((ev / f"bodies-s{cfg.eval_body_seed}").glob("*.npz"))[0]
     one.mkdir(parents=True, exist_ok=True)
     shutil.copy2(first, one / first.name)
-    argv = record_argv(ev / "regression", 1, 1, REGRESSION_SECONDS, cfg.resolution, cfg.eval_seed, one)
+    argv = record_argv(
+        ev / "regression", 1, 1, REGRESSION_SECONDS, cfg.resolution, cfg.eval_seed, one, cfg.robot
+    )
     _cli(argv)
     people = load_meta(ev / "default").participants
     reference = mean_pose(ev / "default", [p for p in people if p != UNSEEN])
@@ -272,7 +292,7 @@ def pretrain(cfg: PretrainConfig) -> Path:
     t0 = time.time()
     bodies, data, run = cfg.out / "bodies", cfg.out / "data", cfg.out / "run"
     build_bodies(bodies, cfg.bodies, cfg.body_seed, f"body-s{cfg.body_seed}")
-    record(data, bodies, cfg.bodies, cfg.recordings, cfg.seconds, cfg.resolution, cfg.seed)
+    record(data, bodies, cfg.bodies, cfg.recordings, cfg.seconds, cfg.resolution, cfg.seed, cfg.robot)
     train(cfg, data, run)
     if not (run / "confidence" / "calibration.json").exists():
         _cli(["calibrate", "--run", str(run)])

@@ -5,20 +5,28 @@ side-by-side video and the self-collision check; a robot without a collision mod
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import cv2
 import numpy as np
+import pytest
 from tinyrun import TINY
 
 from dirigent.cli import main
 from dirigent.data import load_meta
 
 
-def test_talos_end_to_end(tmp_path: Path, capsys):
-    robot = tmp_path / "talos"
+@pytest.fixture(scope="module")
+def talos(tmp_path_factory) -> Path:
+    """TALOS imported with the importer's own choices, once (tests that change it copy it)."""
+    robot = tmp_path_factory.mktemp("robots") / "talos"
     assert main(["robots", "import", "example-robot-data:talos", "--out", str(robot)]) == 0
-    spec = robot / "robot.yaml"
+    return robot
+
+
+def test_talos_end_to_end(talos: Path, tmp_path: Path, capsys):
+    spec = talos / "robot.yaml"
     data = tmp_path / "data"
     record = ["sim", "record", "--robot", str(spec), "--out", str(data), "--participants", "2"]
     assert main([*record, "--recordings", "1", "--seconds", "3", "--resolution", "64"]) == 0
@@ -44,13 +52,13 @@ def test_talos_end_to_end(tmp_path: Path, capsys):
     assert np.asarray(frame).std() > 10
 
 
-def test_imitate_refuses_a_robot_without_collision_model(tmp_path: Path, capsys):
-    """NICO-like spec without `collision:`: imitate names the missing model and the flag."""
+def test_imitate_refuses_a_robot_without_collision_model(talos: Path, tmp_path: Path, capsys):
+    """A spec without `collision:`: imitate names the missing model and the flag."""
     from dirigent.inference.collision import collision_model
     from dirigent.robots import load_robot
 
     robot = tmp_path / "talos"
-    assert main(["robots", "import", "example-robot-data:talos", "--out", str(robot)]) == 0
+    shutil.copytree(talos, robot)
     text = (robot / "robot.yaml").read_text().replace("collision: collision.json\n", "")
     (robot / "bare.yaml").write_text(text)
     assert collision_model(load_robot(robot / "bare.yaml")) is None
@@ -60,12 +68,11 @@ def test_imitate_refuses_a_robot_without_collision_model(tmp_path: Path, capsys)
     assert code == 2 and "--no-collision-check" in capsys.readouterr().err
 
 
-def test_demo_on_an_imported_robot(tmp_path: Path, monkeypatch):
+def test_demo_on_an_imported_robot(talos: Path, tmp_path: Path, monkeypatch):
     """`dirigent demo --robot FOLDER` at a tiny budget: the robot's own data, the reference rows (mean pose,
     oracle floors) and no paper rows (the paper's numbers are NICOL's); nicol-sim is not used for it."""
     monkeypatch.setenv("DIRIGENT_PROGRESS", "0")
-    robot = tmp_path / "talos"
-    assert main(["robots", "import", "example-robot-data:talos", "--out", str(robot)]) == 0
+    robot = talos
     out = tmp_path / "demo"
     argv = ["demo", "--robot", str(robot), "--out", str(out), "--participants", "2", "--recordings", "1",
             "--seconds", "4", "--camera-fps", "10", "--resolution", "64", "--preset", "tiny", "--epochs", "1",
@@ -78,3 +85,14 @@ def test_demo_on_an_imported_robot(tmp_path: Path, monkeypatch):
     assert "paper: DIRI" not in page and "talos" in page
     assert load_meta(out / "data").n_actions == 16
     assert not (out / "zero_shot.json").exists()  # trained from scratch, not from nicol-sim
+
+
+def test_pretrain_takes_an_imported_robot(talos: Path):
+    """`dirigent pretrain --robot FOLDER` passes its checks with its own name, not nicol-sim's."""
+    import dirigent.pretrain as pt
+
+    pt.check(pt.PretrainConfig(robot=str(talos), name="talos-sim"))
+    with pytest.raises(ValueError, match="--name"):
+        pt.check(pt.PretrainConfig(robot=str(talos)))
+    argv = pt.record_argv(Path("D"), 2, 1, 20.0, 128, 5, robot=str(talos))
+    assert argv[argv.index("--robot") + 1] == str(talos)

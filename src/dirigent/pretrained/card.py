@@ -28,11 +28,20 @@ def _metrics(rows: dict[str, Any], prefix: str) -> list[dict[str, Any]]:
 
 def front_matter(name: str, scores: dict[str, Any], info: dict[str, Any], sha: str) -> dict[str, Any]:
     unseen = scores["default_people"]["participant-09"]
+    robot = str(info["config"].get("robot", "nicol"))
+    if robot != "nicol":
+        from dirigent.robots import load_robot
+
+        robot = load_robot(robot).name
+    task = {
+        "type": "robotics",
+        "name": f"imitating a person's arm pose ({robot.upper() if robot == 'nicol' else robot})",
+    }
     return {
         "library_name": "dirigent",
         "license": "apache-2.0",
         "pipeline_tag": "robotics",
-        "tags": ["robotics", "imitation", "diffusion", "humanoid", "nicol", "human-to-robot", "simulation"],
+        "tags": ["robotics", "imitation", "diffusion", "humanoid", robot, "human-to-robot", "simulation"],
         "datasets": [
             f"dirigent-sim: {info['config']['bodies']} simulated people (phenotype seed "
             f"{info['config']['body_seed']}), recording seed {info['config']['seed']}"
@@ -44,7 +53,7 @@ def front_matter(name: str, scores: dict[str, Any], info: dict[str, Any], sha: s
                 "name": name,
                 "results": [
                     {
-                        "task": {"type": "robotics", "name": "imitating a person's arm pose (NICOL)"},
+                        "task": task,
                         "dataset": {
                             "type": "dirigent-sim",
                             "name": "make demo's unseen person (participant-09)",
@@ -52,7 +61,7 @@ def front_matter(name: str, scores: dict[str, Any], info: dict[str, Any], sha: s
                         "metrics": _metrics(unseen, "participant_09"),
                     },
                     {
-                        "task": {"type": "robotics", "name": "imitating a person's arm pose (NICOL)"},
+                        "task": task,
                         "dataset": {
                             "type": "dirigent-sim",
                             "name": f"new people of phenotype seed {scores['new_people_seed']}",
