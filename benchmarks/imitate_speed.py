@@ -50,10 +50,10 @@ def accuracy(data: Path, episode: int, jsonl: Path, skip_s: float) -> dict:
     against the episode's recorded joints, frames after `skip_s` seconds."""
     import torch
 
-    from dirigent.robots import load_robot
+    from dirigent.data.meta import dataset_robot
 
     meta = load_meta(data)
-    robot = load_robot(meta.robot)
+    robot = dataset_robot(meta)
     rows = np.flatnonzero(meta.frame_episode == episode)
     rows = rows[np.argsort(meta.frame_index[rows], kind="stable")]
     records = [json.loads(line) for line in jsonl.read_text().splitlines() if line.strip()]

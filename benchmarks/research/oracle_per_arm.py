@@ -43,12 +43,11 @@ def main(argv: list[str] | None = None) -> int:
                     help="also train the oracles on every frame of this dataset (repeatable)")  # fmt: skip
     args = ap.parse_args(argv)
 
-    from dirigent.data.meta import load_meta
-    from dirigent.robots import load_robot
+    from dirigent.data.meta import dataset_robot, load_meta
     from dirigent.sim.difficulty import OracleConfig, load_labels
     from dirigent.utils.device import cpu_info
 
-    robot = load_robot(load_meta(args.data).robot)
+    robot = dataset_robot(load_meta(args.data))
     labels = load_labels(args.data, robot)
     train = np.flatnonzero(labels.participant != args.participant)
     if len(train) == len(labels.participant) and args.test_data is None:

@@ -522,6 +522,17 @@ def demo(cfg: DemoConfig) -> Path:
         f"min), evaluated with {metrics['steps']} denoising step(s). Machine: {cpu_label(plan['cpu'])}. "
         f"Whole demo: {minutes:.1f} min."
     )
+    write_json_atomic(
+        report / "metrics.json",
+        {
+            "groups": groups,
+            "run_metrics": metrics,
+            "demo": to_dict(cfg),
+            "plan": plan,
+            "robot": meta.robot,
+            "minutes": round(minutes, 1),
+        },
+    )
     _index_html(report, table, {"summary": summary, "figures": figures, "robot": meta.robot, "paper": paper})
     print("\n" + table)
     print(summary)

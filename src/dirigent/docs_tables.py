@@ -169,6 +169,54 @@ def demo_by_cpu(records: Records) -> str:
     return _md(head, rows) + _source(used)
 
 
+@table("demo-robots")
+def demo_robots(records: Records) -> str:
+    """`dirigent demo --robot` on imported robots (demo records named robot-NAME), newest per robot, CPU."""
+    rows, used = [], []
+    for rec in newest(records.get("demo", []), by_name=True):
+        if not _named(rec).startswith("robot-"):
+            continue
+        f = rec["figures"]
+        groups, plan = f["groups"], f.get("plan", {})
+        cells = [
+            _group(groups, p)
+            for p in (
+                "ours: unseen person",
+                "reference, mean pose: unseen person",
+                "reference, pose-oracle floor (MLP): unseen person",
+                "ours: held-out frames of seen people",
+            )
+        ]
+        mm = [" / ".join(_mm(c[1]["axis_error_m"])) if c else "" for c in cells]
+        beats = ""
+        if cells[0] and cells[1]:
+            ours, mean = cells[0][1]["axis_error_m"], cells[1][1]["axis_error_m"]
+            beats = ", ".join(f"{a} {ours[a] / mean[a]:.2f}x" for a in "xyz")
+        rows.append(
+            [f.get("robot", _named(rec)[6:]), rec["cpu_kind"], rec["date"],
+             f"`{plan.get('preset', '?')}`, {plan.get('steps', '?')}", *mm, beats, f.get("minutes", "")]
+        )  # fmt: skip
+        used.append(rec)
+    if not rows:
+        return (
+            "_No record yet: run `dirigent demo --robot DIR`, then "
+            "`python -m dirigent.utils.records demo ... --name robot-NAME`._\n"
+        )
+    head = [
+        "robot",
+        "CPU kind",
+        "date",
+        "preset, steps",
+        "unseen person x / y / z (mm)",
+        "mean pose (unseen)",
+        "pose-oracle floor (unseen)",
+        "seen people",
+        "unseen vs mean pose",
+        "whole demo (min)",
+    ]
+    return _md(head, rows) + _source(used)
+
+
 @table("model-speed")
 def model_speed(records: Records) -> str:
     """Inference latency and training throughput per preset and precision, newest per CPU kind and batch."""

@@ -19,7 +19,7 @@ import numpy as np
 import torch
 from scipy.interpolate import PchipInterpolator
 
-# The arm IK and workspaces moved to dirigent.robots.ik; link_origins is re-exported for sim.recorder.
+# The arm IK and workspaces moved to dirigent.robots.ik; link_origins is re-exported for sim.recording.
 from dirigent.robots.ik import arm_ik, link_origins, robot_setup  # noqa: F401
 
 
