@@ -112,7 +112,8 @@ def test_changing_a_record_makes_the_check_fail(tmp_path):
     shutil.copytree(ROOT / "docs", tmp_path / "docs")
     shutil.copy(ROOT / "README.md", tmp_path / "README.md")
     assert all(old == new for old, new in docs_tables.render_all(tmp_path).values())
-    record = sorted((tmp_path / "docs" / "results" / "demo").glob("*.json"))[-1]
+    demos = sorted((tmp_path / "docs" / "results" / "demo").glob("*.json"))
+    record = [p for p in demos if "_robot-" not in p.name][-1]  # make demo's (NICOL), not demo --robot's
     data = json.loads(record.read_text())
     group = next(k for k in data["figures"]["groups"] if k.startswith("ours: unseen person"))
     data["figures"]["groups"][group]["axis_error_m"]["x"] += 0.001

@@ -87,6 +87,15 @@ def test_decisions(imported):
         imported["g1"].info["locks"]
     )
     assert 0.75 < imported["g1"].info["root"]["T_old_root"][2][3] < 0.85  # pelvis height
+    # G1's left fingers bend the other way: their motors are turned so both hands share the ranges, and the
+    # mirror augmentation (arms swapped, y reflected) has an exact sign pattern.
+    from dirigent.training.augment import mirror_map
+
+    for robot in (g1,):
+        lo, hi = robot.limits
+        r, l_ = robot.hand_motor_indices("right"), robot.hand_motor_indices("left")
+        assert torch.equal(lo[r], lo[l_]) and torch.equal(hi[r], hi[l_])
+        mirror_map(robot)
     # TALOS: the gripper's six mimic joints become one motor with the original's multipliers.
     motor = talos.spec.hand_motors["gripper_left"]
     assert len(motor.joints) == 7 and "torso_2_joint" in imported["talos"].info["locks"]

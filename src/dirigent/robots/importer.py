@@ -569,10 +569,33 @@ def _keypoints(
     return {s: [c[i] for i in keep] for s, c in cand.items()}
 
 
+def _match_hands(tree: UrdfTree, motors: dict, notes: list[str]) -> dict:
+    """Left hand motors turned (gain -1) where their range is the right one's negated (G1's fingers bend
+    the other way on each side), so that one motor value means one hand posture on either side (the mirror
+    augmentation swaps the hands' motor values)."""
+    right, left = list(motors["right"].items()), list(motors["left"].items())
+    if len(right) != len(left):
+        return motors
+    out = dict(motors["left"])
+    turned = []
+    for (_, cr), (ml, cl) in zip(right, left, strict=True):
+        (lo_r, hi_r), (lo_l, hi_l) = _motor_range(tree, cr, "right"), _motor_range(tree, cl, ml)
+        same = abs(lo_r - lo_l) < 1e-6 and abs(hi_r - hi_l) < 1e-6
+        if not same and abs(lo_r + hi_l) < 1e-6 and abs(hi_r + lo_l) < 1e-6:
+            out[ml] = {j: (-g, o) for j, (g, o) in cl.items()}
+            turned.append(ml)
+    if turned:
+        notes.append(
+            f"left hand motors {turned} turned (motor = -joint): their range was the right's negated"
+        )
+    return {"right": motors["right"], "left": out}
+
+
 def _spec(tree: UrdfTree, name: str, hands, arm_joints, motors) -> tuple[dict, list[str]]:
     world = tree.link_poses()  # the new root's frame
     kps = _keypoints(tree, arm_joints, hands, world)
     actions, arms, hand_motors, limits, notes = [], {}, {}, {}, []
+    motors = _match_hands(tree, motors, notes)
     for s in SIDES:
         for j in arm_joints[s]:
             actions.append(j)
