@@ -240,6 +240,39 @@ def model_speed(records: Records) -> str:
     return _md(head, rows) + _source(used)
 
 
+@table("imitate-soak")
+def imitate_soak(records: Records) -> str:
+    """`benchmarks/imitate_soak.py`: memory and latency over a long stream, newest per CPU kind."""
+    rows, used = [], []
+    for rec in newest(records.get("imitate_soak", []), by_name=True):
+        f = rec["figures"]
+        rows.append(
+            [
+                rec["cpu_kind"],
+                f["frames"],
+                "on" if f.get("side_by_side_video") else "off",
+                f"{f['rss_mb_after_warmup']:.0f} -> {f['rss_mb_end']:.0f} ({f['rss_growth_mb']:+.1f})",
+                f"{f['latency_ms_median_first']:.1f} -> {f['latency_ms_median_last']:.1f} "
+                f"({f['latency_drift']:.2f}x)",
+                f"{f['loop_fps_first']:.1f} -> {f['loop_fps_last']:.1f}",
+                "yes" if f.get("passed") else "no",
+            ]
+        )
+        used.append(rec)
+    if not rows:
+        return "_No record yet: `python benchmarks/imitate_soak.py --run RUN --frames 10000 --record`._\n"
+    head = [
+        "CPU kind",
+        "frames",
+        "video",
+        "RSS MB, after warm-up -> end (growth)",
+        "median latency ms, first -> last window (drift)",
+        "loop frames/s, first -> last",
+        "flat and no drift",
+    ]
+    return _md(head, rows) + _source(used)
+
+
 @table("imitate-speed")
 def imitate_speed(records: Records) -> str:
     """`dirigent imitate` end to end, newest per CPU kind and setting."""

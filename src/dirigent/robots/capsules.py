@@ -100,6 +100,30 @@ def link_points(tree: UrdfTree, folder: Path) -> dict[str, np.ndarray]:
     return out
 
 
+def _volume(c: Capsule) -> float:
+    length = float(np.linalg.norm(np.subtract(c.b, c.a)))
+    return np.pi * c.radius**2 * (length + 4.0 / 3.0 * c.radius)
+
+
+def fit_link(points: np.ndarray, link: str, max_parts: int = 4) -> list[Capsule]:
+    """One capsule, or up to `max_parts` fitted to k-means clusters of the points when that covers them with
+    clearly less volume (a wide torso as one capsule is a fat sphere that flags an arm in front of it)."""
+    from scipy.cluster.vq import kmeans2
+
+    best = [fit(points, link)]
+    best_cost = _volume(best[0])
+    if len(points) < 8 * max_parts:
+        return best
+    for k in range(2, max_parts + 1):
+        _, labels = kmeans2(points, k, seed=np.random.default_rng(0), minit="++")
+        parts = [points[labels == i] for i in range(k) if (labels == i).sum() >= 4]
+        caps = [fit(p, link) for p in parts]
+        cost = sum(_volume(c) for c in caps) * (1.0 + 0.1 * (k - 1))  # a part must pay for itself
+        if cost < 0.75 * best_cost:
+            best, best_cost = caps, cost
+    return best
+
+
 def fit(points: np.ndarray, link: str) -> Capsule:
     """The capsule along the points' principal axis that holds COVER % of them."""
     c = points.mean(0)
@@ -125,11 +149,42 @@ def _bodies(tree: UrdfTree) -> dict[str, int]:
     return body
 
 
+def _joint_hops(tree: UrdfTree):
+    """hops(a, b): movable joints on the tree path between links a and b."""
+
+    def up(link: str) -> list[tuple[str, int]]:
+        out, n = [(link, 0)], 0
+        while link in tree.by_child:
+            j = tree.by_child[link]
+            n += j.type != "fixed"
+            link = j.parent
+            out.append((link, n))
+        return out
+
+    def hops(a: str, b: str) -> int:
+        ua, ub = dict(up(a)), up(b)
+        for link, nb in ub:
+            if link in ua:
+                return ua[link] + nb
+        return 1 << 30
+
+    return hops
+
+
 def build_model(robot: Any, tree: UrdfTree, seed: int = 0) -> dict:
     """The collision.json content for `robot` (its spec's URDF, parsed as `tree`)."""
     folder = robot.urdf_path.parent
-    caps = {link: fit(p, link) for link, p in link_points(tree, folder).items() if link in robot.link_names}
+    caps: dict[str, Capsule] = {}
+    owner: dict[str, str] = {}  # capsule name -> link
+    for link, p in link_points(tree, folder).items():
+        if link not in robot.link_names:
+            continue
+        parts = fit_link(p, link)
+        for i, c in enumerate(parts):
+            name = link if len(parts) == 1 else f"{link}#{i}"
+            caps[name], owner[name] = c, link
     body = _bodies(tree)
+    hops = _joint_hops(tree)
     moving: set[str] = set()
     hand_of: dict[str, str] = {}
     for arm in robot.spec.arms:
@@ -143,15 +198,18 @@ def build_model(robot: Any, tree: UrdfTree, seed: int = 0) -> dict:
             adjacent.add(frozenset((body[j.parent], body[j.child])))
     names = sorted(caps)
     pairs = []
-    for i, a in enumerate(names):
-        for b in names[i + 1 :]:
+    for i, na in enumerate(names):
+        for nb in names[i + 1 :]:
+            a, b = owner[na], owner[nb]
             if a not in moving and b not in moving:
                 continue
             if body[a] == body[b] or frozenset((body[a], body[b])) in adjacent:
                 continue
             if a in hand_of and hand_of.get(b) == hand_of[a]:
                 continue
-            pairs.append((a, b))
+            if hops(a, b) <= 2:  # two joints apart on one chain (upper arm and forearm at the elbow)
+                continue
+            pairs.append((na, nb))
     model = {"capsules": {n: caps[n].as_dict() for n in names}, "pairs": [list(p) for p in pairs]}
     if not pairs:
         return model
