@@ -32,6 +32,11 @@ def test_talos_end_to_end(talos: Path, tmp_path: Path, capsys):
     assert main([*record, "--recordings", "1", "--seconds", "3", "--resolution", "64"]) == 0
     meta = load_meta(data)
     assert meta.n_actions == 16 and meta.n_frames > 50
+    # The robot's simulated demonstrations keep clear of its body (the importer placed the boxes so).
+    from dirigent.data.meta import dataset_robot
+    from dirigent.inference.collision import SelfCollision
+
+    assert SelfCollision(dataset_robot(meta)).check(meta.read_column("action")).free.all()
     run = tmp_path / "run"
     train = ["train", "--data", str(data), "--out", str(run), "--split", "random", "--epochs", "1"]
     assert main([*train, "--batch-size", "8", "--max-steps", "3", *TINY]) == 0

@@ -423,7 +423,7 @@ def _write(
     model = build_model(first, tree)
     save(model, out / "collision.json")
     spec["collision"] = "collision.json"
-    spec["sim"], sim_notes = sim_setup(first, tree, arm_joints, hands)
+    spec["sim"], sim_notes = sim_setup(first, tree, arm_joints, hands, model)
     decisions.extend(sim_notes)
     checks.append("the sim boxes (robot.yaml sim.boxes) are where the robot should move in a recording")
     (out / "robot.yaml").write_text(header + yaml.safe_dump(spec, sort_keys=False, width=110))
@@ -484,8 +484,63 @@ def _reach_error(robot, arm: str, goals: np.ndarray, starts: int = 8, iterations
     return err.reshape(len(goals), starts).min(1).values.numpy()
 
 
+def _demo_free(robot, boxes: dict, collision: dict | None, n: int = 4) -> float:
+    """The share of n^3 mirrored box points, reached by both arms at once from the box centre's posture (as
+    the simulator's IK does), that the collision model calls free."""
+    import torch
+
+    if collision is None:
+        return 1.0
+    from .capsules import CapsuleChecker
+
+    q = robot.mid_configuration().double().repeat(n**3, 1)
+    g = np.linspace(0.0, 1.0, n)
+    unit = np.array([[a, b, c] for a in g for b in g for c in g])
+    for s in SIDES:
+        lo, hi = (np.array(v) for v in boxes[s])
+        u = unit.copy()
+        if s == "left":
+            u[:, 1] = 1 - u[:, 1]  # the mirrored point: inner edge with inner edge
+        idx = robot.arm_joint_indices(s)
+        q[:, idx] = torch.as_tensor(_posture_solve(robot, s, lo + u * (hi - lo), (lo + hi) / 2))
+    gaps = CapsuleChecker(robot, collision).gaps(q.float())
+    return float((gaps.min(dim=1).values >= 0.01).float().mean())
+
+
+def _posture_solve(
+    robot, arm: str, goals: np.ndarray, centre: np.ndarray, iterations: int = 60
+) -> np.ndarray:
+    """[G, dof] arm joints reaching goals from the posture that reaches the box centre from mid-limits."""
+    import torch
+
+    chain = robot.arm_chain(arm).to(dtype=torch.float64)
+    idx = robot.arm_joint_indices(arm)
+    low, high = (t[idx].double() for t in robot.limits)
+    eye = torch.eye(len(idx), dtype=torch.float64)
+
+    def lm(goal: torch.Tensor, q: torch.Tensor, rest: torch.Tensor, w: float, its: int) -> torch.Tensor:
+        for _ in range(its):
+            J, m = chain.jacobian(q, ret_eef_pose=True)
+            Jp = J[:, :3]
+            e = goal - m[:, :3, 3]
+            A = Jp.transpose(1, 2) @ Jp + (w + 1e-4) * eye
+            step = torch.linalg.solve(A, (Jp.transpose(1, 2) @ e[..., None])[..., 0] + w * (rest - q))
+            q = torch.clamp(q + step, low, high)
+        return q
+
+    mid = ((low + high) / 2)[None]
+    rest = lm(torch.as_tensor(centre, dtype=torch.float64)[None], mid, mid, 1e-4, 200)
+    g = torch.as_tensor(goals, dtype=torch.float64)
+    r = rest.expand(len(g), -1)
+    return lm(g, r.clone(), r, 5e-4, iterations).numpy()
+
+
 def sim_setup(
-    robot, tree: UrdfTree, arm_joints: dict[str, list[str]], hands: dict[str, str]
+    robot,
+    tree: UrdfTree,
+    arm_joints: dict[str, list[str]],
+    hands: dict[str, str],
+    collision: dict | None = None,
 ) -> tuple[dict, list[str]]:
     """The spec's `sim` section: NICOL's boxes scaled by the arm's length, shrunk until 20k random arm
     poses reach every corner (within 3 % of the arm's length); the person mirrors each arm."""
@@ -493,7 +548,7 @@ def sim_setup(
 
     zero = robot.link_poses(torch.zeros(1, robot.n_actions, dtype=torch.float64))
     pos = {k: v[0, :3, 3].numpy() for k, v in zero.items()}
-    boxes, points, shoulders, notes = {}, {}, {}, []
+    points, shoulders, lengths = {}, {}, {}
     for s in SIDES:
         joints = arm_joints[s]
         pts = [
@@ -503,28 +558,47 @@ def sim_setup(
             hands[s],
         ]
         points[s], shoulders[s] = pts, pts[0]
-        length = sum(np.linalg.norm(pos[b] - pos[a]) for a, b in zip(pts, pts[1:], strict=False))
-        sh = pos[pts[0]]
-        out = -1.0 if s == "right" else 1.0
-        y = sorted(sh[1] + out * np.array(BOX_OUT) * length)
-        lo = np.array([sh[0] + BOX_AHEAD[0] * length, y[0], sh[2] + BOX_UP[0] * length])
-        hi = np.array([sh[0] + BOX_AHEAD[1] * length, y[1], sh[2] + BOX_UP[1] * length])
-        for shrink in range(8):
-            c, h = (lo + hi) / 2, (hi - lo) / 2 * 0.9**shrink
-            corners = np.array(
-                [c + h * np.array([a, b, d]) for a in (-1, 1) for b in (-1, 1) for d in (-1, 1)]
+        lengths[s] = sum(np.linalg.norm(pos[b] - pos[a]) for a, b in zip(pts, pts[1:], strict=False))
+    best = None
+    # Moved outwards and forwards until the robot's own demonstration poses keep clear of its body (the
+    # collision model): a short arm's box, scaled from NICOL's, can pass through the chest.
+    for step in range(6):
+        boxes, notes = {}, []
+        for s in SIDES:
+            length, sh = lengths[s], pos[points[s][0]]
+            out = -1.0 if s == "right" else 1.0
+            y = sorted(sh[1] + out * (np.array(BOX_OUT) + 0.08 * step) * length)
+            ahead = np.array(BOX_AHEAD) + 0.05 * step
+            lo = np.array([sh[0] + ahead[0] * length, y[0], sh[2] + BOX_UP[0] * length])
+            hi = np.array([sh[0] + ahead[1] * length, y[1], sh[2] + BOX_UP[1] * length])
+            for shrink in range(8):
+                c, h = (lo + hi) / 2, (hi - lo) / 2 * 0.9**shrink
+                corners = np.array(
+                    [c + h * np.array([a, b, d]) for a in (-1, 1) for b in (-1, 1) for d in (-1, 1)]
+                )
+                if (_reach_error(robot, s, np.concatenate([corners, c[None]])) < 0.005).all():
+                    break
+            else:
+                raise ValueError(f"{tree.path}: the {s} arm cannot reach a box in front of its shoulder")
+            boxes[s] = [[float(v) for v in c - h], [float(v) for v in c + h]]
+            notes.append(
+                f"sim {s} box: {np.round(c - h, 3).tolist()} - {np.round(c + h, 3).tolist()} m "
+                f"(arm {length:.2f} m"
+                + (f", shrunk to {0.9**shrink:.0%}" if shrink else "")
+                + (
+                    f", moved out by {0.08 * step:.2f} and forward by {0.05 * step:.2f} arm lengths"
+                    if step
+                    else ""
+                )
+                + f"); the person sees {points[s]}"
             )
-            if (_reach_error(robot, s, np.concatenate([corners, c[None]])) < 0.005).all():
-                break
-        else:
-            raise ValueError(f"{tree.path}: the {s} arm cannot reach a box in front of its shoulder")
-        boxes[s] = [[float(v) for v in c - h], [float(v) for v in c + h]]
-        notes.append(
-            f"sim {s} box: {np.round(c - h, 3).tolist()} - {np.round(c + h, 3).tolist()} m "
-            f"(arm {length:.2f} m"
-            + (f", shrunk to {0.9**shrink:.0%}" if shrink else "")
-            + f"); the person sees {pts}"
-        )
+        free = _demo_free(robot, boxes, collision)
+        if best is None or free > best[0]:
+            best = (free, boxes, notes)
+        if free >= 0.99:
+            break
+    free, boxes, notes = best
+    notes.append(f"sim: {free:.0%} of demonstration poses over the boxes keep clear of the robot's body")
     motors = [m for s in SIDES for m in robot.spec.arms[SIDES.index(s)].hand_motors]
     low, high = (t.numpy() for t in robot.limits)
     rest = {
