@@ -80,7 +80,8 @@ def newest(records: list[dict[str, Any]], by_name: bool = False) -> list[dict[st
 
 
 def _demo_records(records: Records) -> list[dict[str, Any]]:
-    return [r for r in newest(records.get("demo", [])) if not _named(r)]
+    # make demo's own records (NICOL) only: named ones (demo --robot's robot-NAME) have their own table
+    return newest([r for r in records.get("demo", []) if not _named(r)])
 
 
 def _group(groups: dict[str, Any], prefix: str) -> tuple[str, dict[str, Any]] | None:
