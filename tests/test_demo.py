@@ -80,7 +80,7 @@ def test_auto_preset_takes_small_where_cpu_gets_too_few_epochs(monkeypatch):
     monkeypatch.setattr("torch.cuda.is_available", lambda: False)
     timed = []
 
-    def fake_calibrate(preset, recipe, batch_size, seconds=20.0):
+    def fake_calibrate(preset, recipe, batch_size, seconds=20.0, robot="nicol"):
         timed.append(preset)
         rate = rates[preset]
         return {"preset": preset, "recipe": recipe, "batch_size": 16, "samples_per_s": rate, "cpu": {}}
