@@ -492,10 +492,6 @@ def demo(cfg: DemoConfig) -> Path:
     table = _metrics_table(groups, paper=paper)
     report.mkdir(parents=True, exist_ok=True)
     write_text_atomic(report / "metrics.md", table)
-    write_json_atomic(
-        report / "metrics.json",
-        {"groups": groups, "run_metrics": metrics, "demo": to_dict(cfg), "plan": plan},
-    )
     figures = []
     for png in sorted((run / "figures").glob("*.png")):
         shutil.copy2(png, report / png.name)

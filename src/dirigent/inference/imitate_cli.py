@@ -338,7 +338,7 @@ def _run(args: argparse.Namespace, stop: _Stop) -> int:
             from dirigent.robots import load_robot
 
             robot = load_robot(args.robot)
-            _collision_checker(args, robot)  # refuse a robot without a collision model before the detector
+            collision = _collision_checker(args, robot)  # refused here, before the detector
             try:
                 detector = StreamDetector(args.pose_env)
             except DatasetError as e:
@@ -361,7 +361,8 @@ def _run(args: argparse.Namespace, stop: _Stop) -> int:
         names = list(robot.action_names) if imitator is None else imitator.action_names
         initial = _initial(args.initial, names)
         monitor, hold = _monitor(args, robot)
-        collision = _collision_checker(args, robot)
+        if args.method != "retarget":
+            collision = _collision_checker(args, robot)
         source = open_source(
             video=args.video,
             camera=args.camera,

@@ -10,6 +10,7 @@ MoveIt's setup assistant disables them). `inference/collision.py` checks command
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -60,10 +61,11 @@ def segment_distance(p1: torch.Tensor, q1: torch.Tensor, p2: torch.Tensor, q2: t
     return (p1 + d1 * s[..., None] - p2 - d2 * t[..., None]).norm(dim=-1)
 
 
-def _shape_points(shape: Any, folder: Path) -> np.ndarray | None:
+def _shape_points(shape: Any, mesh_path: Callable[[Any], Path]) -> np.ndarray | None:
+    """[N, 3] points on a URDF <mesh> (its vertices) or primitive, in its own frame."""
     if shape.tag == "mesh":
         scale = np.array([float(v) for v in shape.get("scale", "1 1 1").split()])
-        return vertices(folder / shape.get("filename"), scale)
+        return vertices(mesh_path(shape), scale)
     if shape.tag == "box":
         s = np.array([float(v) for v in shape.get("size").split()]) / 2
         g = np.linspace(-1, 1, 5)
@@ -81,16 +83,19 @@ def _shape_points(shape: Any, folder: Path) -> np.ndarray | None:
     return None
 
 
-def link_points(tree: UrdfTree, folder: Path) -> dict[str, np.ndarray]:
-    """link -> [N, 3] points of its collision geometry (else visual), in the link's frame."""
+def link_points(
+    tree: UrdfTree, mesh_path: Callable[[Any], Path], kinds: tuple[str, ...] = ("collision", "visual")
+) -> dict[str, np.ndarray]:
+    """link -> [N, 3] points of its first geometry of `kinds` (collision, else visual), in the link's frame;
+    `mesh_path(<mesh>)` is the file a <mesh> element names."""
     out = {}
     for name, link in tree.links.items():
-        for kind in ("collision", "visual"):
+        for kind in kinds:
             pts = []
             for part in link.findall(kind):
                 geom = part.find("geometry")
                 shape = geom[0] if geom is not None and len(geom) else None
-                p = None if shape is None else _shape_points(shape, folder)
+                p = None if shape is None else _shape_points(shape, mesh_path)
                 if p is not None and len(p):
                     T = origin_matrix(part.find("origin"))
                     pts.append(p @ T[:3, :3].T + T[:3, 3])
@@ -176,7 +181,7 @@ def build_model(robot: Any, tree: UrdfTree, seed: int = 0) -> dict:
     folder = robot.urdf_path.parent
     caps: dict[str, Capsule] = {}
     owner: dict[str, str] = {}  # capsule name -> link
-    for link, p in link_points(tree, folder).items():
+    for link, p in link_points(tree, lambda m: folder / m.get("filename")).items():
         if link not in robot.link_names:
             continue
         parts = fit_link(p, link)

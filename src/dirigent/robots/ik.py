@@ -66,9 +66,9 @@ SETUPS = {
 def robot_setup(robot) -> RobotSetup:
     """The built-in setup of NICOL / NICO, or the one in the robot's spec (`sim:`, which `robots import`
     writes)."""
-    if robot.name in SETUPS and getattr(robot.spec, "sim", None) is None:
-        return SETUPS[robot.name]
     sim = getattr(getattr(robot, "spec", None), "sim", None)
+    if sim is None and robot.name in SETUPS:
+        return SETUPS[robot.name]
     if sim is None:
         raise ValueError(
             f"no simulated recording setup for robot {robot.name!r}: built in for {sorted(SETUPS)}; a spec "

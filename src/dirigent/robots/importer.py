@@ -14,6 +14,7 @@ Meshes are copied (Collada converted to STL once). Nothing is written until ever
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import math
@@ -26,8 +27,9 @@ import numpy as np
 import yaml
 from scipy.spatial.transform import Rotation
 
-from .meshes import bring, face_count, vertices
-from .urdf_tree import UrdfTree, origin_matrix
+from .capsules import CapsuleChecker, build_model, link_points, save
+from .meshes import bring, face_count
+from .urdf_tree import UrdfTree
 
 SIDES = ("right", "left")
 HAND_WORDS = {"hand", "palm", "gripper"}
@@ -192,28 +194,11 @@ def _camera(tree: UrdfTree, opts: ImportOptions, arm_links: set[str]) -> tuple[s
 
 
 def _geometry_points(tree: UrdfTree, poses: dict[str, np.ndarray], files: dict[int, Path]) -> np.ndarray:
-    """[N, 3] points on the visual geometry at `poses` (mesh vertices, primitive extremes)."""
-    pts = []
-    for lname, link in tree.links.items():
-        for vis in link.findall("visual"):
-            T = poses[lname] @ origin_matrix(vis.find("origin"))
-            geom = vis.find("geometry")
-            shape = geom[0] if geom is not None and len(geom) else None
-            if shape is None:
-                continue
-            if shape.tag == "mesh":
-                scale = np.array([float(v) for v in shape.get("scale", "1 1 1").split()])
-                v = vertices(files[id(shape)], scale)
-            elif shape.tag == "box":
-                s = np.array([float(v) for v in shape.get("size").split()]) / 2
-                v = np.array([[a, b, c] for a in (-1, 1) for b in (-1, 1) for c in (-1, 1)]) * s
-            elif shape.tag in ("sphere", "cylinder"):
-                r = float(shape.get("radius"))
-                h = float(shape.get("length", 2 * r)) / 2
-                v = np.array([[a * r, b * r, c * h] for a in (-1, 1) for b in (-1, 1) for c in (-1, 1)])
-            else:
-                continue
-            pts.append(v @ T[:3, :3].T + T[:3, 3])
+    """[N, 3] points on the visual geometry at `poses` (mesh vertices, primitive surface points)."""
+    pts = [
+        p @ poses[link][:3, :3].T + poses[link][:3, 3]
+        for link, p in link_points(tree, lambda m: files[id(m)], kinds=("visual",)).items()
+    ]
     return np.concatenate(pts) if pts else np.zeros((0, 3))
 
 
@@ -329,126 +314,74 @@ def import_urdf(urdf: str | Path, out: str | Path, opts: ImportOptions | None = 
 
     # Write: meshes, URDF, spec, provenance.
     final = out
-    if final.exists() and any(final.iterdir()) and not (final / "import.json").exists():
-        raise ValueError(f"{final}: exists and is not a robot folder made by `robots import`; choose another")
-    # Everything is written into a sibling folder first and moved into place at the end: an interrupted
-    # or failed import leaves the old folder (or none), never half of one.
-    out = final.parent / f".{final.name}.partial"
-    if out.exists():
-        shutil.rmtree(out)
-    (out / "meshes").mkdir(parents=True)
-    try:
-        return _write(
-            tree,
-            out,
-            final,
-            opts,
-            files,
-            hands,
-            torso,
-            arm_joints,
-            motors,
-            locks,
-            world,
-            T_root,
-            cam_link,
-            T_cam,
-            decisions,
-            checks,
-            src,
+    with _staged(final) as out:
+        top = _common_dir([files[k] for k in files])
+        faces = {f: face_count(f) for f in set(files.values())}
+        total = sum(faces.values())
+        budget: dict[Path, int | None] = dict.fromkeys(faces)
+        if opts.max_faces is not None and total > opts.max_faces:
+            budget = {f: max(200, int(opts.max_faces * n / total)) for f, n in faces.items()}
+        written: dict[Path, Path] = {}
+        for _, _, m in tree.mesh_elements():
+            f = files[id(m)]
+            if f not in written:
+                written[f] = bring(f, out / "meshes" / f.relative_to(top), budget[f])
+            m.set("filename", written[f].relative_to(out).as_posix())
+        converted = sum(1 for a, b in written.items() if a.suffix.lower() != b.suffix.lower())
+        after = sum(face_count(p) for p in written.values())
+        decisions.append(
+            f"meshes: {len(written)} files copied to meshes/"
+            + (f", {converted} converted to STL" if converted else "")
+            + (f", decimated from {total:,} to {after:,} faces (--max-faces)" if after < total else "")
         )
-    finally:
-        if out.exists():
-            shutil.rmtree(out)
 
+        for j, v in locks.items():
+            tree.lock(j, v)
+        tree.drop_mimic_tags()
+        old_root = tree.root
+        tree.add_root(BASE, T_root)
+        tree.add_link(CAMERA, cam_link, np.linalg.inv(world[cam_link]) @ T_cam)
+        tree.write(out / "robot.urdf")
 
-def _write(
-    tree,
-    out,
-    final,
-    opts,
-    files,
-    hands,
-    torso,
-    arm_joints,
-    motors,
-    locks,
-    world,
-    T_root,
-    cam_link,
-    T_cam,
-    decisions,
-    checks,
-    src,
-) -> ImportResult:
-    """The writing half of `import_urdf` (into `out`, moved to `final` at the end)."""
-    top = _common_dir([files[k] for k in files])
-    faces = {f: face_count(f) for f in set(files.values())}
-    total = sum(faces.values())
-    budget: dict[Path, int | None] = dict.fromkeys(faces)
-    if opts.max_faces is not None and total > opts.max_faces:
-        budget = {f: max(200, int(opts.max_faces * n / total)) for f, n in faces.items()}
-    written: dict[Path, Path] = {}
-    for _, _, m in tree.mesh_elements():
-        f = files[id(m)]
-        if f not in written:
-            written[f] = bring(f, out / "meshes" / f.relative_to(top), budget[f])
-        m.set("filename", written[f].relative_to(out).as_posix())
-    converted = sum(1 for a, b in written.items() if a.suffix.lower() != b.suffix.lower())
-    after = sum(face_count(p) for p in written.values())
-    decisions.append(
-        f"meshes: {len(written)} files copied to meshes/"
-        + (f", {converted} converted to STL" if converted else "")
-        + (f", decimated from {total:,} to {after:,} faces (--max-faces)" if after < total else "")
-    )
+        name = opts.name or re.sub(r"[^a-z0-9_-]+", "_", tree.name.lower()).strip("_") or "robot"
+        spec, limit_notes = _spec(tree, name, hands, arm_joints, motors)
+        checks.extend(limit_notes)
+        header = f"# {name}: imported by `dirigent robots import` from {src.name} (see import.json)\n"
 
-    for j, v in locks.items():
-        tree.lock(j, v)
-    tree.drop_mimic_tags()
-    old_root = tree.root
-    tree.add_root(BASE, T_root)
-    tree.add_link(CAMERA, cam_link, np.linalg.inv(world[cam_link]) @ T_cam)
-    tree.write(out / "robot.urdf")
+        def write_spec() -> None:
+            (out / "robot.yaml").write_text(header + yaml.safe_dump(spec, sort_keys=False, width=110))
 
-    name = opts.name or re.sub(r"[^a-z0-9_-]+", "_", tree.name.lower()).strip("_") or "robot"
-    spec, limit_notes = _spec(tree, name, hands, arm_joints, motors)
-    checks.extend(limit_notes)
-    header = f"# {name}: imported by `dirigent robots import` from {src.name} (see import.json)\n"
-    (out / "robot.yaml").write_text(header + yaml.safe_dump(spec, sort_keys=False, width=110))
+        write_spec()
 
-    from .capsules import build_model, save
-    from .robot import load_robot
+        from .robot import load_robot
 
-    first = load_robot(out / "robot.yaml")
-    model = build_model(first, tree)
-    save(model, out / "collision.json")
-    spec["collision"] = "collision.json"
-    spec["sim"], sim_notes = sim_setup(first, tree, arm_joints, hands, model)
-    decisions.extend(sim_notes)
-    checks.append("the sim boxes (robot.yaml sim.boxes) are where the robot should move in a recording")
-    (out / "robot.yaml").write_text(header + yaml.safe_dump(spec, sort_keys=False, width=110))
-    dropped = ", ".join(f"{v} {k}" for k, v in model.get("dropped_pairs", {}).items())
-    decisions.append(
-        f"self-collision: {len(model['capsules'])} capsules fitted to the links' collision geometry, "
-        f"{len(model['pairs'])} pairs checked" + (f" (dropped: {dropped})" if dropped else "")
-    )
-    info = {
-        "source": str(src),
-        "source_sha256": _sha256(src),
-        "name": name,
-        "hands": hands,
-        "torso": torso,
-        "locks": locks,
-        "root": {"link": BASE, "old_root": old_root, "T_old_root": T_root.tolist()},
-        "camera": {"link": CAMERA, "at": cam_link, "offset": list(opts.camera_offset)},
-        "decisions": decisions,
-        "checks": checks,
-    }
-    (out / "import.json").write_text(json.dumps(info, indent=2) + "\n")
-    load_robot(out / "robot.yaml")  # the spec checks itself against the URDF
-    if final.exists():
-        shutil.rmtree(final)
-    out.rename(final)
+        first = load_robot(out / "robot.yaml")
+        model = build_model(first, tree)
+        save(model, out / "collision.json")
+        spec["collision"] = "collision.json"
+        spec["sim"], sim_notes = sim_setup(first, tree, arm_joints, hands, model)
+        decisions.extend(sim_notes)
+        checks.append("the sim boxes (robot.yaml sim.boxes) are where the robot should move in a recording")
+        write_spec()
+        dropped = ", ".join(f"{v} {k}" for k, v in model.get("dropped_pairs", {}).items())
+        decisions.append(
+            f"self-collision: {len(model['capsules'])} capsules fitted to the links' collision geometry, "
+            f"{len(model['pairs'])} pairs checked" + (f" (dropped: {dropped})" if dropped else "")
+        )
+        info = {
+            "source": str(src),
+            "source_sha256": _sha256(src),
+            "name": name,
+            "hands": hands,
+            "torso": torso,
+            "locks": locks,
+            "root": {"link": BASE, "old_root": old_root, "T_old_root": T_root.tolist()},
+            "camera": {"link": CAMERA, "at": cam_link, "offset": list(opts.camera_offset)},
+            "decisions": decisions,
+            "checks": checks,
+        }
+        (out / "import.json").write_text(json.dumps(info, indent=2) + "\n")
+        load_robot(out / "robot.yaml")  # the spec checks itself against the URDF
     return ImportResult(final / "robot.yaml", decisions, checks, info)
 
 
@@ -463,24 +396,38 @@ def _point(tree: UrdfTree, arm: list[str], word: str, fallback: int) -> str:
     return hits[0] if hits else links[fallback]
 
 
-def _reach_error(robot, arm: str, goals: np.ndarray, starts: int = 8, iterations: int = 80) -> np.ndarray:
-    """[G] the smallest position error (m) IK reaches for each goal from `starts` random arm poses."""
+def _arm_lm(robot, arm: str, goal, q, rest, weight: float, damping: float, iterations: int):
+    """Damped least squares on one arm's end-effector position with a pull of `weight` towards `rest`
+    (float64 tensors [G, dof]); returns the joints and their position error [G]."""
     import torch
 
     chain = robot.arm_chain(arm).to(dtype=torch.float64)
     idx = robot.arm_joint_indices(arm)
     low, high = (t[idx].double() for t in robot.limits)
-    g = torch.as_tensor(goals, dtype=torch.float64).repeat_interleave(starts, 0)
-    gen = torch.Generator().manual_seed(0)
-    q = low + torch.rand(len(g), len(idx), generator=gen, dtype=torch.float64) * (high - low)
     eye = torch.eye(len(idx), dtype=torch.float64)
     for _ in range(iterations):
         J, m = chain.jacobian(q, ret_eef_pose=True)
-        e = g - m[:, :3, 3]
         Jp = J[:, :3]
-        step = torch.linalg.solve(Jp.transpose(1, 2) @ Jp + 1e-3 * eye, (Jp.transpose(1, 2) @ e[..., None]))
-        q = torch.clamp(q + step[..., 0], low, high)
-    err = (g - chain.forward_kinematics(q).get_matrix()[:, :3, 3]).norm(dim=1)
+        e = goal - m[:, :3, 3]
+        A = Jp.transpose(1, 2) @ Jp + damping * eye
+        q = torch.clamp(
+            q + torch.linalg.solve(A, (Jp.transpose(1, 2) @ e[..., None])[..., 0] + weight * (rest - q)),
+            low,
+            high,
+        )
+    err = (goal - chain.forward_kinematics(q).get_matrix()[:, :3, 3]).norm(dim=1)
+    return q, err
+
+
+def _reach_error(robot, arm: str, goals: np.ndarray, starts: int = 8, iterations: int = 80) -> np.ndarray:
+    """[G] the smallest position error (m) IK reaches for each goal from `starts` random arm poses."""
+    import torch
+
+    low, high = (t[robot.arm_joint_indices(arm)].double() for t in robot.limits)
+    g = torch.as_tensor(goals, dtype=torch.float64).repeat_interleave(starts, 0)
+    gen = torch.Generator().manual_seed(0)
+    q = low + torch.rand(len(g), len(low), generator=gen, dtype=torch.float64) * (high - low)
+    _, err = _arm_lm(robot, arm, g, q, q, 0.0, 1e-3, iterations)
     return err.reshape(len(goals), starts).min(1).values.numpy()
 
 
@@ -491,8 +438,6 @@ def _demo_free(robot, boxes: dict, collision: dict | None, n: int = 4) -> float:
 
     if collision is None:
         return 1.0
-    from .capsules import CapsuleChecker
-
     q = robot.mid_configuration().double().repeat(n**3, 1)
     g = np.linspace(0.0, 1.0, n)
     unit = np.array([[a, b, c] for a in g for b in g for c in g])
@@ -510,29 +455,18 @@ def _demo_free(robot, boxes: dict, collision: dict | None, n: int = 4) -> float:
 def _posture_solve(
     robot, arm: str, goals: np.ndarray, centre: np.ndarray, iterations: int = 60
 ) -> np.ndarray:
-    """[G, dof] arm joints reaching goals from the posture that reaches the box centre from mid-limits."""
+    """[G, dof] arm joints reaching goals from the posture that reaches the box centre from mid-limits (the
+    way robots/ik.py PostureIK poses a recording, orientation left free)."""
     import torch
 
-    chain = robot.arm_chain(arm).to(dtype=torch.float64)
-    idx = robot.arm_joint_indices(arm)
-    low, high = (t[idx].double() for t in robot.limits)
-    eye = torch.eye(len(idx), dtype=torch.float64)
-
-    def lm(goal: torch.Tensor, q: torch.Tensor, rest: torch.Tensor, w: float, its: int) -> torch.Tensor:
-        for _ in range(its):
-            J, m = chain.jacobian(q, ret_eef_pose=True)
-            Jp = J[:, :3]
-            e = goal - m[:, :3, 3]
-            A = Jp.transpose(1, 2) @ Jp + (w + 1e-4) * eye
-            step = torch.linalg.solve(A, (Jp.transpose(1, 2) @ e[..., None])[..., 0] + w * (rest - q))
-            q = torch.clamp(q + step, low, high)
-        return q
-
+    low, high = (t[robot.arm_joint_indices(arm)].double() for t in robot.limits)
     mid = ((low + high) / 2)[None]
-    rest = lm(torch.as_tensor(centre, dtype=torch.float64)[None], mid, mid, 1e-4, 200)
+    c = torch.as_tensor(centre, dtype=torch.float64)[None]
+    rest, _ = _arm_lm(robot, arm, c, mid, mid, 1e-4, 2e-4, 200)
     g = torch.as_tensor(goals, dtype=torch.float64)
     r = rest.expand(len(g), -1)
-    return lm(g, r.clone(), r, 5e-4, iterations).numpy()
+    q, _ = _arm_lm(robot, arm, g, r.clone(), r, 5e-4, 6e-4, iterations)
+    return q.numpy()
 
 
 def sim_setup(
@@ -613,6 +547,26 @@ def sim_setup(
         "hand_rest": rest,
     }
     return sim, notes
+
+
+@contextlib.contextmanager
+def _staged(final: Path):
+    """A sibling folder to write the robot folder into, moved to `final` when the block ends without an
+    error: an interrupted or failed import leaves the old folder (or none), never half of one."""
+    if final.exists() and any(final.iterdir()) and not (final / "import.json").exists():
+        raise ValueError(f"{final}: exists and is not a robot folder made by `robots import`; choose another")
+    work = final.parent / f".{final.name}.partial"
+    if work.exists():
+        shutil.rmtree(work)
+    (work / "meshes").mkdir(parents=True)
+    try:
+        yield work
+        if final.exists():
+            shutil.rmtree(final)
+        work.rename(final)
+    finally:
+        if work.exists():
+            shutil.rmtree(work)
 
 
 def _common_dir(paths: list[Path]) -> Path:
