@@ -29,6 +29,13 @@ VARIANTS: dict[str, list[str]] = {
     "frozen": ["--freeze-image-encoder"],
     "lowlr": ["--lr", "5e-5"],
     "frozen-lowlr": ["--freeze-image-encoder", "--lr", "5e-5"],
+    # rehearsal: half of the training frames from --replay (a recording of some pretraining bodies)
+    "replay": ["--replay", "{replay}", "--replay-fraction", "0.5"],
+    "l2sp": ["--l2-sp", "50"],  # pulled back 2.5 % a step at the peak lr (5e-4 x 50)
+    "replay-l2sp": ["--replay", "{replay}", "--replay-fraction", "0.5", "--l2-sp", "50"],
+    # WiSE-FT: the saved weights are the mean of the fine-tuned and the pretrained ones
+    "wise": ["--wise-ft", "0.5"],
+    "replay-wise": ["--replay", "{replay}", "--replay-fraction", "0.5", "--wise-ft", "0.5"],
 }
 UNSEEN = "participant-09"
 SPLIT = f"person={UNSEEN}+random"
@@ -68,6 +75,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--minutes", type=float, default=10.0, help="fine-tuning budget per variant")
     ap.add_argument("--variants", default="full,frozen,lowlr", help=f"comma list of {sorted(VARIANTS)}")
     ap.add_argument("--steps", type=int, default=None, help="step count (default: timed, full variant)")
+    ap.add_argument("--replay", type=Path, default=None, help="the replay variants' dataset (--replay)")
     ap.add_argument("--record", action="store_true", help="write a record: docs/results/finetune/")
     ap.add_argument("train_flags", nargs="*", help="after --: more `dirigent train` flags for every variant")
     args = ap.parse_args(argv)
@@ -75,6 +83,8 @@ def main(argv: list[str] | None = None) -> int:
     unknown = sorted(set(names) - set(VARIANTS))
     if unknown:
         ap.error(f"unknown variants {unknown}; choose from {sorted(VARIANTS)}")
+    if args.replay is None and any("{replay}" in VARIANTS[n] for n in names):
+        ap.error("the replay variants need --replay DATA (a recording of pretraining bodies)")
 
     from dirigent.cli import run_or_exit
     from dirigent.data import load_meta, make_split
@@ -105,14 +115,15 @@ def main(argv: list[str] | None = None) -> int:
         if name in result["variants"]:
             continue
         run = args.out / name
+        flags = [str(args.replay) if f == "{replay}" else f for f in VARIANTS[name]]
         argv_train = ["--data", str(args.data), "--split", SPLIT, "--preset", preset, "--recipe", "cpu",
                       "--epochs", "20", "--max-steps", str(steps), "--schedule-steps", str(steps),
                       "--seed", "0", "--init-from", str(args.init_from), "--no-calibrate",
-                      *args.train_flags, *VARIANTS[name]]  # fmt: skip
+                      *args.train_flags, *flags]  # fmt: skip
         train_within_budget(argv_train, run, args.minutes, lambda a: run_or_exit(a, "finetune"))
         state = training_state(run) or {}
         result["variants"][name] = {
-            "flags": VARIANTS[name],
+            "flags": flags,
             "minutes_budget": args.minutes,
             "steps": state.get("step"),
             "train_minutes": round(float(state.get("train_seconds", 0.0)) / 60, 2),

@@ -36,6 +36,7 @@ STATE = "training_state"
 OPTIMIZER_FILE = "optimizer_state.safetensors"
 RNG_FILE = "rng_state.safetensors"
 RAW_WEIGHTS_FILE = "train_weights.safetensors"  # with EMA: the trained (not averaged) weights
+EMA_WEIGHTS_FILE = "ema_weights.safetensors"  # with EMA and WiSE-FT: the EMA (the saved model is the mix)
 STATE_FILE = "training_state.json"
 
 
@@ -193,10 +194,13 @@ def save_checkpoint(
     rng_per_rank: list[dict[str, Any]],
     extra: dict[str, Any] | None = None,
     ema: Any = None,
+    ema_weights: list[torch.Tensor] | None = None,
 ) -> Path:
     """Write a whole checkpoint to `ckpt_dir` atomically (temporary folder + rename); returns `ckpt_dir`.
     With `ema` (an `EMA` of policy.network) the policy is saved with the averaged weights and the trained
-    ones go to training_state/train_weights.safetensors."""
+    ones go to training_state/train_weights.safetensors; `ema` may be any weight average with EMA's
+    `swapped` (a WiSE-FT mix), and `ema_weights` then the EMA's own weights (per policy.network parameter),
+    kept in training_state/ema_weights.safetensors for a resume."""
     ckpt_dir = Path(ckpt_dir)
     ckpt_dir.parent.mkdir(parents=True, exist_ok=True)
     tmp = ckpt_dir.parent / f".tmp-{ckpt_dir.name}-{os.getpid()}"
@@ -211,6 +215,10 @@ def save_checkpoint(
             save_file(raw, str(tmp / STATE / RAW_WEIGHTS_FILE))
             with ema.swapped(policy.network):
                 policy.save_pretrained(tmp / PRETRAINED)
+        if ema_weights is not None:
+            names = [n for n, _ in policy.network.named_parameters()]
+            shadow = {n: w.detach().cpu().contiguous() for n, w in zip(names, ema_weights, strict=True)}
+            save_file(shadow, str(tmp / STATE / EMA_WEIGHTS_FILE))
         tensors, opt_meta = optimizer_to_flat(optimizer.state_dict())
         save_file(tensors, str(tmp / STATE / OPTIMIZER_FILE))
         save_rng_file(tmp / STATE / RNG_FILE, rng_per_rank)
@@ -265,6 +273,8 @@ def load_training_state(
     opt_state = optimizer_from_flat(tensors, payload.pop("optimizer"))
     if (sdir / RAW_WEIGHTS_FILE).exists():
         payload["train_weights"], _ = _read_safetensors(sdir / RAW_WEIGHTS_FILE)
+    if (sdir / EMA_WEIGHTS_FILE).exists():
+        payload["ema_weights"], _ = _read_safetensors(sdir / EMA_WEIGHTS_FILE)
     rng = load_rng_file(sdir / RNG_FILE, rank)
     return state, opt_state, rng, payload
 

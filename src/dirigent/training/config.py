@@ -82,6 +82,21 @@ class TrainConfig:
     """Fine-tune with the image (condition) encoder's weights fixed, e.g. after --init-from a run pretrained
     on many bodies, so that a few people do not overwrite what it learned to see; the noisy path, the fusion
     and the head train."""
+    replay: Path | None = None
+    """Also train on frames of this dataset (same robot), mixed into every epoch: rehearsal of what
+    --init-from learned, for example a recording of some of its pretraining bodies (`dirigent demo`
+    records them from the bodies shipped with `nicol-sim`). Never validated or tested on."""
+    replay_fraction: float = 0.5
+    """With --replay: the share of the training frames that come from it (evenly spaced replay frames,
+    all of them if it has fewer)."""
+    l2_sp: float = 0.0
+    """With --init-from: after every step pull each trainable weight back toward its initial value by
+    lr x l2_sp x (w - w_init): L2-SP decoupled from Adam as AdamW decouples weight decay, so a fine-tune
+    stays near the pretrained weights (0: off)."""
+    wise_ft: float = 1.0
+    """With --init-from: save (and validate) wise_ft x the fine-tuned weights + (1 - wise_ft) x the
+    --init-from ones (WiSE-FT; training goes on from the fine-tuned weights; 1: off). 0.5 with --replay kept
+    new people's accuracy best at equal minutes (benchmarks/finetune.py)."""
     max_steps: int | None = None
     """Stop once the run has made this many optimizer steps in total (this invocation only; not inherited)."""
     time_budget: float | None = None
@@ -166,6 +181,18 @@ class TrainConfig:
             errors.append("freeze_image_encoder applies to the DIRIGENt network (model_kind dirigent)")
         if self.init_from is not None and self.model_kind != "dirigent":
             errors.append("init_from starts a DIRIGENt network from a DIRIGENt run (model_kind dirigent)")
+        if not 0.0 < self.replay_fraction < 1.0:
+            errors.append(f"replay_fraction must be in (0, 1), got {self.replay_fraction}")
+        if self.l2_sp < 0:
+            errors.append(f"l2_sp must be >= 0, got {self.l2_sp}")
+        elif self.l2_sp > 0 and self.init_from is None:
+            errors.append("l2_sp pulls toward the --init-from weights: it needs --init-from")
+        if not 0.0 < self.wise_ft <= 1.0:
+            errors.append(f"wise_ft must be in (0, 1], got {self.wise_ft}")
+        elif self.wise_ft < 1.0 and self.init_from is None:
+            errors.append("wise_ft mixes in the --init-from weights: it needs --init-from")
+        if self.replay is not None and self.model_kind != "dirigent":
+            errors.append("replay applies to the DIRIGENt network (model_kind dirigent)")
         if self.augment not in AUGMENT_KINDS:
             errors.append(f"augment must be one of {list(AUGMENT_KINDS)}, got {self.augment!r}")
         elif (self.augment != "none" or self.mirror) and self.model_config().condition != "rgb":

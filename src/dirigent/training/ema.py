@@ -1,8 +1,9 @@
-"""Exponential moving average of a network's weights, for evaluation and the saved model.
+"""Weight averages for evaluation and the saved model: an exponential moving average (`EMA`) and WiSE-FT's
+mix of fine-tuned and initial weights (`WiseFT`).
 
-The decay ramps up as min(decay, (1 + n) / (10 + n)) after n updates (as in timm's and diffusers' EMA), so a
-short run is not dominated by its random initial weights. `swapped(module)` puts the averaged weights into
-the module for a `with` block (validation, saving) and restores the trained ones after it.
+The EMA's decay ramps up as min(decay, (1 + n) / (10 + n)) after n updates (as in timm's and diffusers'
+EMA), so a short run is not dominated by its random initial weights. `swapped(module)` puts the averaged
+weights into the module for a `with` block (validation, saving) and restores the trained ones after it.
 """
 
 from __future__ import annotations
@@ -37,6 +38,33 @@ class EMA:
         with torch.no_grad():
             for p, s in zip(params, self.shadow, strict=True):
                 p.copy_(s)
+        try:
+            yield module
+        finally:
+            with torch.no_grad():
+                for p, b in zip(params, backup, strict=True):
+                    p.copy_(b)
+
+
+class WiseFT:
+    """WiSE-FT (Wortsman et al., CVPR 2022): the weights validated and saved are `alpha` x the fine-tuned
+    ones (the EMA's, if any) + (1 - alpha) x the initial (--init-from) ones; training itself goes on from the
+    fine-tuned weights. The mix keeps more of what a pretrained model knew about people it never saw
+    (benchmarks/finetune.py). `swapped` is EMA's interface, so a checkpoint saves the mix the same way."""
+
+    def __init__(self, initial: list[torch.Tensor], alpha: float, ema: EMA | None = None):
+        if not 0.0 < alpha <= 1.0:
+            raise ValueError(f"WiSE-FT alpha must be in (0, 1], got {alpha}")
+        self.initial, self.alpha, self.ema = [t.detach().float() for t in initial], alpha, ema
+
+    @contextlib.contextmanager
+    def swapped(self, module: nn.Module) -> Iterator[nn.Module]:
+        params = list(module.parameters())
+        backup = [p.detach().clone() for p in params]
+        tuned = self.ema.shadow if self.ema is not None else [b.float() for b in backup]
+        with torch.no_grad():
+            for p, w0, w in zip(params, self.initial, tuned, strict=True):
+                p.copy_(torch.lerp(w0, w.to(w0.device), self.alpha))
         try:
             yield module
         finally:

@@ -41,7 +41,7 @@ from dirigent.training.checkpoint import (
     save_checkpoint,
 )
 from dirigent.training.config import TrainConfig, save_train_config
-from dirigent.training.ema import EMA
+from dirigent.training.ema import EMA, WiseFT
 from dirigent.training.stop import TIME_UP, GracefulStop, agreed_stop, ignore_stop_signals_in_worker
 from dirigent.utils.config import to_dict
 from dirigent.utils.io import read_json, write_json_atomic
@@ -110,6 +110,30 @@ def person_validation_split(train_idx: np.ndarray, meta: Any, person: str) -> tu
         )
     keep = owners != name
     return np.asarray(train_idx)[keep], np.asarray(train_idx)[~keep]
+
+
+def replay_frames(n_replay: int, n_fit: int, fraction: float) -> np.ndarray:
+    """Indices of the replay frames mixed into the training set: evenly spaced, so that they are the
+    `fraction` share of the mix (all of them if there are fewer)."""
+    want = int(round(fraction / (1 - fraction) * n_fit))
+    return evenly_spaced(np.arange(n_replay), want)
+
+
+def replay_dataset(train_ds: Any, cfg: TrainConfig, robot: Any, ds_kw: dict[str, Any]) -> Any:
+    """`train_ds` followed by the --replay frames (`replay_frames`), checked to be of the same robot."""
+    from torch.utils.data import ConcatDataset
+
+    from dirigent.data import DiriDataset, dataset_robot, load_meta
+
+    meta = load_meta(cfg.replay)
+    other = dataset_robot(meta)
+    if list(other.action_names) != list(robot.action_names):
+        raise DatasetError(
+            f"--replay {cfg.replay}: recorded for robot {other.name!r} whose actions differ from "
+            f"{cfg.data}'s ({robot.name!r})"
+        )
+    idx = replay_frames(meta.n_frames, len(train_ds), cfg.replay_fraction)
+    return ConcatDataset([train_ds, DiriDataset(cfg.replay, idx, meta=meta, **ds_kw)])
 
 
 def learning_rate(cfg: TrainConfig, step: int, horizon: int) -> float:
@@ -375,6 +399,9 @@ def train(cfg: TrainConfig) -> TrainResult:
         raw = extra.pop("train_weights", None)  # with EMA, pretrained_model holds the average
         if cfg.ema_decay > 0:
             ema = EMA(policy.network, cfg.ema_decay, updates=int(extra.get("ema_updates", 0)))
+            shadow = extra.pop("ema_weights", None)  # saved apart when pretrained_model holds a WiSE-FT mix
+            if shadow is not None:
+                ema.shadow = [shadow[n].float().clone() for n, _ in policy.network.named_parameters()]
         if raw is not None:  # continue from the trained weights (also when EMA is switched off now)
             policy.network.load_state_dict(raw)
     elif cfg.init_from:
@@ -399,6 +426,17 @@ def train(cfg: TrainConfig) -> TrainResult:
     if cfg.freeze_image_encoder:  # GroupNorm only: no running statistics move while frozen
         policy.network.encoder_c.requires_grad_(False)
     trainable = [q for q in policy.parameters() if q.requires_grad]
+    pulled, anchor, averager = [], [], ema
+    if cfg.l2_sp > 0 or cfg.wise_ft < 1:  # the --init-from weights (on resume too: the fine-tune's start)
+        start = policy if not cfg.resume else init_policy_from(cfg.init_from, model_cfg, robot)
+        initial = [w.detach().clone().to(device) for w in start.network.parameters()]
+        if cfg.l2_sp > 0:
+            pairs = [
+                (q, w0) for q, w0 in zip(policy.network.parameters(), initial, strict=True) if q.requires_grad
+            ]
+            pulled, anchor = [q for q, _ in pairs], [w0 for _, w0 in pairs]
+        if cfg.wise_ft < 1:
+            averager = WiseFT(initial, cfg.wise_ft, ema)
     optimizer = opt_class(trainable, lr=cfg.lr, weight_decay=cfg.weight_decay, fused=True)
     seed_everything(cfg.seed + rank)
     if cfg.resume:
@@ -426,6 +464,9 @@ def train(cfg: TrainConfig) -> TrainResult:
     with accelerator.local_main_process_first():
         train_ds = DiriDataset(cfg.data, fit_idx, meta=meta, **ds_kw)
         val_ds = DiriDataset(cfg.data, val_idx[rank::world], meta=meta, **ds_kw)
+        if cfg.replay is not None:
+            train_ds = replay_dataset(train_ds, cfg, robot, ds_kw)
+            say(f"replay: {len(train_ds) - len(fit_idx)} frames of {cfg.replay} mixed in", file=sys.stderr)
     sampler = EpochBatchSampler(len(train_ds), cfg.batch_size, cfg.seed, rank, world)
     pin = device.type == "cuda"
     loader = DataLoader(
@@ -496,7 +537,14 @@ def train(cfg: TrainConfig) -> TrainResult:
                 payload["ema_updates"] = ema.updates
             for name in names:
                 save_checkpoint(
-                    run_dir / "checkpoints" / name, policy, optimizer, state, rngs, payload, ema=ema
+                    run_dir / "checkpoints" / name,
+                    policy,
+                    optimizer,
+                    state,
+                    rngs,
+                    payload,
+                    ema=averager,
+                    ema_weights=ema.shadow if ema is not None and averager is not ema else None,
                 )
             write_json_atomic(run_dir / HISTORY_FILE, history)
         accelerator.wait_for_everyone()
@@ -546,6 +594,9 @@ def train(cfg: TrainConfig) -> TrainResult:
                     accelerator.clip_grad_norm_(policy.parameters(), cfg.grad_clip)
                 optimizer.step()
                 optimizer.zero_grad(set_to_none=True)
+                if pulled:
+                    with torch.no_grad():  # w -= lr * l2_sp * (w - w_init)
+                        torch._foreach_lerp_(pulled, anchor, lr * cfg.l2_sp)
                 if ema is not None:
                     ema.update(policy.network)
                 state.step += 1
@@ -587,7 +638,7 @@ def train(cfg: TrainConfig) -> TrainResult:
             state.train_seconds += time.monotonic() - t_session
             if state.batch_in_epoch < steps_per_epoch:
                 break  # stopped inside the epoch
-            with ema.swapped(policy.network) if ema is not None else contextlib.nullcontext():
+            with averager.swapped(policy.network) if averager is not None else contextlib.nullcontext():
                 val = validate(policy, val_loader, accelerator, cfg.seed)
             row = {"epoch": state.epoch, "step": state.step, **_reduced(accum, accelerator).means(), **val}
             history.append(row)
