@@ -93,11 +93,13 @@ def test_pretrain_tiny_resumes_at_every_stage(tmp_path, fake_anny, monkeypatch):
     with pytest.raises(KeyboardInterrupt):
         main(argv)
     assert calls == ["sim record"] and len(fake_anny) == 2
+
     def stamps(folder):  # the recorded frames and labels (sim record rewrites its metadata on every call)
         return {p: p.stat().st_mtime for p in sorted((folder / "data").rglob("*.parquet"))}
 
     data_stamp = stamps(out / "data")
     assert data_stamp
+
     # training is done; the scoring is interrupted at its first recording
     def scoring(a):
         return "--out" in a and a[a.index("--out") + 1].startswith(str(out / "eval"))
@@ -133,3 +135,36 @@ def test_pretrain_tiny_resumes_at_every_stage(tmp_path, fake_anny, monkeypatch):
 
     imitator = Imitator.from_pretrained(model)
     assert len(imitator.action_names) == 26
+    # the packaged model keeps its bodies for a fine-tune's replay, with the pretraining protocol
+    from dirigent.pretrained.replay import replay_record_argv, replay_source
+
+    source = replay_source(model)
+    assert source["names"] == sorted(p.name for p in (out / "bodies").glob("*.npz"))
+    argv_replay = replay_record_argv(source, tmp_path / "replay")
+    assert argv_replay[argv_replay.index("--seconds") + 1] == "2"
+    assert argv_replay[argv_replay.index("--participants") + 1] == "2"
+
+
+def test_replay_bodies_are_checked_against_their_sha256(tmp_path):
+    from dirigent.pretrained.replay import replay_source, write_replay
+
+    bodies = []
+    for name in ("b-1.npz", "b-0.npz"):
+        (tmp_path / name).write_bytes(name.encode())
+        bodies.append(tmp_path / name)
+    with pytest.raises(ValueError, match="--participants"):
+        write_replay(tmp_path / "m", bodies, ["--participants", "3"])
+    write_replay(tmp_path / "m", bodies, ["--seed", "5"])
+    assert replay_source(tmp_path / "m")["names"] == ["b-0.npz", "b-1.npz"]
+    (tmp_path / "m" / "replay" / "bodies" / "b-1.npz").write_bytes(b"other")
+    with pytest.raises(ValueError, match="b-1.npz: sha256 differs"):
+        replay_source(tmp_path / "m")
+    assert replay_source(tmp_path / "none") is None
+
+
+def test_the_shipped_model_has_its_replay_bodies():
+    from dirigent.pretrained import resolve_run
+    from dirigent.pretrained.replay import REPLAY_BODIES, replay_source
+
+    source = replay_source(resolve_run("nicol-sim"))
+    assert len(source["names"]) == REPLAY_BODIES and source["record_flags"][-2:] == ["--seed", "5"]

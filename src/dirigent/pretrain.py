@@ -12,7 +12,8 @@ Stages, each resumable (a rerun continues where it stopped):
   5. score:     zero-shot on the ten default people (the demo's recording) and on new people of another
                 phenotype seed, against the mean pose of the demo's nine training people;
   6. package:   OUT/model, a small run folder with the model card (README.md, Hugging Face front matter,
-                the weights' sha256): what ships as `nicol-sim` (copy it to src/dirigent/pretrained/);
+                the weights' sha256) and replay/ (20 of the bodies, for a fine-tune's rehearsal): what ships
+                as `nicol-sim` (copy it to src/dirigent/pretrained/);
                 OUT/summary.json holds the card's figures (a results record for the docs).
 """
 
@@ -258,9 +259,22 @@ def regression(cfg: PretrainConfig, run: Path) -> dict[str, Any]:
             "model_m": {a: round(v, 6) for a, v in person["model_m"].items()}}  # fmt: skip
 
 
-def package(cfg: PretrainConfig, run: Path, scores: dict[str, Any], info: dict[str, Any]) -> Path:
-    """OUT/model: train_config.json, checkpoints/last/pretrained_model, confidence/ and the model card."""
+def replay_flags(cfg: PretrainConfig) -> list[str]:
+    """The pretraining `sim record` flags a fine-tune's replay records its bodies with (without --out,
+    --participants and --participants-dir, which the replay sets)."""
+    argv = record_argv(Path("OUT"), cfg.bodies, cfg.recordings, cfg.seconds, cfg.resolution, cfg.seed,
+                       None, cfg.robot)[2:]  # fmt: skip
+    drop = {"--out", "--participants"}
+    return [a for i, a in enumerate(argv) if a not in drop and (i == 0 or argv[i - 1] not in drop)]
+
+
+def package(
+    cfg: PretrainConfig, run: Path, scores: dict[str, Any], info: dict[str, Any], bodies: list[Path]
+) -> Path:
+    """OUT/model: train_config.json, checkpoints/last/pretrained_model, confidence/, the model card and
+    replay/ (the first REPLAY_BODIES bodies, for a fine-tune's rehearsal)."""
     from dirigent.pretrained.card import write_card
+    from dirigent.pretrained.replay import REPLAY_BODIES, write_replay
     from dirigent.training.checkpoint import PRETRAINED, resolve_checkpoint
 
     dest = cfg.out / "model"
@@ -274,6 +288,7 @@ def package(cfg: PretrainConfig, run: Path, scores: dict[str, Any], info: dict[s
     if (run / "confidence").is_dir():
         shutil.copytree(run / "confidence", tmp / "confidence")
     write_card(tmp, cfg.name, scores, info)
+    write_replay(tmp, bodies[:REPLAY_BODIES], replay_flags(cfg))
     old = cfg.out / ".model.old"
     shutil.rmtree(old, ignore_errors=True)
     if dest.exists():
@@ -291,7 +306,7 @@ def pretrain(cfg: PretrainConfig) -> Path:
     check(cfg)
     t0 = time.time()
     bodies, data, run = cfg.out / "bodies", cfg.out / "data", cfg.out / "run"
-    build_bodies(bodies, cfg.bodies, cfg.body_seed, f"body-s{cfg.body_seed}")
+    body_files = build_bodies(bodies, cfg.bodies, cfg.body_seed, f"body-s{cfg.body_seed}")
     record(data, bodies, cfg.bodies, cfg.recordings, cfg.seconds, cfg.resolution, cfg.seed, cfg.robot)
     train(cfg, data, run)
     if not (run / "confidence" / "calibration.json").exists():
@@ -312,7 +327,7 @@ def pretrain(cfg: PretrainConfig) -> Path:
         })  # fmt: skip
     scores = score(cfg, run)
     info = {**read_json(info_path), "regression": regression(cfg, run)}
-    dest = package(cfg, run, scores, info)
+    dest = package(cfg, run, scores, info, body_files)
     # what the docs' results record holds: python -m dirigent.utils.records pretrained OUT/summary.json ...
     write_json_atomic(cfg.out / "summary.json", {"info": info, "scores": scores})
     print(f"pretrain: {dest} ({(time.time() - t0) / 60:.1f} min this call); model card {dest / 'README.md'}")
