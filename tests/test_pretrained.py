@@ -20,8 +20,11 @@ def test_the_shipped_weights_match_the_model_card():
     meta = pretrained.card_metadata(SHIPPED / pretrained.CARD)
     weights = SHIPPED / pretrained.POLICY / WEIGHTS_NAME
     assert sha256(weights) == meta["weights_sha256"]
-    total = sum(p.stat().st_size for p in SHIPPED.rglob("*") if p.is_file())
-    assert total < 10.5e6, total  # about 10 MB in the package, weights, hold statistics and card included
+    files = [p for p in SHIPPED.rglob("*") if p.is_file()]
+    model = sum(p.stat().st_size for p in files if "replay" not in p.relative_to(SHIPPED).parts)
+    replay = sum(p.stat().st_size for p in files) - model
+    assert model < 10.5e6, model  # about 10 MB: weights, hold statistics and card
+    assert replay < 4e6, replay  # + 20 bodies for a fine-tune's replay
     assert meta["library_name"] == "dirigent" and "robotics" in meta["tags"]
     assert (SHIPPED / "confidence" / "calibration.json").is_file()  # the hold travels with it
     assert pretrained.resolve_run("nicol-sim") == SHIPPED.resolve()
