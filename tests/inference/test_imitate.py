@@ -167,3 +167,15 @@ def test_imitate_speed_benchmark_runs_an_episode(run_dir, tmp_path, capsys):
     summary = json.loads(capsys.readouterr().out)
     assert summary["frames"] == 6 and summary["fps"] == pytest.approx(10.0)
     assert len((out / "imitation" / "commands.jsonl").read_text().splitlines()) == 6
+
+
+def test_stream_stats_keep_a_bounded_window_of_latencies(monkeypatch):
+    from dirigent.inference import stream
+
+    monkeypatch.setattr(stream, "LATENCY_WINDOW", 5)
+    stats = StreamStats()
+    for ms in [100.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0]:
+        stats.add_latency(ms)
+    assert list(stats.latencies_ms) == [2.0, 3.0, 4.0, 5.0, 6.0]  # the newest five only
+    summary = stats.summary()
+    assert summary["latency_ms_median"] == 4.0 and summary["latency_ms_max"] == 100.0  # max over all

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import abc
 import time
+from collections import deque
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -228,17 +229,29 @@ class Record:
     """No frame: the live source delivered nothing this period and the last command was held."""
 
 
+LATENCY_WINDOW = 100_000
+"""Per-frame latencies a stream keeps for its median / p95 (about an hour at 30 frames/s)."""
+
+
 @dataclass
 class StreamStats:
     frames: int = 0
     dropped: int = 0
-    latencies_ms: list[float] = field(default_factory=list)
+    latencies_ms: deque[float] = field(default_factory=lambda: deque(maxlen=LATENCY_WINDOW))
+    """The newest LATENCY_WINDOW per-frame latencies (bounded: a stream may run for days)."""
+    latency_max_ms: float = float("nan")
+    """The largest latency of the whole stream."""
     wall_s: float = 0.0
     held: int = 0
     gaps: int = 0
     """Periods a live source delivered nothing (the last command held; not counted in `frames`)."""
 
+    def add_latency(self, ms: float) -> None:
+        self.latencies_ms.append(ms)
+        self.latency_max_ms = ms if not self.latency_max_ms >= ms else self.latency_max_ms
+
     def summary(self) -> dict[str, float | int]:
+        """Median and p95 over the newest LATENCY_WINDOW frames, the maximum over all of them."""
         lat = np.asarray(self.latencies_ms or [float("nan")])
         return {
             "frames": self.frames,
@@ -247,7 +260,7 @@ class StreamStats:
             "source_gaps": self.gaps,
             "latency_ms_median": float(np.median(lat)),
             "latency_ms_p95": float(np.percentile(lat, 95)),
-            "latency_ms_max": float(lat.max()),
+            "latency_ms_max": float(self.latency_max_ms),
             "frames_per_s": self.frames / self.wall_s if self.wall_s > 0 else 0.0,
         }
 
@@ -333,7 +346,7 @@ def imitate(
         stats.frames += 1
         stats.dropped += dropped
         stats.held += state != "following"
-        stats.latencies_ms.append(latency)
+        stats.add_latency(latency)
         stats.wall_s = time.monotonic() - t0
         rgb = frame.rgb if keep_frames else None
         last_raw = raw
