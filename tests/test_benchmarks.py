@@ -2,8 +2,9 @@
 record (--record). Each runs its real code at a tiny size somewhere: sim_fps, learning_curve, new_person,
 dataset_layout and lerobot_interop (its lerobot environment stubbed) here; model_speed in
 tests/models/test_speed_benchmark.py, imitate_speed in tests/inference/test_imitate.py, finetune in
-tests/test_finetune_benchmark.py, imitate_soak in tests/inference/test_stream_faults.py, and `dirigent
-pretrain` (which replaced pretrain_bodies) in tests/test_pretrain.py."""
+tests/test_finetune_benchmark.py, imitate_soak in tests/inference/test_stream_faults.py, `dirigent
+pretrain` (which replaced pretrain_bodies) in tests/test_pretrain.py, and retarget_fair here (BlazePose
+stubbed)."""
 
 from __future__ import annotations
 
@@ -29,6 +30,7 @@ MAINTAINED = {
     "new_person",
     "imitate_soak",
     "finetune",
+    "retarget_fair",
 }
 RECORDS = MAINTAINED
 
@@ -342,3 +344,53 @@ def test_lerobot_interop_our_side_tiny(quiet_results, tmp_path, monkeypatch):
     assert failed["ok"] is False and "stub failure" in failed["lerobot_error"]
     with pytest.raises(SystemExit):
         ns["main"](["--env", str(env), "--out", str(out), "--participants", "1"])
+
+
+def test_retarget_fair_tiny(quiet_results, tmp_path, monkeypatch):
+    """Fit on p1 of a tiny dataset, score its p2 and two people of another (a stubbed detector whose world
+    landmarks follow the frames), cached detections, the record and its docs table."""
+    import importlib.util
+
+    import dirigent.data.detect_poses as dp
+
+    spec = importlib.util.spec_from_file_location(
+        "tinyrun_rf", Path(__file__).parent / "training" / "tinyrun.py"
+    )
+    tinyrun = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tinyrun)
+    data = tinyrun.write_learnable_dataset(tmp_path / "data")
+    new = tinyrun.write_learnable_dataset(tmp_path / "new", seed=1, people=("new-a", "new-b"))
+    calls = []
+
+    def fake_blazepose(env=dp.DEFAULT_ENV):
+        def detect(frames):
+            calls.append(len(frames))
+            rng = np.random.default_rng(len(calls))
+            kp = rng.uniform(0.2, 0.8, (len(frames), 17, 3)).astype(np.float32)
+            world = rng.normal(0.0, 0.05, (len(frames), 17, 3)).astype(np.float32)
+            return kp, world + frames.reshape(len(frames), -1).mean(axis=1)[:, None, None] / 2550.0
+
+        return detect
+
+    monkeypatch.setattr(dp, "blazepose", fake_blazepose)
+    main = runpy.run_path(str(BENCHMARKS / "retarget_fair.py"))["main"]
+    out = tmp_path / "rf"
+    argv = ["--data", str(data), "--new", str(new), "--out", str(out), "--unseen", "p2", "--model", "none"]
+    assert main([*argv, "--record"]) == 0
+    assert len(calls) == 8  # every episode of both datasets once
+    result = json.loads((out / "retarget_fair.json").read_text())
+    fair = result["rows"]["retarget_fair"]
+    assert set(fair) == {"p2", "new-a", "new-b", "new people (average)"} and fair["p2"]["n_frames"] == 40
+    hist = result["rows"]["retarget (historic: one gain, first 3 s calibrate)"]
+    assert hist["p2"]["n_frames"] == 20  # two recordings of 20 frames, each calibrates on its first half
+    mean = result["rows"]["mean pose (training people)"]["p2"]
+    assert mean["ratio"] == {"x": 1.0, "y": 1.0, "z": 1.0}
+    assert fair["p2"]["mean_pose_m"] == pytest.approx(mean["model_m"])  # the same frames, the same reference
+    for row in result["rows"].values():
+        for g in row.values():
+            assert all(_real(v) and v > 0 for k in ("model_m", "mean_pose_m") for v in g[k].values())
+    assert result["fits"]["retarget_fair"]["people"] == ["p1"] and result["detection"]["frames"] == 160
+    assert result["verdict"] == {}  # no model row: nothing to compare
+    assert _record(quiet_results, "retarget_fair")["figures"] == result
+    assert "retarget_fair" in _table(quiet_results, "retarget-fair")
+    assert main(argv) == 0 and len(calls) == 8  # a rerun reads the cached detections

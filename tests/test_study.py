@@ -182,3 +182,35 @@ def test_baseline_row_trains_the_same_samples_at_its_own_batch():
     assert flag(base, "--batch-size") * flag(base, "--max-steps") == 16 * 300
     same = _train_argv(StudyConfig(batch_size=16), by_key["horopose"], "participant:9", 0, 300)
     assert (flag(same, "--batch-size"), flag(same, "--max-steps")) == (16, 300)  # default: the rows' batch
+
+
+def test_fair_retarget_row_fits_on_the_fold_training_people_only(tmp_path):
+    import numpy as np
+
+    from dirigent.data.detect_poses import detect_poses
+
+    data = tinyrun.write_learnable_dataset(tmp_path / "ds")
+
+    def fake_detector(frames):  # keypoints with scores, world landmarks that vary with the frame
+        rng = np.random.default_rng(len(frames))
+        kp = rng.uniform(0.2, 0.8, (len(frames), 17, 3)).astype(np.float32)
+        world = rng.normal(0.0, 0.1, (len(frames), 17, 3)).astype(np.float32)
+        world[:, :, 0] += frames.reshape(len(frames), -1).mean(axis=1)[:, None] / 2550.0
+        return kp, world
+
+    detect_poses(data, fake_detector, size=16, progress_bar=False)
+    out = tmp_path / "study"
+    argv = ["study", "--data", str(data), "--out", str(out), "--minutes", "0", "--seeds", "1",
+            "--rows", "retarget_fair,retarget"]  # fmt: skip
+    assert main(argv) == 0
+    result = json.loads((out / "study.json").read_text())
+    row = result["rows"]["retarget_fair"]
+    assert row["split"] == "fold=1" and row["fit"]["people"] == ["p1"]  # never the held-out p2
+    assert row["n_frames"] == 40  # every frame of p2: no calibration frames, unlike `retarget`
+    assert result["rows"]["retarget"]["n_frames"] < row["n_frames"]
+    assert row["sd"]["axis_error_m"] == {"x": 0.0, "y": 0.0, "z": 0.0} and row["joint_mse"] > 0
+    saved = json.loads((out / "rows" / "retarget_fair_fit.json").read_text())
+    assert saved == row["fit"] and not (out / "runs" / "retarget_fair").exists()
+    assert (
+        "| retarget_fair | (not in the paper: BlazePose 3D + per-axis gains" in (out / "study.md").read_text()
+    )

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import pytest
+
 from dirigent.study import ROWS
 from dirigent.study_claims import aggregate, check_claims, compare, separations, separations_md
 
@@ -51,3 +53,30 @@ def test_separations_list_the_papers_2x_rows_and_whether_ours_separate():
     assert round(ratio["paper_ratio"], 1) == 13.4 and round(ratio["our_ratio"]) == 50
     assert "| no_joint_loss | joint_mse | 13.40 | 50.00 | yes |" in separations_md(seps)
     assert separations({"horopose": results["horopose"]}, names) == []  # no fold row: nothing to compare
+
+
+def test_the_fair_retargeting_is_compared_per_axis_against_the_fold_seeds_noise():
+    from dirigent.inference.retarget_fit import deterministic_sd
+
+    seeds = [{"joint_mse": 0.01, "cartesian_mse": 0.01, "axis_error_m": {"x": x, "y": 0.04, "z": 0.03}}
+             for x in (0.058, 0.062)]  # fmt: skip
+    fold = aggregate(seeds)
+    fair = {"joint_mse": 0.02, "cartesian_mse": 0.01, "axis_error_m": {"x": 0.073, "y": 0.049, "z": 0.0305},
+            "sd": deterministic_sd()}  # fmt: skip
+    claims = {
+        c["metric"]: c
+        for c in check_claims({"fold": fold, "retarget_fair": fair})
+        if c["worse"] == "retarget_fair"
+    }
+    assert set(claims) == {"axis_error_m.x", "axis_error_m.y", "axis_error_m.z"}
+    assert claims["axis_error_m.x"]["difference"] == pytest.approx(0.013)
+    assert claims["axis_error_m.x"]["noise_sd"] == pytest.approx(
+        fold["sd"]["axis_error_m"]["x"]
+    )  # fold's only
+    assert claims["axis_error_m.x"]["verdict"] == "holds" and claims["axis_error_m.y"]["verdict"] == "holds"
+    assert claims["axis_error_m.z"]["verdict"] == "holds"  # 0.5 mm, but the fold's seeds agree on z exactly
+    fair["axis_error_m"]["x"] = 0.050
+    x = next(
+        c for c in check_claims({"fold": fold, "retarget_fair": fair}) if c["metric"] == "axis_error_m.x"
+    )
+    assert x["verdict"] == "does not hold" and "depth (x)" in x["claim"]

@@ -101,6 +101,10 @@ DEMO_ROWS = (
     ),
     ("reference, pose oracle on 2D keypoints only", "pose oracle, 2D keypoints only: unseen person"),
     ("reference, pose-oracle floor (3-NN): seen people", "pose-oracle floor (3-NN): seen people"),
+    (
+        "retarget (fair, fitted on",
+        "retarget (fair, fitted on the training people): unseen person",
+    ),
 )
 PAPER_ROWS = ("DIRI fold 10", "DIRI average from all folds", "DIRI random 90:10")
 
@@ -489,6 +493,48 @@ def finetune_table(records: Records) -> str:
     head = ["CPU kind", "fine-tune", "steps", "minutes", "seen people x / y / z mm", "participant-09",
             "new people (average)"]  # fmt: skip
     return _md(head, rows) + _source(used)
+
+
+@table("retarget-fair")
+def retarget_fair_table(records: Records) -> str:
+    """`benchmarks/retarget_fair.py`: the fair retargeting against the shipped model and the mean pose, per
+    axis, on participant-09 and the new-seed people; then who wins each axis."""
+    recs = newest(records.get("retarget_fair", []))
+    if not recs:
+        return "_No record yet: `python benchmarks/retarget_fair.py ... --record`._\n"
+    rec = max(recs, key=lambda r: (r["date"], r["path"]))
+    f = rec["figures"]
+    rows = []
+    for group in (f["unseen"], "new people (average)"):
+        for name, r in f["rows"].items():
+            if group in r:
+                g = r[group]
+                frames = g.get("n_frames", f"{g.get('n_people', '')} people")
+                rows.append([group, name, frames, *_person_cells(g)[::2]])
+    head = ["person", "method", "frames", "x (depth) / y / z mm", "x the mean pose"]
+    fair, model = f["rows"].get("retarget_fair", {}), f["rows"].get("nicol-sim (zero-shot)", {})
+    verdict = []
+    for group, v in f["verdict"].items():
+        cells = [
+            f"{v[a]} ({1000 * model[group]['model_m'][a]:.0f} vs {1000 * fair[group]['model_m'][a]:.0f})"
+            for a in "xyz"
+        ]
+        verdict.append([group, *cells])
+    fit = f["fits"]["retarget_fair"]
+    det = f["detection"]
+    note = (
+        f"\nThe fit (nine training people, {fit['n_frames']} frames with a person): the person's frame from "
+        f"the {fit['frame']} line{', vectors over arm length' if fit['normalise'] else ''}, shrink "
+        + " / ".join(f"{s:g}" for s in fit["shrink"])
+        + " (x / y / z, leave-one-person-out), gains right arm "
+        + " / ".join(f"{g:.2f}" for g in fit["gain"]["right"])
+        + ", left arm "
+        + " / ".join(f"{g:.2f}" for g in fit["gain"]["left"])
+        + f". BlazePose at {det['size']} px: {det['cpu_s_per_frame'] * 1000:.0f} ms of CPU per frame "
+        f"({det['frames']} frames detected in this run).\n\n"
+    )
+    verdict_head = ["who wins (nicol-sim vs retarget_fair, mm)", "x (depth)", "y (lateral)", "z (height)"]
+    return _md(head, rows) + note + _md(verdict_head, verdict) + _source([rec])
 
 
 if __name__ == "__main__":

@@ -20,6 +20,10 @@ OUT/runs/<key> (or a re-evaluation of another row's run) with the paper's metric
 - epochs80: + 80 epochs (4x the per-row steps)
 - retarget: what practitioners use instead (not in the paper): BlazePose's 3D landmarks, mirrored and scaled
   to NICOL's arms by a per-person calibration on each recording's first 3 s, the posture IK, a One-Euro filter
+  (the historic row, kept as it was measured)
+- retarget_fair: the same made fair (`dirigent.inference.retarget_fit`): per-axis gains fitted on the fold's
+  training people, the person's frame, gains shrunk by cross-validation on them, targets clipped to the work
+  box; the unseen person needs no known pose, every fold frame is scored
 - all_folds: DIRI average from all folds (every fold=k trained; only when named in --rows)
 - emil_random: EMIL random 90:10 (a dataset of `dirigent sim record --robot nico`)
 - emil_tasks: EMIL average from all tasks, the paper's cross-task test (`--rows cross_task` is the same): one
@@ -124,6 +128,11 @@ ROWS: tuple[StudyRow, ...] = (
         "not in the paper: BlazePose 3D + retargeting + IK, fold 10",
         needs=(DETECTED_KEY, DETECTED_3D_KEY),
     ),
+    StudyRow(
+        "retarget_fair",
+        "not in the paper: BlazePose 3D + per-axis gains fitted on the training people + IK, fold 10",
+        needs=(DETECTED_KEY, DETECTED_3D_KEY),
+    ),
 )
 ALL_FOLDS = StudyRow("all_folds", "DIRI average from all folds")
 EMIL_ROWS = (
@@ -137,7 +146,7 @@ METRICS = ("joint_mse", "cartesian_mse")
 
 PAPER_DIRI_ROWS = (
     "random,fold,horopose,pose2d,pose3d,no_cartesian_loss,no_joint_loss,consistency,direct_cartesian,"
-    "no_noisy_input,steps50,past_frames,epochs80,retarget"
+    "no_noisy_input,steps50,past_frames,epochs80,retarget,retarget_fair"
 )
 STUDY_PRESETS: dict[str, dict[str, Any]] = {
     # The whole DIRI table on a 2-core CPU (measured in the README): the `small` network (a third of the
@@ -339,6 +348,17 @@ def run_row(
             "keypoints": "detected",
             "calibration_s": 3.0,
         }
+    if row.key == "retarget_fair":  # no training: a fit on the fold's training people, then IK on its frames
+        from dirigent.data import load_meta, make_split
+        from dirigent.inference.retarget_fit import deterministic_sd, evaluate_fair, fit_on_dataset
+
+        meta = load_meta(cfg.data)
+        train, test = make_split(meta, fold_spec)
+        fit = fit_on_dataset(meta, train)
+        fit.save(cfg.out / "rows" / "retarget_fair_fit.json")
+        summary = _summary(evaluate_fair(meta, test, fit))
+        return {**summary, "sd": deterministic_sd(), "split": fold_spec, "keypoints": "detected",
+                "fit": fit.to_dict()}  # fmt: skip
     if row.reuse:
         return aggregate([evaluated(runs / run_name(row.reuse, j), row.eval_steps) for j in seeds])
     if row.split == "cross_task":

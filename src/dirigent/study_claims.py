@@ -52,11 +52,16 @@ def fmt(value: float, sd: float | None) -> str:
 
 
 def _sd(r: dict[str, Any], metric: str) -> float:
-    sd = r.get("sd", {}).get(metric, float("nan"))
+    sds = r.get("sd", {})
+    if metric.startswith("axis_error_m."):  # one axis: "axis_error_m.x"
+        sds, metric = sds.get("axis_error_m", {}), metric.split(".")[1]
+    sd = sds.get(metric, float("nan"))
     return float(sd) if sd is not None else float("nan")
 
 
 def _value(r: dict[str, Any], metric: str) -> float:
+    if metric.startswith("axis_error_m."):
+        return float(r["axis_error_m"][metric.split(".")[1]])
     return ee_error(r) if metric == "ee_error_m" else float(r[metric])
 
 
@@ -99,7 +104,11 @@ CLAIMS: tuple[tuple[str, str, str, str], ...] = (
     ("The unseen person is harder than the random split", "random", "fold", "ee_error_m"),
     ("80 epochs beat 20 (here: 4x the steps)", "epochs80", "fold", "ee_error_m"),
     ("DIRIGENt beats pose detection + retargeting + IK (not in the paper)", "fold", "retarget", "ee_error_m"),
+    *((f"DIRIGENt beats the fair retargeting (fitted on the training people) in {name} (not in the paper)",
+       "fold", "retarget_fair", f"axis_error_m.{axis}")
+      for axis, name in (("x", "depth (x)"), ("y", "the lateral axis (y)"), ("z", "height (z)"))),
 )  # fmt: skip
+"""A deterministic row (`retarget_fair`: no seeds) has an sd of 0: the fold row's seeds give the noise."""
 STEPS_CLAIM = "50 denoising steps do not beat 1 step by much"
 
 
@@ -127,7 +136,7 @@ def claims_md(claims: list[dict[str, Any]]) -> str:
     lines = ["| claim (paper, section 5) | rows | difference | seeds' noise (sd) | verdict |",
              "| --- | --- | --- | --- | --- |"]  # fmt: skip
     for c in claims:
-        unit = "m" if c["metric"] == "ee_error_m" else ""
+        unit = "m" if c["metric"] == "ee_error_m" or c["metric"].startswith("axis_error_m") else ""
         rows = f"{c['better']} vs {c['worse']} ({c['metric']})"
         diff = f"{c['difference']:+.4f} {unit}"
         lines.append(f"| {c['claim']} | {rows} | {diff} | {c['noise_sd']:.4f} | {c['verdict']} |")

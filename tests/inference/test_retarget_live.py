@@ -211,3 +211,33 @@ def test_stream_detector_finds_a_simulated_person(tmp_path):
         assert (kp == 0).all()
         with pytest.raises(ValueError, match="H x W x 3"):
             det(np.zeros((4, 4), np.uint8))
+
+
+def test_imitate_method_retarget_with_a_fitted_json(nicol, tmp_path, monkeypatch, capsys):
+    import dirigent.data.detect_poses as dp
+    from dirigent.inference.retarget_fit import RetargetFit
+
+    poses = [person_from_robot(nicol, q) for q in _poses(nicol)]
+    monkeypatch.setattr(dp, "StreamDetector", lambda env: FakeDetector(poses))
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    for i in range(12):
+        Image.fromarray(frame(1 + (i >= 6))).save(folder / f"{i:03d}.png")
+    ones = {"right": [1.0, 1.0, 1.0], "left": [1.0, 1.0, 1.0]}
+    offset = {"right": [0.45, -0.45, 1.12], "left": [0.45, 0.45, 1.12]}
+    fit = RetargetFit(robot="nicol", gain=ones, offset=offset, raw_gain=ones, shrink=[1.0, 1.0, 1.0])
+    out = tmp_path / "out"
+    args = ["imitate", "--method", "retarget", "--frames", str(folder), "--out", str(out), "--no-video",
+            "--calibration-frames", "3"]  # fmt: skip
+    assert main([*args, "--retarget-fit", str(fit.save(tmp_path / "fit.json"))]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["calibration"] == "fit" and summary["retarget_fit"] == str(tmp_path / "fit.json")
+    assert summary["calibrated"] and summary["scale"]["right"] == [1.0, 1.0, 1.0]
+    lines = [json.loads(x) for x in (out / "commands.jsonl").read_text().splitlines()]
+    names = list(nicol.action_names)
+    assert not np.allclose(*(np.array([lines[i]["raw"][n] for n in names]) for i in (3, -1)))  # it followed
+    nico_fit = RetargetFit(**{**fit.to_dict(), "robot": "nico"}).save(tmp_path / "nico.json")
+    assert main([*args, "--retarget-fit", str(nico_fit)]) == 2
+    assert "a fit for robot 'nico'" in capsys.readouterr().err
+    (tmp_path / "broken.json").write_text("{")
+    assert main([*args, "--retarget-fit", str(tmp_path / "broken.json")]) == 2

@@ -66,6 +66,14 @@ def configure(parser: argparse.ArgumentParser) -> None:
         help="retarget: how the person's arms are scaled to the robot's (dirigent.inference.retarget)",
     )
     parser.add_argument(
+        "--retarget-fit",
+        type=Path,
+        default=None,
+        help="retarget: a fit.json of `dirigent.inference.retarget_fit` (per-axis gains fitted on people "
+        "with known robot poses: the study's retarget_fair row); the calibration frames then only fix the "
+        "person's frame",
+    )
+    parser.add_argument(
         "--calibration-frames",
         type=int,
         default=15,
@@ -338,6 +346,16 @@ def _run(args: argparse.Namespace, stop: _Stop) -> int:
             from dirigent.robots import load_robot
 
             robot = load_robot(args.robot)
+            fit = None
+            if args.retarget_fit is not None:
+                from dirigent.inference.retarget_fit import RetargetFit
+
+                try:
+                    fit = RetargetFit.load(args.retarget_fit)
+                except (OSError, ValueError, TypeError) as e:
+                    return fail(f"--retarget-fit {args.retarget_fit}: {e}")
+                if fit.robot != robot.name:
+                    return fail(f"{args.retarget_fit}: a fit for robot {fit.robot!r}, not {robot.name!r}")
             collision = _collision_checker(args, robot)  # refused here, before the detector
             try:
                 detector = StreamDetector(args.pose_env)
@@ -378,6 +396,7 @@ def _run(args: argparse.Namespace, stop: _Stop) -> int:
                 source.fps,
                 calibration_frames=args.calibration_frames,
                 calibration=args.calibration,
+                fit=fit,
             )
         safe = SafeCommand.for_robot(
             robot,
@@ -606,7 +625,8 @@ def _finish(
         **(
             {
                 "robot": robot.name,
-                "calibration": args.calibration,
+                "calibration": imitator.calibration,
+                "retarget_fit": None if args.retarget_fit is None else str(args.retarget_fit),
                 "calibration_frames": args.calibration_frames,
                 "calibrated": imitator.calibrated,
                 "scale": imitator.scale,

@@ -194,6 +194,9 @@ class LiveRetargeter:
       in a neutral pose);
     - arm_length: scale = the robot's arm length (shoulder -> elbow -> wrist -> end effector at joint zero)
       over the person's (shoulder-elbow + elbow-wrist), no offset.
+    - fit: a `dirigent.inference.retarget_fit.RetargetFit` (`fit=`, fitted on training people with known
+      poses): those frames only fix the person's frame (stance angle, arm length); targets = the fit's
+      per-axis gains and offsets, clipped to the work box (the study's `retarget_fair` row, live).
     Until then, and while nobody is found before that, the robot keeps its rest posture; later frames without
     a person keep the last target. Each frame's IK starts from the last frame's solution (a few iterations:
     what makes it live; the first one is a full solve from the rest posture)."""
@@ -209,6 +212,7 @@ class LiveRetargeter:
         min_cutoff: float = 1.0,
         beta: float = 0.5,
         calibration: str = "workspace",
+        fit: Any = None,
     ) -> None:
         from dirigent.robots.ik import arm_ik, link_origins, robot_setup
 
@@ -216,8 +220,11 @@ class LiveRetargeter:
             raise ValueError("calibration_frames must be >= 1")
         if calibration not in CALIBRATIONS:
             raise ValueError(f"calibration must be one of {CALIBRATIONS}, got {calibration!r}")
+        if fit is not None and fit.robot != robot.name:
+            raise ValueError(f"the retarget fit is for robot {fit.robot!r}, not {robot.name!r}")
         self.robot, self.detector, self.calibration_frames = robot, detector, calibration_frames
-        self.calibration = calibration
+        self.fit = fit
+        self.calibration = "fit" if fit is not None else calibration
         self.action_names = list(robot.action_names)
         self.setup = robot_setup(robot)
         self.arms = list(robot.arms)
@@ -253,6 +260,7 @@ class LiveRetargeter:
         """Forget the person: calibrate again on the next frames."""
         self._lengths: dict[str, list[float]] = {arm: [] for arm in self.arms}
         self._vectors: dict[str, list[np.ndarray]] = {arm: [] for arm in self.arms}
+        self._worlds: list[np.ndarray] = []
         self.scale: dict[str, float] | None = None
         self.offset: dict[str, np.ndarray] = {arm: np.zeros(3) for arm in self.arms}
         self._q = self.rest_q.copy()
@@ -262,6 +270,10 @@ class LiveRetargeter:
         self.last_found = False
 
     def _calibrate(self) -> None:
+        if self.fit is not None:  # the fit's gains; the frames seen so far fix the person's frame only
+            self.scale = {arm: list(self.fit.gain[arm]) for arm in self.arms}
+            self.offset = {arm: np.asarray(self.fit.offset[arm]) for arm in self.arms}
+            return
         scale = {}
         for arm in self.arms:
             if self.calibration == "arm_length":
@@ -284,6 +296,14 @@ class LiveRetargeter:
         # a person without world landmarks cannot be retargeted: treated as nobody
         self.last_found = found = bool(kp[:, 2].max() > 0 and np.any(world))
         vectors = arm_vectors(world[None])
+        if (
+            found and self.fit is not None
+        ):  # the person's frame (stance, arm length) of the calibration frames
+            if self.scale is None:
+                self._worlds.append(world)
+            stack = np.stack(self._worlds if self.scale is None else [*self._worlds, world])
+            v = self.fit.vectors(stack, np.ones(len(stack), bool), person_frames=len(self._worlds))
+            vectors = {a: x[-1:] for a, x in v.items()}
         if found and self.scale is None:
             lengths = arm_lengths(world[None])
             for arm in self.arms:
@@ -295,8 +315,11 @@ class LiveRetargeter:
             q = self._q.copy()
             for arm in self.arms:
                 lo, hi = (np.array(b) for b in self.setup.boxes[arm])
-                target = self.shoulder[arm] + self.scale[arm] * vectors[arm][0] + self.offset[arm]
-                target = np.clip(self.filters[arm].step(target), lo - 0.1, hi + 0.1)
+                if self.fit is not None:  # the fit's targets are in the base frame, clipped to the box
+                    target = np.clip(self.filters[arm].step(self.fit.targets(vectors)[arm][0]), lo, hi)
+                else:
+                    target = self.shoulder[arm] + self.scale[arm] * vectors[arm][0] + self.offset[arm]
+                    target = np.clip(self.filters[arm].step(target), lo - 0.1, hi + 0.1)
                 rest, rot = self.rest[arm]
                 ik = self.iks[arm]
                 if self._tracking:  # warm start from the last frame: a few iterations, not a full solve

@@ -1,0 +1,573 @@
+"""The fair retargeting baseline (`retarget_fair`): BlazePose 3D + per-axis gains fitted on the training
+people + posture IK, what a practitioner would build from the same recordings DIRIGENt trains on.
+
+`dirigent.inference.retarget` keeps the study's historic row (`retarget`: one gain for all axes from median
+lengths, an offset from each recording's first 3 s with known robot poses, targets clipped to the box
++-0.1 m, landmarks in the camera's axes). This one differs where a practitioner's would:
+
+- the person's frame: each frame's landmarks are turned about the vertical so that the person's shoulder
+  (or hip) line is lateral, with the angle of the recording's first `person_frames` frames with a person
+  (their median: the person's stance, not their arm motion); `frame="camera"` keeps the camera's axes;
+- optionally (`normalise`) the vectors are divided by the person's arm length (median over the same
+  frames; pose-independent, so no known pose is needed);
+- per robot arm and per axis (forward, lateral, up) a gain, least squares of the robot's end-effector
+  position on the person's mirrored shoulder-to-wrist vector over the training people's frames (their
+  robot poses are known), and an offset anchored at the training people's means (an axis with gain 0
+  answers the training mean, as the mean pose does);
+- the gains are shrunk towards 0 per axis by a factor chosen by leave-one-person-out cross-validation on
+  the training people (the error of each held-out training person, targets filtered and clipped as
+  deployed); the person's frame and the normalisation are chosen the same way;
+- targets are clipped to the robot's work box (`robot_setup(robot).boxes`), then the posture IK and the
+  One-Euro filter of `retarget` (filtered before clipping, as there).
+
+A new person then needs no calibration frames with known poses: only their first `person_frames` frames
+with a person (their landmarks alone, any pose), which is what `LiveRetargeter` already waits for. The fit is
+a small JSON object (`RetargetFit.save` / `load`) that `dirigent imitate --method retarget --retarget-fit
+FIT.json` reuses.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dirigent.inference.retarget import L_SHOULDER, R_SHOULDER, ROBOT_ARM_FROM, OneEuro, arm_lengths
+
+L_HIP, R_HIP = 11, 12
+FRAMES = ("camera", "shoulders", "hips")
+"""Which line of the person's body is turned to be lateral (camera: none, the historic row's axes)."""
+SHRINKS = tuple(np.round(np.linspace(0.0, 1.0, 11), 2).tolist())
+"""Candidate shrink factors of the least-squares gains (per axis), chosen by cross-validation."""
+PERSON_FRAMES = 45
+"""Frames with a person whose median stance angle / arm length fixes the person's frame (3 s at 15 Hz)."""
+FIT_VERSION = 1
+
+
+def _expanding_median(x: np.ndarray, ok: np.ndarray, first: int) -> np.ndarray:
+    """Per frame t, the median of x over the frames with a person up to t, at most the first `first` of
+    them (causal: what a live stream knows then); frames before the first person get the first value."""
+    idx = np.flatnonzero(ok)
+    out = np.zeros(len(x))
+    if len(idx) == 0:
+        return out
+    vals = x[idx[:first]]
+    med = np.array([np.median(vals[: k + 1]) for k in range(len(vals))])
+    # frame t uses the count of person frames seen up to t (capped at `first`)
+    seen = np.clip(np.cumsum(ok) - 1, 0, len(vals) - 1)
+    return med[seen]
+
+
+def stance_angle(world: np.ndarray, frame: str) -> np.ndarray:
+    """The angle [N] (rad) about BlazePose's vertical of the person's shoulder or hip line in each frame."""
+    a, b = (L_SHOULDER, R_SHOULDER) if frame == "shoulders" else (L_HIP, R_HIP)
+    d = world[:, a] - world[:, b]  # the person's left minus right: image right (+x) when facing the camera
+    return np.arctan2(d[:, 2], d[:, 0])
+
+
+def person_vectors(
+    world: np.ndarray,
+    found: np.ndarray,
+    frame: str = "shoulders",
+    normalise: bool = False,
+    person_frames: int = PERSON_FRAMES,
+) -> dict[str, np.ndarray]:
+    """Per robot arm, the mirrored shoulder-to-wrist vector [N, 3] in the robot's axes (forward, left, up),
+    in the person's frame (module docstring) for one recording's world landmarks [N, 17, 3]."""
+    if frame not in FRAMES:
+        raise ValueError(f"frame must be one of {FRAMES}, got {frame!r}")
+    w = np.asarray(world, dtype=np.float64)
+    if frame != "camera":
+        phi = _expanding_median(stance_angle(w, frame), found, person_frames)
+        c, s = np.cos(phi)[:, None], np.sin(phi)[:, None]
+        x, z = w[..., 0], w[..., 2]
+        w = np.stack([c * x + s * z, w[..., 1], -s * x + c * z], axis=-1)  # rotate by -phi about y
+    lengths = arm_lengths(w) if normalise else None
+    out = {}
+    for arm, (s_, wr) in ROBOT_ARM_FROM.items():
+        v = w[:, wr] - w[:, s_]
+        v = np.stack([-v[:, 2], -v[:, 0], -v[:, 1]], axis=1)
+        if lengths is not None:
+            v = v / np.maximum(_expanding_median(lengths[arm], found, person_frames), 0.1)[:, None]
+        out[arm] = v
+    return out
+
+
+def hold_last(x: np.ndarray, found: np.ndarray) -> np.ndarray:
+    """Frames without a person keep the last found value (the first found before any)."""
+    x = np.array(x, dtype=np.float64)
+    idx = np.flatnonzero(found)
+    if len(idx) == 0:
+        return x
+    last = x[idx[0]].copy()
+    for t in range(len(x)):
+        if found[t]:
+            last = x[t]
+        else:
+            x[t] = last
+    return x
+
+
+@dataclasses.dataclass
+class RetargetFit:
+    """The fitted mapping: target = offset + gain * vector (per arm, per axis, the robot's base frame)."""
+
+    robot: str
+    gain: dict[str, list[float]]
+    """arm -> [3] gains after the shrink."""
+    offset: dict[str, list[float]]
+    """arm -> [3] (m): the training mean of the end effector minus gain x the training mean vector."""
+    raw_gain: dict[str, list[float]]
+    """arm -> [3] least-squares gains before the shrink."""
+    shrink: list[float]
+    """[3] the factor per axis (forward/depth, lateral, up) applied to the least-squares gains."""
+    frame: str = "shoulders"
+    normalise: bool = False
+    person_frames: int = PERSON_FRAMES
+    people: list[str] = dataclasses.field(default_factory=list)
+    """The training people it was fitted on."""
+    n_frames: int = 0
+    cv: dict[str, Any] = dataclasses.field(default_factory=dict)
+    """The cross-validation: per (frame, normalise) the held-out error per axis at the chosen shrink."""
+    version: int = FIT_VERSION
+
+    def vectors(
+        self, world: np.ndarray, found: np.ndarray, person_frames: int | None = None
+    ) -> dict[str, np.ndarray]:
+        """`person_vectors` with the fit's choices (`person_frames`: the fit's unless given)."""
+        n = self.person_frames if person_frames is None else person_frames
+        return person_vectors(world, found, self.frame, self.normalise, n)
+
+    def targets(self, vectors: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """Unclipped, unfiltered targets [N, 3] per arm of the fit's arms."""
+        return {a: np.asarray(self.offset[a]) + np.asarray(self.gain[a]) * vectors[a] for a in self.gain}
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> RetargetFit:
+        if d.get("version", FIT_VERSION) != FIT_VERSION:
+            raise ValueError(f"retarget fit version {d.get('version')}; this dirigent reads {FIT_VERSION}")
+        names = {f.name for f in dataclasses.fields(cls)}
+        return cls(**{k: v for k, v in d.items() if k in names})
+
+    def save(self, path: str | Path) -> Path:
+        from dirigent.utils.io import write_json_atomic
+
+        write_json_atomic(Path(path), self.to_dict())
+        return Path(path)
+
+    @classmethod
+    def load(cls, path: str | Path) -> RetargetFit:
+        return cls.from_dict(json.loads(Path(path).read_text()))
+
+
+def least_squares_gains(v: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per axis the slope of y [N, 3] on v [N, 3] (one regressor per axis) and the two means."""
+    mv, my = v.mean(axis=0), y.mean(axis=0)
+    dv = v - mv
+    return (dv * (y - my)).sum(axis=0) / np.maximum((dv**2).sum(axis=0), 1e-12), mv, my
+
+
+def _box(robot: Any, arm: str) -> tuple[np.ndarray, np.ndarray]:
+    from dirigent.robots.ik import robot_setup
+
+    lo, hi = (np.array(b, dtype=np.float64) for b in robot_setup(robot).boxes[arm])
+    return lo, hi
+
+
+def _filtered(targets: np.ndarray, episode: np.ndarray, fps: float) -> np.ndarray:
+    """One-Euro filter of targets [N, ...] per episode (frames in time order within each)."""
+    out = np.empty_like(targets)
+    for e in np.unique(episode):
+        m = episode == e
+        out[m] = OneEuro(1.0 / fps).filter(targets[m])
+    return out
+
+
+def fit_retarget(
+    robot: Any,
+    world: np.ndarray,
+    found: np.ndarray,
+    ee: np.ndarray,
+    episode: np.ndarray,
+    person: np.ndarray,
+    fps: float,
+    frames: tuple[str, ...] = FRAMES,
+    normalise: tuple[bool, ...] = (False, True),
+    shrinks: tuple[float, ...] = SHRINKS,
+    person_frames: int = PERSON_FRAMES,
+) -> RetargetFit:
+    """Fit on the training people's frames: world landmarks [N, 17, 3], whether a person was found [N], the
+    robot's end-effector positions [N, arms, 3] (its known poses), episode and person per frame (frames of
+    an episode contiguous and in time order). The person's frame, the normalisation and the per-axis shrink
+    are chosen by leave-one-person-out cross-validation (mean absolute error of the held-out person's
+    filtered, clipped targets; both arms); the gains are then refitted on everyone."""
+    found = np.asarray(found, dtype=bool)
+    people = sorted(set(np.asarray(person).tolist()))
+    arms = list(robot.arms)
+    grid = np.asarray(shrinks, dtype=np.float64)
+    cv: dict[str, Any] = {}
+    best: tuple[float, str, bool, np.ndarray] | None = None
+    cache: dict[tuple[str, bool], dict[str, np.ndarray]] = {}
+    for frame in frames:
+        for norm in normalise:
+            vec = {a: np.zeros((len(world), 3)) for a in arms}
+            for e in np.unique(episode):
+                m = episode == e
+                v = person_vectors(world[m], found[m], frame, norm, person_frames)
+                for a in arms:
+                    vec[a][m] = hold_last(v[a], found[m])
+            cache[(frame, norm)] = vec
+            if len(people) < 2:
+                continue
+            err = np.zeros((len(grid), 3))  # summed over held-out people (each counts once) and arms
+            for p in people:
+                tr, te = (person != p) & found, person == p
+                for i, a in enumerate(arms):
+                    g, mv, my = least_squares_gains(vec[a][tr], ee[tr, i])
+                    t = my + (grid[:, None] * g) * (vec[a][te][:, None, :] - mv)  # [n, grid, 3]
+                    t = _filtered(t, episode[te], fps)
+                    lo, hi = _box(robot, a)
+                    err += np.abs(np.clip(t, lo, hi) - ee[te, i][:, None, :]).mean(axis=0)
+            err /= len(people) * len(arms)
+            k = err.argmin(axis=0)
+            chosen = err[k, np.arange(3)]
+            cv[f"{frame}{'+normalised' if norm else ''}"] = {
+                "shrink": grid[k].tolist(),
+                "error_m": chosen.tolist(),
+                "error_m_unshrunk": err[-1].tolist() if grid[-1] == 1.0 else None,
+            }
+            if best is None or chosen.sum() < best[0]:
+                best = (float(chosen.sum()), frame, norm, grid[k])
+    if best is None:  # one person: nothing to cross-validate; the first option, unshrunk
+        best = (float("nan"), frames[0], normalise[0], np.ones(3))
+    _, frame, norm, shrink = best
+    vec = cache[(frame, norm)]
+    gain, offset, raw = {}, {}, {}
+    for i, a in enumerate(arms):
+        g, mv, my = least_squares_gains(vec[a][found], ee[found, i])
+        raw[a] = g.tolist()
+        gain[a] = (shrink * g).tolist()
+        offset[a] = (my - shrink * g * mv).tolist()
+    return RetargetFit(
+        robot=robot.name,
+        gain=gain,
+        offset=offset,
+        raw_gain=raw,
+        shrink=np.asarray(shrink).tolist(),
+        frame=frame,
+        normalise=bool(norm),
+        person_frames=person_frames,
+        people=people,
+        n_frames=int(found.sum()),
+        cv=cv,
+    )
+
+
+def _detections(meta: Any, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    from dirigent.data.keypoints import DETECTED_3D_KEY, DETECTED_KEY
+
+    world = meta.read_column(DETECTED_3D_KEY).reshape(-1, 17, 3)[frames]
+    kp = meta.read_column(DETECTED_KEY).reshape(-1, 17, 3)[frames]
+    found = (kp[:, :, 2].max(axis=1) > 0) & np.any(world.reshape(len(frames), -1) != 0, axis=1)
+    return world, found
+
+
+def fit_on_dataset(meta: Any, frames: np.ndarray, **kw: Any) -> RetargetFit:
+    """`fit_retarget` on these frames (global indices) of a dataset with `dirigent data detect-poses`."""
+    import torch
+
+    from dirigent.data.meta import dataset_robot
+
+    robot = dataset_robot(meta)
+    frames = np.sort(np.asarray(frames))
+    world, found = _detections(meta, frames)
+    actions = torch.from_numpy(meta.read_column("action").astype(np.float32)[frames])
+    with torch.no_grad():
+        ee = robot.forward_kinematics(actions).position.numpy().astype(np.float64)
+    return fit_retarget(
+        robot, world, found, ee, meta.frame_episode[frames], meta.frame_participant[frames], meta.fps, **kw
+    )
+
+
+def retarget_fair_episode(
+    robot: Any, fit: RetargetFit, world: np.ndarray, found: np.ndarray, fps: float
+) -> np.ndarray:
+    """Joint values [N, n] of one recording (world landmarks [N, 17, 3] in time order): no known pose."""
+    from dirigent.robots.ik import arm_ik, robot_setup
+
+    setup = robot_setup(robot)
+    vec = fit.vectors(world, found)
+    targets = fit.targets({a: hold_last(v, found) for a, v in vec.items()})
+    q = np.zeros((len(world), robot.n_actions))
+    for arm in robot.arms:
+        ik = arm_ik(robot, arm)
+        lo, hi = _box(robot, arm)
+        t = np.clip(OneEuro(1.0 / fps).filter(targets[arm]), lo, hi)
+        rest, rot = ik.recording_posture(np.zeros(ik.dof), np.zeros(3))
+        q[:, ik.idx], _ = ik.solve(t, rest, rot)
+        hands = robot.hand_motor_indices(arm)
+        if hands:
+            q[:, hands] = setup.hand_rest
+    low, high = (x.numpy().astype(np.float64) for x in robot.limits)
+    return np.clip(q, low, high).astype(np.float32)
+
+
+def score_fair(
+    robot: Any,
+    fit: RetargetFit,
+    world: np.ndarray,
+    found: np.ndarray,
+    actions: np.ndarray,
+    episode: np.ndarray,
+    person: np.ndarray,
+    fps: float,
+) -> dict[str, Any]:
+    """The paper's metrics (`compute_metrics`, per participant too) of the fitted retargeting on frames with
+    world landmarks [N, 17, 3], found [N], the robot's joint values [N, n], episode and person per frame
+    (each episode contiguous, in time order). Every frame is scored: no calibration frames."""
+    import torch
+
+    from dirigent.evaluation.metrics import compute_metrics
+
+    if fit.robot != robot.name:
+        raise ValueError(f"the retarget fit is for robot {fit.robot!r}, the data's is {robot.name!r}")
+    if len(world) == 0:
+        raise ValueError("retarget_fair: no test frames")
+    preds = np.zeros((len(world), robot.n_actions), np.float32)
+    for e in np.unique(episode):
+        m = episode == e
+        preds[m] = retarget_fair_episode(robot, fit, world[m], found[m], fps)
+    p, t = torch.from_numpy(preds), torch.from_numpy(np.asarray(actions, dtype=np.float32))
+    with torch.no_grad():
+        metrics = compute_metrics(
+            robot.normalize(p),
+            robot.normalize(t),
+            robot.forward_kinematics(p).position,
+            robot.forward_kinematics(t).position,
+            list(robot.arms),
+            [str(x) for x in person],
+            [i for a in robot.arms for i in robot.arm_joint_indices(a)],
+        )
+    metrics["fit"] = {k: v for k, v in fit.to_dict().items() if k != "cv"}
+    return metrics
+
+
+def evaluate_fair(meta: Any, test: np.ndarray, fit: RetargetFit) -> dict[str, Any]:
+    """`score_fair` on the frames `test` (global indices) of a dataset with `dirigent data detect-poses`."""
+    from dirigent.data.meta import dataset_robot
+
+    test = np.sort(np.asarray(test))
+    world, found = _detections(meta, test)
+    actions = meta.read_column("action").astype(np.float32)[test]
+    return score_fair(
+        dataset_robot(meta), fit, world, found, actions, meta.frame_episode[test],
+        meta.frame_participant[test], meta.fps,
+    )  # fmt: skip
+
+
+def deterministic_sd() -> dict[str, Any]:
+    """The seeds' sd of a row without seeds (deterministic): 0 (`dirigent.study_claims`)."""
+    return {
+        "joint_mse": 0.0,
+        "cartesian_mse": 0.0,
+        "ee_error_m": 0.0,
+        "axis_error_m": dict.fromkeys("xyz", 0.0),
+    }
+
+
+def detect_episodes(
+    meta: Any,
+    episodes: list[int],
+    cache: Path,
+    detector: Any = None,
+    size: int = 128,
+    progress_bar: bool = True,
+) -> dict[int, dict[str, np.ndarray]]:
+    """BlazePose's keypoints and world landmarks of whole episodes, each cached in CACHE/episode_NNNNNN.npz
+    (resumable: a cached episode is read back; the dataset is left as it is). `detector`: frames [N, H, W, 3]
+    -> (keypoints, world) [N, 17, 3] each (default: `dirigent.data.detect_poses.blazepose()`, made on the
+    first episode that needs it). Returns episode -> {keypoints, world, found}."""
+    from dirigent.utils.io import atomic_path
+    from dirigent.utils.progress import progress
+
+    cache.mkdir(parents=True, exist_ok=True)
+    lengths = {int(ep["episode_index"]): int(ep["length"]) for ep in meta.episodes}
+    todo = [e for e in episodes if not (cache / f"episode_{e:06d}.npz").exists()]
+    bar = progress(total=sum(lengths[e] for e in todo), unit="frame", desc="detect poses (retarget)",
+                   **({} if progress_bar else {"disable": True}))  # fmt: skip
+    out = {}
+    for e in episodes:
+        path = cache / f"episode_{e:06d}.npz"
+        if not path.exists():
+            if detector is None:
+                from dirigent.data.detect_poses import blazepose
+
+                detector = blazepose()
+            start = int(meta.episodes[e]["dataset_from_index"])
+            frames = np.stack([meta.image(start + i, size) for i in range(lengths[e])])
+            kp, world = detector(frames)
+            with atomic_path(path) as tmp, open(tmp, "wb") as f:
+                np.savez(f, keypoints=kp.astype(np.float32), world=world.astype(np.float32), size=size)
+            bar.update(lengths[e])
+        with np.load(path) as z:
+            kp, world = z["keypoints"], z["world"]
+        if len(kp) != lengths[e]:
+            raise ValueError(f"{path}: {len(kp)} frames cached, the episode has {lengths[e]}: delete {cache}")
+        found = (kp[:, :, 2].max(axis=1) > 0) & np.any(world.reshape(len(world), -1) != 0, axis=1)
+        out[e] = {"keypoints": kp, "world": world, "found": found}
+    bar.close()
+    return out
+
+
+def episodes_data(meta: Any, episodes: list[int], poses: dict[int, dict[str, np.ndarray]]) -> dict[str, Any]:
+    """The arrays `fit_retarget` / `score_fair` take, for whole episodes (their detections from `poses`)."""
+    import torch
+
+    from dirigent.data.meta import dataset_robot
+
+    robot = dataset_robot(meta)
+    frames = np.concatenate([np.flatnonzero(meta.frame_episode == e) for e in episodes])
+    actions = meta.read_column("action").astype(np.float32)[frames]
+    with torch.no_grad():
+        ee = robot.forward_kinematics(torch.from_numpy(actions)).position.numpy().astype(np.float64)
+    return {
+        "robot": robot,
+        "world": np.concatenate([poses[e]["world"] for e in episodes]),
+        "found": np.concatenate([poses[e]["found"] for e in episodes]),
+        "actions": actions,
+        "ee": ee,
+        "episode": meta.frame_episode[frames],
+        "person": meta.frame_participant[frames],
+        "frames": frames,
+    }
+
+
+def first_recordings(meta: Any, people: list[str], per_person: int | None = 1) -> list[int]:
+    """The first `per_person` episodes of each of `people` (None: all of theirs), in episode order."""
+    out: list[int] = []
+    for p in people:
+        eps = sorted({int(e) for e in meta.frame_episode[meta.frame_participant == p]})
+        out += eps if per_person is None else eps[:per_person]
+    return sorted(out)
+
+
+DEMO_LABEL = "retarget (fair, fitted on the {} training people)"
+_WORDS = ["zero", "one", "two", "three", "four", "five", "six", "seven", "eight", "nine", "ten"]
+
+
+def demo_groups(out: Path, data: Path, meta: Any, unseen: str, mode: str = "auto") -> dict[str, Any]:
+    """The demo report's fair-retargeting row for the unseen person: fitted on the first recording of each
+    training person (their robot poses known), scored on every frame of the unseen person, BlazePose at
+    128 px (detections cached in OUT/retarget/poses/, the row in OUT/retarget/row.json). `mode` auto: only
+    when the detector's environment exists (`dirigent data detect-poses --setup`); on: required; off: none."""
+    import time
+
+    from dirigent.data.detect_poses import DEFAULT_ENV, env_python
+    from dirigent.utils.io import read_json, write_json_atomic
+
+    if mode == "off" or (mode == "auto" and not env_python(DEFAULT_ENV).exists()):
+        if mode == "auto":
+            print(f"demo: no {DEFAULT_ENV} (`dirigent data detect-poses --setup`): no retargeting row")
+        return {}
+    train_people = [p for p in meta.participants if p != unseen]
+    fit_eps = first_recordings(meta, train_people)
+    test_eps = first_recordings(meta, [unseen], None)
+    key = {
+        "episodes": [fit_eps, test_eps],
+        "n_frames": int(meta.n_frames),
+        "size": 128,
+        "version": FIT_VERSION,
+    }
+    row_path = out / "retarget" / "row.json"
+    if row_path.exists() and read_json(row_path).get("key") == key:
+        return read_json(row_path)["groups"]
+    t0 = time.time()
+    poses = detect_episodes(meta, fit_eps + test_eps, out / "retarget" / "poses")
+    t_detect = time.time() - t0
+    tr = episodes_data(meta, fit_eps, poses)
+    fit = fit_retarget(tr["robot"], tr["world"], tr["found"], tr["ee"], tr["episode"], tr["person"], meta.fps)
+    fit.save(out / "retarget" / "fit.json")
+    te = episodes_data(meta, test_eps, poses)
+    m = score_fair(te["robot"], fit, te["world"], te["found"], te["actions"], te["episode"], te["person"],
+                   meta.fps)  # fmt: skip
+    group = {k: m[k] for k in ("n_frames", "joint_mse", "cartesian_mse", "axis_error_m")}
+    n = len(train_people)
+    groups = {f"{DEMO_LABEL.format(_WORDS[n] if n < len(_WORDS) else n)}: unseen person ({unseen})": group}
+    write_json_atomic(row_path, {"key": key, "groups": groups, "detect_seconds": round(t_detect, 1),
+                                 "fit": fit.to_dict()})  # fmt: skip
+    return groups
+
+
+def per_axis_verdict(groups: dict[str, Any], a: tuple[str, str], b: tuple[str, str]) -> str:
+    """'A vs B, unseen person: x (depth) 58 vs 73 mm: A; ...' for two rows of the demo's table, each given as
+    (key prefix, short name); empty when either is missing."""
+    ga = next((v for k, v in groups.items() if k.startswith(a[0]) and v), None)
+    gb = next((v for k, v in groups.items() if k.startswith(b[0]) and v), None)
+    if ga is None or gb is None:
+        return ""
+    parts = []
+    for axis, name in (("x", "x (depth)"), ("y", "y (lateral)"), ("z", "z (height)")):
+        va, vb = 1000 * ga["axis_error_m"][axis], 1000 * gb["axis_error_m"][axis]
+        parts.append(f"{name} {va:.0f} vs {vb:.0f} mm: {a[1] if va < vb else b[1]} better")
+    return f"{a[1]} vs {b[1]}: " + "; ".join(parts) + "."
+
+
+def demo_verdicts(groups: dict[str, Any], unseen: str) -> list[str]:
+    """Per axis, the demo's model (fine-tuned, and as shipped) against the fair retargeting on the unseen
+    person: the sentences the report prints."""
+    fair = ("retarget (fair, fitted on", "fair retargeting")
+    return [
+        v
+        for v in (
+            per_axis_verdict(groups, ("ours: unseen person", "ours"), fair),
+            per_axis_verdict(groups, ("pretrained, zero-shot: unseen person", "pretrained zero-shot"), fair),
+        )
+        if v
+    ]
+
+
+def score_historic(
+    robot: Any,
+    world: np.ndarray,
+    found: np.ndarray,
+    actions: np.ndarray,
+    episode: np.ndarray,
+    person: np.ndarray,
+    fps: float,
+    calibration_s: float = 3.0,
+) -> tuple[dict[str, Any], np.ndarray]:
+    """The study's historic `retarget` row on the same arrays as `score_fair`: per episode its first
+    `calibration_s` (known robot poses) calibrate, the rest is scored. Returns (metrics, scored mask)."""
+    import torch
+
+    from dirigent.evaluation.metrics import compute_metrics
+    from dirigent.inference.retarget import retarget_episode
+
+    want = max(2, int(round(calibration_s * fps)))
+    preds = np.zeros((len(world), robot.n_actions), np.float32)
+    scored = np.zeros(len(world), bool)
+    for e in np.unique(episode):
+        idx = np.flatnonzero(episode == e)
+        c = min(want, len(idx) // 2)
+        if c < 2:
+            continue
+        q = retarget_episode(robot, world[idx], found[idx].astype(float), actions[idx[:c]], fps)
+        preds[idx[c:]], scored[idx[c:]] = q[c:], True
+    p, t = torch.from_numpy(preds[scored]), torch.from_numpy(np.asarray(actions, np.float32)[scored])
+    with torch.no_grad():
+        metrics = compute_metrics(
+            robot.normalize(p),
+            robot.normalize(t),
+            robot.forward_kinematics(p).position,
+            robot.forward_kinematics(t).position,
+            list(robot.arms),
+            [str(x) for x in np.asarray(person)[scored]],
+            [i for a in robot.arms for i in robot.arm_joint_indices(a)],
+        )
+    return metrics, scored
