@@ -208,3 +208,76 @@ def test_self_collision_properties(imported, name):
     emitted = np.stack(emitted)
     assert checker.check(emitted).free.all() and safe.collisions > 0
     assert (emitted >= low).all() and (emitted <= high).all()
+
+
+def _person_seen(robot, people, stance: float, seconds: float = 3.0, size: int = 64) -> list[str]:
+    """What of each person, standing `stance` m out as built (then placed by the robot's spec), leaves the
+    eye camera's frame in a short recording: upper-body keypoints (face, shoulders, elbows, wrists, hips) in
+    any frame, or person pixels on the frame's top, left or right edge in six rendered frames."""
+    import dataclasses
+
+    from dirigent.sim.demonstration import make_plan, solve_demonstrations
+    from dirigent.sim.recording import StageTimer, StreamConfig, robot_reference, simulate
+    from dirigent.sim.scene import SceneRenderer
+
+    demo = solve_demonstrations(robot, [make_plan(robot, 11, None, seconds)])[0]
+    cam = robot.camera_pose().double().numpy()
+    ref = robot_reference(robot)
+    out = []
+    for person in people:
+        person = dataclasses.replace(person, stance={**person.stance, "distance": stance})
+        rec, renderer = simulate(robot, person, demo, "p", 5, StreamConfig(), ref, cam, size, StageTimer())
+        renderer.close()
+        upper = rec.keypoints[:, :13, 2] > 0
+        if not upper.all():
+            out.append(f"{person.name}: keypoints out of view in {int((~upper).any(1).sum())} frames")
+        clean = SceneRenderer(rec.person, dataclasses.replace(rec.style, sensor_noise=0.0), cam, size)
+        for k in np.linspace(0, len(rec.frame_times) - 1, 6).round().astype(int):
+            pose = rec.imitation.pose(k)
+            mask = np.abs(clean.render(pose).astype(int) - clean.render(pose, False).astype(int)).sum(2) > 30
+            if mask[0].any() or mask[:, 0].any() or mask[:, -1].any():
+                out.append(f"{person.name}: frame {k} touches the edge")
+        clean.close()
+    return out
+
+
+@pytest.mark.parametrize("name", ["g1", "talos"])
+def test_the_person_stands_where_the_eye_camera_sees_them(imported, name):
+    """The importer puts the person where every participant's upper body is in the robot's eye camera: the
+    tallest and the shortest, at their nearest, render inside the frame; 0.7 m nearer they leave it."""
+    from dirigent.robots.ik import robot_setup
+    from dirigent.sim.participants import STANCE_DISTANCE, load_participants
+
+    robot = load_robot(imported[name].spec_path)
+    near, far = robot_setup(robot).person_distance
+    assert far - near == pytest.approx(0.3) and 1.0 < near < 3.0
+    assert any(d.startswith("sim person distance") for d in imported[name].decisions)
+    people = load_participants(None)
+    heights = [p.height for p in people]
+    pair = [people[int(np.argmax(heights))], people[int(np.argmin(heights))]]
+    assert _person_seen(robot, pair, STANCE_DISTANCE[0]) == []
+    assert _person_seen(robot, pair[:1], STANCE_DISTANCE[0] - 0.7) != []  # the check can fail
+
+
+def test_empty_rooms_are_seen_from_the_robots_eye(imported):
+    """The hold's empty rooms for an imported robot: its eye camera, its room (the wall behind where its
+    people stand); NICOL's are as before."""
+    from dirigent.robots.ik import robot_setup
+    from dirigent.sim.empty_rooms import empty_rooms
+    from dirigent.sim.participants import load_participants, place
+    from dirigent.sim.scene import SceneRenderer, scene_style
+
+    talos = load_robot(imported["talos"].spec_path)
+    ours, nicol = empty_rooms(2, 48, robot=talos), empty_rooms(2, 48)
+    assert all(not np.array_equal(a, b) for a, b in zip(ours, nicol, strict=True))
+    assert all(
+        np.array_equal(a, b)
+        for a, b in zip(nicol, empty_rooms(2, 48, robot=load_robot("nicol")), strict=True)
+    )
+    person = place(load_participants(None, 1)[0], robot_setup(talos).person_distance)
+    style = scene_style("random", np.random.default_rng(100))
+    renderer = SceneRenderer(person, style, talos.camera_pose().double().numpy(), 48)
+    assert np.array_equal(
+        renderer.render({"l": np.zeros(6), "r": np.zeros(6)}, person_visible=False), ours[0]
+    )
+    renderer.close()

@@ -30,8 +30,9 @@ REPORT_NAME = "calibration.json"
 CHECK_FRAMES = 600
 """At most this many frames per group measured after the fit (validation, seen and unseen test people)."""
 
-RoomMaker = Callable[[int, int], list[np.ndarray]]
-"""(count, resolution) -> that many uint8 [resolution, resolution, 3] frames of empty rooms."""
+RoomMaker = Callable[..., list[np.ndarray]]
+"""(count, resolution, robot=ROBOT) -> that many uint8 [resolution, resolution, 3] frames of empty rooms seen
+from the robot's eye camera (`dirigent.sim.empty_rooms`)."""
 
 
 def _pooled(imitator: Any, images: list[np.ndarray]) -> np.ndarray:
@@ -140,7 +141,8 @@ def calibrate(
     if is_unseen.any():
         group("test frames, unseen person", _pooled(imitator, load(pick(test[is_unseen]))), "follow")
     if empty and rooms is not None:
-        group("empty rooms (simulator)", _pooled(imitator, rooms(empty, meta.image(0).shape[0])), "hold")
+        shown = rooms(empty, meta.image(0).shape[0], robot=imitator.policy.robot)  # the run's robot's eye
+        group("empty rooms (simulator)", _pooled(imitator, shown), "hold")
     group("real photo, no arms in view", _pooled(imitator, [sample_photo()]), "hold")
     write_json_atomic(out / REPORT_NAME, report)
     return report

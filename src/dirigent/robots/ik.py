@@ -32,6 +32,9 @@ class RobotSetup:
     """arm -> links the person sees as its shoulder, elbow, wrist and hand tip."""
     hand_rest: float | tuple[float, ...]
     """Hand motor value of the relaxed hand (all motors, or one per motor in action order)."""
+    person_distance: tuple[float, float] = (1.9, 2.2)
+    """Where the person stands (m from the base along x, feet): each participant's own distance, built for
+    NICOL on this range (sim.participants.STANCE_DISTANCE), is mapped onto it (sim.placement.place)."""
 
 
 # The paper's range of motion: 40 cm on its x-axis, 50 on y, 30 on z, where its x is up-down and its z
@@ -81,6 +84,7 @@ def robot_setup(robot) -> RobotSetup:
         mirror=dict(sim["mirror"]),
         arm_points=dict(sim["arm_points"]),
         hand_rest=tuple(sim["hand_rest"][m] for m in motors),
+        **({"person_distance": sim["person_distance"]} if "person_distance" in sim else {}),
     )
 
 

@@ -27,9 +27,10 @@ import numpy as np
 import yaml
 from scipy.spatial.transform import Rotation
 
-from .capsules import CapsuleChecker, build_model, link_points, save
+from .capsules import build_model, link_points, save
 from .meshes import bring, face_count
-from .urdf_tree import UrdfTree
+from .urdf_tree import UrdfTree, words
+from .workspace import sim_setup
 
 SIDES = ("right", "left")
 HAND_WORDS = {"hand", "palm", "gripper"}
@@ -69,12 +70,6 @@ class ImportResult:
     decisions: list[str]
     checks: list[str]
     info: dict
-
-
-def words(name: str) -> list[str]:
-    """`name` split at _ - . and camelCase, lower case: "LShoulderPitch" -> l, shoulder, pitch."""
-    spaced = re.sub(r"(?<=[a-z0-9])(?=[A-Z])|(?<=[A-Z])(?=[A-Z][a-z])", "_", name)
-    return [w for w in re.split(r"[_\-.\s]+", spaced.lower()) if w]
 
 
 def side_of(name: str) -> str | None:
@@ -383,170 +378,6 @@ def import_urdf(urdf: str | Path, out: str | Path, opts: ImportOptions | None = 
         (out / "import.json").write_text(json.dumps(info, indent=2) + "\n")
         load_robot(out / "robot.yaml")  # the spec checks itself against the URDF
     return ImportResult(final / "robot.yaml", decisions, checks, info)
-
-
-# NICOL's DIRI boxes relative to its right shoulder, in units of its arm length (shoulder -> hand tip,
-# 0.92 m): 0.36-0.68 ahead, 0.015 inwards to 0.56 outwards, 0.28 below to 0.16 above.
-BOX_AHEAD, BOX_OUT, BOX_UP = (0.36, 0.68), (-0.015, 0.56), (-0.28, 0.16)
-
-
-def _point(tree: UrdfTree, arm: list[str], word: str, fallback: int) -> str:
-    links = [tree.joints[j].child for j in arm]
-    hits = [x for j, x in zip(arm, links, strict=True) if word in words(j) or word in words(x)]
-    return hits[0] if hits else links[fallback]
-
-
-def _arm_lm(robot, arm: str, goal, q, rest, weight: float, damping: float, iterations: int):
-    """Damped least squares on one arm's end-effector position with a pull of `weight` towards `rest`
-    (float64 tensors [G, dof]); returns the joints and their position error [G]."""
-    import torch
-
-    chain = robot.arm_chain(arm).to(dtype=torch.float64)
-    idx = robot.arm_joint_indices(arm)
-    low, high = (t[idx].double() for t in robot.limits)
-    eye = torch.eye(len(idx), dtype=torch.float64)
-    for _ in range(iterations):
-        J, m = chain.jacobian(q, ret_eef_pose=True)
-        Jp = J[:, :3]
-        e = goal - m[:, :3, 3]
-        A = Jp.transpose(1, 2) @ Jp + damping * eye
-        q = torch.clamp(
-            q + torch.linalg.solve(A, (Jp.transpose(1, 2) @ e[..., None])[..., 0] + weight * (rest - q)),
-            low,
-            high,
-        )
-    err = (goal - chain.forward_kinematics(q).get_matrix()[:, :3, 3]).norm(dim=1)
-    return q, err
-
-
-def _reach_error(robot, arm: str, goals: np.ndarray, starts: int = 8, iterations: int = 80) -> np.ndarray:
-    """[G] the smallest position error (m) IK reaches for each goal from `starts` random arm poses."""
-    import torch
-
-    low, high = (t[robot.arm_joint_indices(arm)].double() for t in robot.limits)
-    g = torch.as_tensor(goals, dtype=torch.float64).repeat_interleave(starts, 0)
-    gen = torch.Generator().manual_seed(0)
-    q = low + torch.rand(len(g), len(low), generator=gen, dtype=torch.float64) * (high - low)
-    _, err = _arm_lm(robot, arm, g, q, q, 0.0, 1e-3, iterations)
-    return err.reshape(len(goals), starts).min(1).values.numpy()
-
-
-def _demo_free(robot, boxes: dict, collision: dict | None, n: int = 4) -> float:
-    """The share of n^3 mirrored box points, reached by both arms at once from the box centre's posture (as
-    the simulator's IK does), that the collision model calls free."""
-    import torch
-
-    if collision is None:
-        return 1.0
-    q = robot.mid_configuration().double().repeat(n**3, 1)
-    g = np.linspace(0.0, 1.0, n)
-    unit = np.array([[a, b, c] for a in g for b in g for c in g])
-    for s in SIDES:
-        lo, hi = (np.array(v) for v in boxes[s])
-        u = unit.copy()
-        if s == "left":
-            u[:, 1] = 1 - u[:, 1]  # the mirrored point: inner edge with inner edge
-        idx = robot.arm_joint_indices(s)
-        q[:, idx] = torch.as_tensor(_posture_solve(robot, s, lo + u * (hi - lo), (lo + hi) / 2))
-    gaps = CapsuleChecker(robot, collision).gaps(q.float())
-    return float((gaps.min(dim=1).values >= 0.01).float().mean())
-
-
-def _posture_solve(
-    robot, arm: str, goals: np.ndarray, centre: np.ndarray, iterations: int = 60
-) -> np.ndarray:
-    """[G, dof] arm joints reaching goals from the posture that reaches the box centre from mid-limits (the
-    way robots/ik.py PostureIK poses a recording, orientation left free)."""
-    import torch
-
-    low, high = (t[robot.arm_joint_indices(arm)].double() for t in robot.limits)
-    mid = ((low + high) / 2)[None]
-    c = torch.as_tensor(centre, dtype=torch.float64)[None]
-    rest, _ = _arm_lm(robot, arm, c, mid, mid, 1e-4, 2e-4, 200)
-    g = torch.as_tensor(goals, dtype=torch.float64)
-    r = rest.expand(len(g), -1)
-    q, _ = _arm_lm(robot, arm, g, r.clone(), r, 5e-4, 6e-4, iterations)
-    return q.numpy()
-
-
-def sim_setup(
-    robot,
-    tree: UrdfTree,
-    arm_joints: dict[str, list[str]],
-    hands: dict[str, str],
-    collision: dict | None = None,
-) -> tuple[dict, list[str]]:
-    """The spec's `sim` section: NICOL's boxes scaled by the arm's length, shrunk until 20k random arm
-    poses reach every corner (within 3 % of the arm's length); the person mirrors each arm."""
-    import torch
-
-    zero = robot.link_poses(torch.zeros(1, robot.n_actions, dtype=torch.float64))
-    pos = {k: v[0, :3, 3].numpy() for k, v in zero.items()}
-    points, shoulders, lengths = {}, {}, {}
-    for s in SIDES:
-        joints = arm_joints[s]
-        pts = [
-            tree.joints[joints[0]].child,
-            _point(tree, joints, "elbow", len(joints) // 2),
-            _point(tree, joints, "wrist", max(len(joints) - 3, 1)),
-            hands[s],
-        ]
-        points[s], shoulders[s] = pts, pts[0]
-        lengths[s] = sum(np.linalg.norm(pos[b] - pos[a]) for a, b in zip(pts, pts[1:], strict=False))
-    best = None
-    # Moved outwards and forwards until the robot's own demonstration poses keep clear of its body (the
-    # collision model): a short arm's box, scaled from NICOL's, can pass through the chest.
-    for step in range(6):
-        boxes, notes = {}, []
-        for s in SIDES:
-            length, sh = lengths[s], pos[points[s][0]]
-            out = -1.0 if s == "right" else 1.0
-            y = sorted(sh[1] + out * (np.array(BOX_OUT) + 0.08 * step) * length)
-            ahead = np.array(BOX_AHEAD) + 0.05 * step
-            lo = np.array([sh[0] + ahead[0] * length, y[0], sh[2] + BOX_UP[0] * length])
-            hi = np.array([sh[0] + ahead[1] * length, y[1], sh[2] + BOX_UP[1] * length])
-            for shrink in range(8):
-                c, h = (lo + hi) / 2, (hi - lo) / 2 * 0.9**shrink
-                corners = np.array(
-                    [c + h * np.array([a, b, d]) for a in (-1, 1) for b in (-1, 1) for d in (-1, 1)]
-                )
-                if (_reach_error(robot, s, np.concatenate([corners, c[None]])) < 0.005).all():
-                    break
-            else:
-                raise ValueError(f"{tree.path}: the {s} arm cannot reach a box in front of its shoulder")
-            boxes[s] = [[float(v) for v in c - h], [float(v) for v in c + h]]
-            notes.append(
-                f"sim {s} box: {np.round(c - h, 3).tolist()} - {np.round(c + h, 3).tolist()} m "
-                f"(arm {length:.2f} m"
-                + (f", shrunk to {0.9**shrink:.0%}" if shrink else "")
-                + (
-                    f", moved out by {0.08 * step:.2f} and forward by {0.05 * step:.2f} arm lengths"
-                    if step
-                    else ""
-                )
-                + f"); the person sees {points[s]}"
-            )
-        free = _demo_free(robot, boxes, collision)
-        if best is None or free > best[0]:
-            best = (free, boxes, notes)
-        if free >= 0.99:
-            break
-    free, boxes, notes = best
-    notes.append(f"sim: {free:.0%} of demonstration poses over the boxes keep clear of the robot's body")
-    motors = [m for s in SIDES for m in robot.spec.arms[SIDES.index(s)].hand_motors]
-    low, high = (t.numpy() for t in robot.limits)
-    rest = {
-        m: float(np.clip(0.0, low[robot.action_names.index(m)], high[robot.action_names.index(m)]))
-        for m in motors
-    }
-    sim = {
-        "boxes": boxes,
-        "shoulder_link": shoulders,
-        "mirror": {"right": "l", "left": "r"},
-        "arm_points": points,
-        "hand_rest": rest,
-    }
-    return sim, notes
 
 
 @contextlib.contextmanager

@@ -349,12 +349,15 @@ def load_spec(path: str | Path) -> RobotSpec:
 
 
 def _sim(raw: Any, p: str, arms: set[str], links: set[str], motors: dict[str, HandMotor]) -> dict | None:
-    """The `sim` section: boxes, shoulder_link, mirror, arm_points (per arm), hand_rest (per motor)."""
+    """The `sim` section: boxes, shoulder_link, mirror, arm_points (per arm), hand_rest (per motor) and,
+    optionally, person_distance ([near, far] m along x from the base: where the person stands)."""
     if raw is None:
         return None
     if not isinstance(raw, dict):
         raise ValueError(f"{p}: field 'sim' must be a mapping")
-    unknown = sorted(set(raw) - {"boxes", "shoulder_link", "mirror", "arm_points", "hand_rest"})
+    unknown = sorted(
+        set(raw) - {"boxes", "shoulder_link", "mirror", "arm_points", "hand_rest", "person_distance"}
+    )
     if unknown:
         raise ValueError(f"{p}: field 'sim': unknown fields {unknown}")
     out: dict[str, Any] = {}
@@ -389,6 +392,14 @@ def _sim(raw: Any, p: str, arms: set[str], links: set[str], motors: dict[str, Ha
     if not isinstance(rest, dict) or set(rest) != set(motors):
         raise ValueError(f"{p}: field 'sim.hand_rest' must give every hand motor {sorted(motors)} a value")
     out["hand_rest"] = {m: _number(v, f"{p}: field 'sim.hand_rest.{m}'") for m, v in rest.items()}
+    if "person_distance" in raw:
+        where = f"{p}: field 'sim.person_distance'"
+        near, far = _pair(raw["person_distance"], where)
+        # In front of the robot and inside the simulated room (its floor ends 8 m out, the wall stands up
+        # to 1.8 m behind the person).
+        if not (near >= 0.3 and far <= 6.0):
+            raise ValueError(f"{where}: [near, far] metres in front of the base, 0.3 to 6, got {[near, far]}")
+        out["person_distance"] = (near, far)
     return out
 
 

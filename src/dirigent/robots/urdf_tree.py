@@ -55,6 +55,12 @@ def motion(kind: str, axis: np.ndarray, q: float) -> np.ndarray:
     return T
 
 
+def words(name: str) -> list[str]:
+    """`name` split at _ - . and camelCase, lower case: "LShoulderPitch" -> l, shoulder, pitch."""
+    spaced = re.sub(r"(?<=[a-z0-9])(?=[A-Z])|(?<=[A-Z])(?=[A-Z][a-z])", "_", name)
+    return [w for w in re.split(r"[_\-.\s]+", spaced.lower()) if w]
+
+
 @dataclass
 class Joint:
     name: str

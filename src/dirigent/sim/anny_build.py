@@ -13,7 +13,16 @@ from typing import Any
 
 import numpy as np
 
-from .participants import GROUPS, MATERIALS, SIDES, TORSO_KEYPOINTS, ImitationTraits, Participant, draw_traits
+from .participants import (
+    GROUPS,
+    MATERIALS,
+    SIDES,
+    STANCE_DISTANCE,
+    TORSO_KEYPOINTS,
+    ImitationTraits,
+    Participant,
+    draw_traits,
+)
 
 SKIN_TONES = [
     (0.96, 0.80, 0.69),
@@ -116,7 +125,7 @@ def random_specs(count: int, seed: int = 0, prefix: str = "participant") -> list
                 sleeve=float(rng.choice([0.0, 0.2, 0.3, 0.45, 0.7, 1.0])),
                 shorts=bool(u() < 0.2),
                 stance={
-                    "distance": float(u(1.9, 2.2)),
+                    "distance": float(u(*STANCE_DISTANCE)),
                     "lateral": float(u(-0.12, 0.12)),
                     "yaw": float(u(-0.12, 0.12)),
                 },

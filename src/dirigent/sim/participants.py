@@ -24,6 +24,9 @@ GROUPS = ("torso", "upper_l", "fore_l", "hand_l", "upper_r", "fore_r", "hand_r")
 SIDES = ("l", "r")
 # COCO-17 keypoints fixed to the torso body; the arm ones come from the arm model.
 TORSO_KEYPOINTS = COCO17_TORSO
+STANCE_DISTANCE = (1.9, 2.2)
+"""Where participants are built to stand (m from the robot's base along x): in front of NICOL. A robot's
+`sim.person_distance` moves them there (`place`)."""
 
 
 @dataclasses.dataclass
@@ -141,6 +144,18 @@ class Participant:
 
     def reach(self, side: str) -> float:
         return float(sum(self.arm_lengths(side)))
+
+
+def place(person: Participant, distance: tuple[float, float]) -> Participant:
+    """`person` standing in front of a robot whose people stand `distance` = (near, far) m away: their own
+    distance, drawn on STANCE_DISTANCE, mapped linearly onto it. NICOL's range leaves them as they are (the
+    same object, so NICOL's recordings stay bit-identical)."""
+    if tuple(distance) == STANCE_DISTANCE:
+        return person
+    (a, b), (near, far) = STANCE_DISTANCE, distance
+    st = dict(person.stance)
+    st["distance"] = float(near + (st["distance"] - a) * (far - near) / (b - a))
+    return dataclasses.replace(person, stance=st)
 
 
 def save_participant(p: Participant, path: str | Path) -> Path:
@@ -274,7 +289,9 @@ def load_participants(source: str | Path | None = None, count: int | None = None
         base = loaded[i % len(loaded)]
         rng = np.random.default_rng(1000 + i)
         stance = dict(
-            base.stance, lateral=float(rng.uniform(-0.12, 0.12)), distance=float(rng.uniform(1.9, 2.2))
+            base.stance,
+            lateral=float(rng.uniform(-0.12, 0.12)),
+            distance=float(rng.uniform(*STANCE_DISTANCE)),
         )
         colors = base.colors.copy()  # a change of clothes
         for m in ("shirt", "trousers"):

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from dirigent.data.merge import recording_name as _recording_name
+from dirigent.robots.ik import RobotSetup
 
 from .demonstration import (
     Demonstration,
@@ -27,7 +28,7 @@ from .demonstration import (
     solve_demonstrations,
 )
 from .imitation import Imitation, RobotReference, imitate
-from .participants import Participant
+from .participants import Participant, place
 from .scene import SceneRenderer, SceneStyle, scene_style
 
 # 2: CycleIK-like robot posture, held hands, whole-arm imitation with anticipation, sensor noise.
@@ -79,8 +80,9 @@ def recording_name(person: Participant, recording: int) -> str:
     return _recording_name(person.name, recording)
 
 
-def robot_reference(robot) -> RobotReference:
-    setup = robot_setup(robot)
+def robot_reference(robot, setup: RobotSetup | None = None) -> RobotReference:
+    """What the person's imitation needs of the robot (its setup, default `robot_setup(robot)`)."""
+    setup = setup if setup is not None else robot_setup(robot)
     links = [setup.shoulder_link[a] for a in robot.arms]
     origins = link_origins(robot, links)
     shoulder = {a: origins[setup.shoulder_link[a]] for a in robot.arms}
@@ -96,10 +98,14 @@ def robot_reference(robot) -> RobotReference:
     return RobotReference(shoulder=shoulder, reach=reach, mirror=dict(setup.mirror), centre=centre)
 
 
+STANCE_JITTER = 0.08
+"""How much nearer or farther (m) a person stands in one recording than their own distance."""
+
+
 def recording_stance(person: Participant, rng: np.random.Generator) -> Participant:
     """The person stands a little differently in every recording (distance, side step, turn)."""
     st = dict(person.stance)
-    st["distance"] = float(st["distance"] + rng.uniform(-0.08, 0.08))
+    st["distance"] = float(st["distance"] + rng.uniform(-STANCE_JITTER, STANCE_JITTER))
     st["lateral"] = float(st.get("lateral", 0.0) + rng.uniform(-0.06, 0.06))
     st["yaw"] = float(st.get("yaw", 0.0) + rng.uniform(-0.06, 0.06))
     return dataclasses.replace(person, stance=st)
@@ -169,7 +175,7 @@ def simulate(
         seen = arm_points(robot, q)
         frames_true, lost = camera_times(rng, duration, cfg)
         offset = float(rng.uniform(-cfg.clock_offset, cfg.clock_offset))
-        person = recording_stance(person, rng)
+        person = place(recording_stance(person, rng), robot_setup(robot).person_distance)
         im = imitate(person, ref, t_sample, seen, frames_true, rng)
     style = scene_style(scene, rng)
     with timer("render"):
