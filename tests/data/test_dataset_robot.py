@@ -9,6 +9,7 @@ import warnings
 from pathlib import Path
 
 import pytest
+import yaml
 from data_helpers import write_dataset
 
 from dirigent.cli import main
@@ -134,3 +135,56 @@ def test_robot_that_cannot_travel_is_refused_by_the_writer(spec_robot, tmp_path)
     urdf.write_text(urdf.read_text().replace("meshes/torso.stl", "package://mini/meshes/torso.stl"))
     with pytest.raises(DatasetError, match=r"mini_nico.urdf: <mesh filename='package://mini/.*:// URI"):
         DatasetWriter(tmp_path / "ds", load_robot(spec), fps=10)
+
+
+def test_upgrade_with_robot_adds_the_copy_a_dataset_was_recorded_without(spec_robot, tmp_path, capsys):
+    """`dirigent data upgrade DIR --robot SPEC`: a spec robot's dataset from before robots travelled gains its
+    copy (then works without the spec); a robot of another name, other actions or another version is
+    refused and nothing is written."""
+    spec = spec_robot(mesh=True)
+    root = tmp_path / "ds"
+    write_dataset(root, load_robot(spec), episodes=SHORT, keypoints=False)
+    make_legacy(root)
+    with pytest.raises(DatasetError, match="not built in"):
+        dataset_robot(root)
+    before = {p: p.read_bytes() for p in root.rglob("*") if p.is_file() and p.name != ".writer.lock"}
+
+    other = spec_robot(tmp_path / "other", name="other_nico")
+    reordered = tmp_path / "reordered"
+    shutil.copytree(spec.parent, reordered)
+    text = yaml.safe_load((reordered / "mini_nico.yaml").read_text())
+    text["actions"] = text["actions"][::-1]
+    (reordered / "mini_nico.yaml").write_text(yaml.safe_dump(text, sort_keys=False))
+    for bad, says in (
+        (other, "recorded for robot 'mini_nico', not 'other_nico'"),
+        (reordered / "mini_nico.yaml", "action 0 is 'r_shoulder_z' in the dataset, 'r_wrist_x' in the robot"),
+    ):
+        assert main(["data", "upgrade", str(root), "--robot", str(bad)]) == 1
+        assert says in capsys.readouterr().err
+    assert main(["data", "upgrade", str(root)]) == 0  # the layout alone, as before: no copy
+    capsys.readouterr()
+    assert not (root / fmt.ROBOT_PATH).exists()
+
+    assert main(["data", "upgrade", str(root), "--robot", str(spec)]) == 0
+    assert "robot copy meta/robot/ (mini_nico" in capsys.readouterr().out
+    own = json.loads((root / fmt.DIRIGENT_PATH).read_text())
+    assert own["robot"] == bundle_record(root / fmt.ROBOT_PATH, root)
+    assert (root / fmt.ROBOT_PATH / "meshes" / "torso.stl").is_file()
+    changed = [p for p, b in before.items() if p.exists() and p.read_bytes() != b]
+    assert {p.relative_to(root).as_posix() for p in changed} <= {fmt.INFO_PATH, fmt.DIRIGENT_PATH}
+    assert not list((root / "meta").glob(".robot.*"))  # no temporary folder left
+    assert main(["data", "upgrade", str(root), "--robot", str(spec)]) == 0  # the same copy: nothing to do
+    assert "already in the current layout" in capsys.readouterr().out
+
+    urdf = spec.parent / "mini_nico.urdf"  # another version of the robot under the same names
+    urdf.write_text(urdf.read_text().replace('lower="-0.8"', 'lower="-0.7"', 1))
+    assert main(["data", "upgrade", str(root), "--robot", str(spec)]) == 1
+    err = capsys.readouterr().err
+    assert "another version of robot 'mini_nico'" in err and "changed: mini_nico.urdf" in err
+    assert json.loads((root / fmt.DIRIGENT_PATH).read_text())["robot"] == own["robot"]
+
+    shutil.rmtree(spec.parent)  # another machine: the spec is gone, the dataset has its copy
+    copy = dataset_robot(root)
+    assert copy.name == "mini_nico" and Path(copy.urdf_path).is_relative_to(root / fmt.ROBOT_PATH)
+    report = check_dataset(root)
+    assert report.ok, report.summary()

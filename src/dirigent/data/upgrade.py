@@ -8,8 +8,12 @@ What it changes (each step is idempotent, so an interrupted upgrade is finished 
   4. the dataset's own fields (camera, image_key, image_storage, total_participants, ...) move from info.json,
      which keeps lerobot's fields only, to meta/dirigent.json.
 
-It adds no copy of the robot (meta/robot/): which version of a built-in robot the data were recorded with is
+It adds no copy of the robot (meta/robot/) by itself: which version of a robot the data were recorded with is
 not known afterwards, so such a dataset goes on using the installed built-in robot of its `robot_type`.
+`--robot SPEC` says which (a spec file, a robot folder or a built-in name): its copy is written to meta/robot/
+and recorded in meta/dirigent.json, refused where its name or action names are not the dataset's, or where the
+dataset already carries a copy of another version. The copy is written under a temporary name and renamed
+into place, then recorded (an interrupted upgrade leaves the dataset as it was; run it again to finish).
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ import json
 import shutil
 import sys
 from pathlib import Path
+from typing import Any
 
 import pyarrow as pa
 import pyarrow.parquet as pq
@@ -92,8 +97,48 @@ def _embed_episode(
     return len(rels), sum(len(d) for d in data)
 
 
-def upgrade_dataset(root: str | Path) -> UpgradeReport:
-    """Upgrade `root` in place (see the module docstring); holds the writer's lock while it works."""
+def add_robot_copy(root: Path, robot: Any) -> str | None:
+    """Write `robot`'s copy to root/meta/robot/ and record it (a dataset recorded for it before robots
+    travelled with their data); None where that copy is already there, else what changed. Refuses
+    (`DatasetError`) a robot of another name or action names, and a dataset carrying another version."""
+    from dirigent.robots import bundle
+
+    info = fmt.read_info(root)
+    names = list(info["features"]["action"].get("names") or [])
+    where = root / fmt.INFO_PATH
+    if robot.name != info["robot_type"]:
+        raise DatasetError(
+            f"{where}: the dataset was recorded for robot {info['robot_type']!r}, not {robot.name!r}"
+        )
+    if list(robot.action_names) != names:
+        diff = next(
+            (
+                f"; action {i} is {a!r} in the dataset, {b!r} in the robot"
+                for i, (a, b) in enumerate(zip(names, robot.action_names, strict=False))
+                if a != b
+            ),
+            "",
+        )
+        raise DatasetError(
+            f"{where}: the dataset's {len(names)} actions are not those of robot {robot.name!r} "
+            f"({robot.spec.path}: {len(robot.action_names)}){diff}"
+        )
+    try:
+        have = info.get("robot")
+        if have and have.get("bundle"):
+            bundle.check_same_copy(robot, have, root / have["bundle"], str(root / fmt.DIRIGENT_PATH))
+            return None
+        sha = bundle.write_bundle(robot, root / fmt.ROBOT_PATH)
+    except bundle.BundleError as e:
+        raise DatasetError(str(e)) from None
+    info["robot"] = bundle.bundle_record(root / fmt.ROBOT_PATH, root)
+    fmt.write_info(root, info)
+    return f"robot copy {fmt.ROBOT_PATH}/ ({robot.name}, sha256 {sha[:12]}, from {robot.spec.path})"
+
+
+def upgrade_dataset(root: str | Path, robot: Any = None) -> UpgradeReport:
+    """Upgrade `root` in place (see the module docstring); holds the writer's lock while it works. `robot`
+    (a `Robot`): the robot the dataset was recorded for, whose copy it gains (`add_robot_copy`)."""
     root = Path(root)
     info = fmt.read_info(root)
     report = UpgradeReport(root=root)
@@ -158,17 +203,33 @@ def upgrade_dataset(root: str | Path) -> UpgradeReport:
         if images_dir.exists():
             shutil.rmtree(images_dir)
             report.removed_images_dir = True
+        if robot is not None:
+            added = add_robot_copy(root, robot)
+            if added:
+                report.changed_meta.append(added)
     return report
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("root", type=Path, metavar="DIR", help="dataset folder, upgraded in place")
+    parser.add_argument(
+        "--robot",
+        default=None,
+        metavar="SPEC",
+        help="the robot the dataset was recorded for (spec file, robot folder or built-in name): a copy of "
+        "it is added to meta/robot/ (refused if its name or action names differ from the dataset's)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
     try:
-        report = upgrade_dataset(args.root)
-    except DatasetError as e:
+        robot = None
+        if args.robot is not None:
+            from dirigent.robots import load_robot
+
+            robot = load_robot(args.robot)
+        report = upgrade_dataset(args.root, robot)
+    except (DatasetError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 1
     print(report.summary())

@@ -106,7 +106,9 @@ def read_meta(directory: str | Path, formats: tuple[str, ...] | None = None) -> 
 def check_robot(config_path: Path, saved: dict[str, Any], robot: Any = None) -> Any:
     """The robot to use: `robot`, or the checkpoint's own: its copy in robot/ next to config.json (checked
     against the recorded sha256), else the built-in robot it names (`dirigent.robots.bundle.recorded_robot`);
-    refuses a robot of another name or other action names."""
+    refuses a robot of another name or other action names, and a `robot` given whose bundle is not the
+    checkpoint's copy (another sha256: other kinematics, limits or meshes under the same names)."""
+    given = robot is not None
     if robot is None:
         from dirigent.robots.bundle import recorded_robot
 
@@ -121,6 +123,13 @@ def check_robot(config_path: Path, saved: dict[str, Any], robot: Any = None) -> 
         raise ValueError(
             f"{config_path}: checkpoint is for robot {saved.get('name')!r} ({len(names)} actions), not for "
             f"robot {robot.name!r} ({len(robot.action_names)} actions{diff})"
+        )
+    # A stand-in robot with names only has nothing to compare; a checkpoint without a copy names a built-in.
+    if given and saved.get("sha256") and getattr(robot, "spec", None) is not None:
+        from dirigent.robots.bundle import check_same_copy
+
+        check_same_copy(
+            robot, saved, Path(config_path).parent / saved.get("bundle", ROBOT_DIR), str(config_path)
         )
     return robot
 

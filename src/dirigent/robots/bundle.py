@@ -275,6 +275,29 @@ def load_bundle(
     return robot
 
 
+def check_same_copy(robot: Robot, record: Mapping[str, Any], folder: str | os.PathLike, where: str) -> str:
+    """Refuse (`BundleError`) a `robot` whose bundle is not the recorded copy `folder` (its record: sha256,
+    files): names and actions can agree while the kinematics, limits or meshes differ. The message names
+    both: the copy and its record, and the robot's spec file, with both hashes and the files that differ.
+    Returns the robot's content hash."""
+    try:
+        files = bundle_files(robot)
+    except BundleError as e:
+        raise BundleError(
+            f"{where}: cannot compare robot {robot.name!r} with its recorded copy: {e}"
+        ) from None
+    sha = content_sha(files)
+    want = record.get("sha256")
+    if want and sha != want:
+        detail = _changes(files, record["files"]) if record.get("files") else ""
+        raise BundleError(
+            f"{where}: recorded with another version of robot {robot.name!r}: the copy {folder} has sha256 "
+            f"{want}, the robot given ({robot.spec.path}) {sha}{detail}; use the recorded copy (pass no "
+            f"robot, or load_robot({str(folder)!r})) or the spec it was made from"
+        )
+    return sha
+
+
 def recorded_robot(name: str, record: Mapping[str, Any] | None, base: str | os.PathLike, where: str) -> Robot:
     """The robot a dataset or a checkpoint was made for: the one function every "robot of this folder" goes
     through (`dirigent.data.meta.dataset_robot`, `dirigent.models.checkpoint.check_robot`).
@@ -324,6 +347,7 @@ __all__ = [
     "bundle_sha",
     "builtin_sha",
     "check_bundle",
+    "check_same_copy",
     "content_sha",
     "file_hashes",
     "folder_files",
