@@ -325,23 +325,41 @@ def new_person(records: Records) -> str:
 
 @table("lerobot-interop")
 def lerobot_interop(records: Records) -> str:
+    """`benchmarks/lerobot_interop.py`: one row per CPU kind and lerobot version (records named
+    lerobot-VERSION-pyX.Y for other versions than the default); a run whose lerobot could not be installed
+    says so and why, with what lerobot's source says of our info.json fields."""
     rows, used = [], []
-    for rec in newest(records.get("lerobot_interop", [])):
+    for rec in newest(records.get("lerobot_interop", []), by_name=True):
         f = rec["figures"]
-        checks = f.get("checks", {})
-        passed = sum(1 for c in checks.values() if c.get("ok"))
-        rows.append(
-            [
-                rec["cpu_kind"],
-                f.get("lerobot", ""),
-                f.get("frames", ""),
-                f"{passed} of {len(checks)}",
-                f"{f['open_s']:.2f}",
-                f"{f['read_all_s']:.2f}",
-            ]
+        checks = dict(f.get("checks", {}))
+        fields = checks.pop("info_json_fields_known", None)
+        known = (
+            "" if fields is None else "all" if fields["ok"] else "unknown: " + ", ".join(fields["unknown"])
         )
+        python = f.get("python") or (f.get("env") or {}).get("python", "")
+        version = f"{f.get('lerobot', '')}" + (
+            f" (Python {'.'.join(python.split('.')[:2])})" if python else ""
+        )
+        if f.get("env_error"):
+            reason = f["env_error"].split(": exit")[0]
+            first = [ln for ln in f["env_error"].split(": exit", 1)[-1].splitlines() if "ERROR" in ln][:1]
+            said = first[0].split("ERROR: ", 1)[-1] if first else ""
+            passed = f"not run: `{reason}` failed" + (f" ({said})" if said else "")
+            timing = ["", ""]
+        else:
+            passed = f"{sum(1 for c in checks.values() if c.get('ok'))} of {len(checks)}"
+            timing = [f"{f['open_s']:.2f}", f"{f['read_all_s']:.2f}"]
+        rows.append([rec["cpu_kind"], version, f.get("frames", ""), passed, known, *timing])
         used.append(rec)
-    head = ["CPU kind", "lerobot", "frames", "checks passed", "open (s)", "read every frame (s)"]
+    head = [
+        "CPU kind",
+        "lerobot",
+        "frames",
+        "checks passed",
+        "info.json fields lerobot's DatasetInfo knows",
+        "open (s)",
+        "read every frame (s)",
+    ]
     return _md(head, rows) + _source(used)
 
 
