@@ -10,8 +10,10 @@ scores, each against the mean pose of those nine people (mm per axis and the rat
 `dirigent.evaluation.zero_shot` convention):
 - participant-09 (every frame) and every person of NEW (people of a phenotype seed nothing trained on);
 - rows: `retarget_fair` (every frame: no known pose of the person), `retarget_fair (demo fit)` (fitted on
-  one recording per person), the historic `retarget` (each recording's first 3 s with known poses
-  calibrate it, the rest is scored; its mean pose on the same frames), `nicol-sim` zero-shot
+  one recording per person), `retarget_fair + ... first 3 s` (the same fitted with, and scored after, each
+  recording's first 3 s of known poses setting its offsets, as the historic row calibrates), the historic
+  `retarget` (each recording's first 3 s with known poses calibrate it, the rest is scored; the rows that
+  calibrate get their mean pose on the same frames), `nicol-sim` zero-shot
   (`--model`, `none` to skip) and the mean pose.
 BlazePose runs once per episode at 128 px and is cached in OUT/poses-*/ (the datasets are not modified);
 its wall and CPU seconds per frame go into the result. Writes OUT/retarget_fair.json (a record with
@@ -37,6 +39,8 @@ AXES = "xyz"
 AXIS_NAMES = {"x": "depth (x)", "y": "lateral (y)", "z": "height (z)"}
 MODEL_ROW = "nicol-sim (zero-shot)"
 FAIR_ROW = "retarget_fair"
+CALIB = 45
+"""The historic row's calibration: 3 s at 15 frames/s."""
 
 
 def _detect(meta: Any, episodes: list[int], cache: Path, size: int, timing_path: Path) -> dict:
@@ -44,7 +48,7 @@ def _detect(meta: Any, episodes: list[int], cache: Path, size: int, timing_path:
     are added to TIMING (a JSON kept across resumed calls, written after every episode)."""
     import json
 
-    from dirigent.inference.retarget_fit import detect_episodes
+    from dirigent.inference.retarget_report import detect_episodes
     from dirigent.utils.io import write_json_atomic
 
     out = {}
@@ -109,18 +113,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--unseen", default=UNSEEN, help="the held-out person of DATA")
     ap.add_argument("--model", default="nicol-sim", help="the shipped model scored zero-shot (none: skip)")
     ap.add_argument("--size", type=int, default=128, help="frames are resized to this for BlazePose")
+    ap.add_argument(
+        "--time-demo-stage",
+        action="store_true",
+        help="also time `dirigent demo`'s retargeting stage from scratch (OUT/demo-stage: BlazePose on its "
+        "frames, the fit, the row)",
+    )
     ap.add_argument("--record", action="store_true", help="write a record: docs/results/retarget_fair/")
     args = ap.parse_args(argv)
 
     from dirigent.data import load_meta
     from dirigent.evaluation.zero_shot import mean_pose
-    from dirigent.inference.retarget_fit import (
-        episodes_data,
-        first_recordings,
-        fit_retarget,
-        score_fair,
-        score_historic,
-    )
+    from dirigent.inference.retarget_fit import fit_retarget, score_fair, score_historic
+    from dirigent.inference.retarget_report import episodes_data, first_recordings
     from dirigent.utils.device import cpu_info
     from dirigent.utils.io import write_json_atomic
 
@@ -150,21 +155,31 @@ def main(argv: list[str] | None = None) -> int:
     tests = {"demo": episodes_data(meta, test_eps, poses), "new": episodes_data(new_meta, new_eps, new_poses)}
     rows: dict[str, dict[str, Any]] = {}
     fits, seconds = {}, {}
-    for name, eps in ((FAIR_ROW, fit_all), (f"{FAIR_ROW} (demo fit: one recording per person)", fit_demo)):
+    variants = (
+        (FAIR_ROW, fit_all, 0, "fit.json"),
+        (f"{FAIR_ROW} (demo fit: one recording per person)", fit_demo, 0, "fit_demo.json"),
+        (
+            f"{FAIR_ROW} + each recording's first 3 s (known poses) set its offsets",
+            fit_all,
+            CALIB,
+            "fit_calib.json",
+        ),
+    )
+    for name, eps, calib, file in variants:
         t0 = time.time()
         tr = episodes_data(meta, eps, poses)
-        fit = fit_retarget(
-            tr["robot"], tr["world"], tr["found"], tr["ee"], tr["episode"], tr["person"], meta.fps
-        )
+        arrays = (tr["world"], tr["found"], tr["ee"], tr["episode"], tr["person"])
+        fit = fit_retarget(tr["robot"], *arrays, meta.fps, calibration_frames=calib)
         seconds[f"{name}: fit"] = round(time.time() - t0, 1)
         fits[name] = fit.to_dict()
-        fit.save(args.out / ("fit.json" if name == FAIR_ROW else "fit_demo.json"))
+        fit.save(args.out / file)
         rows[name] = {}
         t0 = time.time()
         for te in tests.values():
             m = score_fair(te["robot"], fit, te["world"], te["found"], te["actions"], te["episode"],
                            te["person"], meta.fps)  # fmt: skip
-            rows[name].update(person_rows(m, te["ee"], te["person"], reference))
+            k = m["scored_mask"]
+            rows[name].update(person_rows(m, te["ee"][k], te["person"][k], reference))
         seconds[f"{name}: score"] = round(time.time() - t0, 1)
     rows["retarget (historic: one gain, first 3 s calibrate)"] = {}
     for te in tests.values():
@@ -183,12 +198,26 @@ def main(argv: list[str] | None = None) -> int:
 
     from dirigent.evaluation.zero_shot import average
 
+    demo_stage = None
+    if args.time_demo_stage:  # what `make demo` adds: detection of its frames from scratch, the fit, the row
+        import shutil
+
+        from dirigent.inference.retarget_report import demo_groups
+
+        shutil.rmtree(args.out / "demo-stage", ignore_errors=True)
+        t0 = time.time()
+        groups = demo_groups(args.out / "demo-stage", args.data, meta, args.unseen, "on")
+        row = json.loads((args.out / "demo-stage" / "retarget" / "row.json").read_text())
+        frames = sum(int(meta.episodes[e]["length"]) for e in fit_demo + test_eps)
+        demo_stage = {"seconds": round(time.time() - t0, 1), "detect_seconds": row["detect_seconds"],
+                      "frames": frames, "groups": groups}  # fmt: skip
     new_people = sorted(set(tests["new"]["person"].tolist()))
     for r in rows.values():
         r["new people (average)"] = average(r, new_people)
     result = {
         "rows": rows,
         "verdict": verdict(rows),
+        "best_retarget": best_retarget(rows),
         "unseen": args.unseen,
         "train_people": train_people,
         "new_people": new_people,
@@ -200,6 +229,7 @@ def main(argv: list[str] | None = None) -> int:
             "cpu_s_per_frame": timing["cpu_s"] / max(timing["frames"], 1),
         },  # fmt: skip
         "seconds": seconds,
+        "demo_stage": demo_stage,
         "model": args.model,
         "cpu": cpu_info(),
         "date": time.strftime("%Y-%m-%d"),
@@ -215,19 +245,37 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+def _winner(rows: dict[str, dict[str, Any]], group: str, a: str, other: str) -> str:
+    d = rows[other][group]["model_m"][a] - rows[MODEL_ROW][group]["model_m"][a]
+    return "tie" if abs(d) < 1e-3 else ("nicol-sim" if d > 0 else other)
+
+
 def verdict(rows: dict[str, dict[str, Any]]) -> dict[str, dict[str, str]]:
-    """Per group (participant-09, new people's average) and axis: which of the model and the fair
-    retargeting has the smaller error (`tie` within 1 mm)."""
+    """Per group (participant-09, the new people's average, each new person) and axis: which of the model
+    and the fair retargeting has the smaller error (`tie` within 1 mm)."""
     if MODEL_ROW not in rows or FAIR_ROW not in rows:
         return {}
     out: dict[str, dict[str, str]] = {}
     for group in (UNSEEN, "new people (average)", *[p for p in rows[FAIR_ROW] if p.startswith("new-")]):
-        if group not in rows[MODEL_ROW] or group not in rows[FAIR_ROW]:
-            continue
+        if group in rows[MODEL_ROW] and group in rows[FAIR_ROW]:
+            out[group] = {a: _winner(rows, group, a, FAIR_ROW) for a in AXES}
+    return out
+
+
+def best_retarget(rows: dict[str, dict[str, Any]]) -> dict[str, dict[str, dict[str, Any]]]:
+    """Per group and axis the best of every retargeting row (the fair ones, the calibrated one, the
+    historic one) against the model: {row, mm, model_mm, winner}."""
+    if MODEL_ROW not in rows:
+        return {}
+    names = [k for k in rows if k.startswith("retarget")]
+    out: dict[str, dict[str, dict[str, Any]]] = {}
+    for group in verdict(rows):
         out[group] = {}
         for a in AXES:
-            d = rows[FAIR_ROW][group]["model_m"][a] - rows[MODEL_ROW][group]["model_m"][a]
-            out[group][a] = "tie" if abs(d) < 1e-3 else ("nicol-sim" if d > 0 else "retarget_fair")
+            best = min(names, key=lambda k: rows[k][group]["model_m"][a])
+            out[group][a] = {"row": best, "mm": 1e3 * rows[best][group]["model_m"][a],
+                             "model_mm": 1e3 * rows[MODEL_ROW][group]["model_m"][a],
+                             "winner": _winner(rows, group, a, best)}  # fmt: skip
     return out
 
 

@@ -10,10 +10,27 @@ from dirigent.cli import main
 
 
 def test_demo_writes_the_report_and_resumes(tmp_path, monkeypatch, capsys):
+    import numpy as np
+
+    import dirigent.data.detect_poses as dp
+
     monkeypatch.setenv("DIRIGENT_PROGRESS", "0")
+    detected = []
+
+    def fake_blazepose(env=dp.DEFAULT_ENV):  # BlazePose's outputs, varying with the frames
+        def detect(frames):
+            detected.append(len(frames))
+            rng = np.random.default_rng(len(frames))
+            kp = rng.uniform(0.2, 0.8, (len(frames), 17, 3)).astype(np.float32)
+            world = rng.normal(0.0, 0.1, (len(frames), 17, 3)).astype(np.float32)
+            return kp, world + frames.reshape(len(frames), -1).mean(axis=1)[:, None, None] / 2550.0
+
+        return detect
+
+    monkeypatch.setattr(dp, "blazepose", fake_blazepose)
     out = tmp_path / "demo"
     argv = ["demo", "--out", str(out), "--participants", "2", "--recordings", "2", "--seconds", "4",
-            "--camera-fps", "10", "--resolution", "64",
+            "--camera-fps", "10", "--resolution", "64", "--retarget", "on",
             "--preset", "tiny", "--epochs", "1", "--train-minutes", "5", "--report-frames", "2",
             "--steps", "12", "--init-from", "none"]  # fmt: skip
     assert main(argv) == 0
@@ -31,6 +48,11 @@ def test_demo_writes_the_report_and_resumes(tmp_path, monkeypatch, capsys):
     assert flat["n_frames"] == floor["n_frames"] == unseen["n_frames"] and flat != floor
     page = (report / "index.html").read_text()
     assert "unseen person (participant-01)" in page and "paper: DIRI fold 10" in page
+    # the fair retargeting: fitted on participant-00's first recording, every frame of participant-01 scored
+    fair = groups["retarget (fair, fitted on the one training people): unseen person (participant-01)"]
+    assert fair["n_frames"] == unseen["n_frames"] and fair["joint_mse"] > 0
+    assert json.loads((out / "retarget" / "fit.json").read_text())["people"] == ["participant-00"]
+    assert len(detected) == 3 and "ours vs fair retargeting: x (depth)" in page  # 1 + 2 recordings
     assert "report:" in capsys.readouterr().out
     recorded = json.loads((out / "data/meta/sim_record.json").read_text())
     assert (recorded["recordings"], recorded["streams"]["camera_fps"]) == (2, 10.0)
@@ -45,6 +67,7 @@ def test_demo_writes_the_report_and_resumes(tmp_path, monkeypatch, capsys):
     mtime = weights.stat().st_mtime
     assert main(argv) == 0
     assert weights.stat().st_mtime == mtime
+    assert len(detected) == 3  # the retargeting row is cached too
 
     # --init-from: a demo fine-tunes that run; `auto` then means the run's preset (tiny), not a timed one.
     tuned = tmp_path / "tuned"

@@ -79,6 +79,10 @@ class DemoConfig:
     """With --init-from: keep that run's image encoder fixed (`dirigent train --freeze-image-encoder`)."""
     report_frames: int = 6
     """Frames shown in the report (half from seen people, half from the unseen person)."""
+    retarget: str = "auto"
+    """The fair retargeting row (NICOL; `dirigent.inference.retarget_fit`: BlazePose + per-axis gains fitted
+    on the training people + IK) on the unseen person: auto (when `dirigent data detect-poses --setup` made
+    .venv-pose; `make demo` does), on (required) or off."""
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -489,6 +493,9 @@ def demo(cfg: DemoConfig) -> Path:
     groups.update(_mean_pose_groups(meta, run, unseen))
     groups.update(_oracle_groups(data, meta, run, unseen))
     paper = meta.robot == "nicol"
+    from dirigent.inference.retarget_report import demo_groups, demo_verdicts
+
+    groups.update(demo_groups(cfg.out, data, meta, unseen, cfg.retarget if paper else "off"))
     table = _metrics_table(groups, paper=paper)
     report.mkdir(parents=True, exist_ok=True)
     write_text_atomic(report / "metrics.md", table)
@@ -517,7 +524,7 @@ def demo(cfg: DemoConfig) -> Path:
         f"{metrics['checkpoint']['step']} steps of batch {plan['batch_size']}, budget {cfg.train_minutes:g} "
         f"min), evaluated with {metrics['steps']} denoising step(s). Machine: {cpu_label(plan['cpu'])}. "
         f"Whole demo: {minutes:.1f} min."
-    )
+    ) + "".join(f" {v}" for v in demo_verdicts(groups, unseen))
     write_json_atomic(
         report / "metrics.json",
         {

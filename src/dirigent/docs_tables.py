@@ -541,18 +541,51 @@ def retarget_fair_table(records: Records) -> str:
     fit = f["fits"]["retarget_fair"]
     det = f["detection"]
     note = (
-        f"\nThe fit (nine training people, {fit['n_frames']} frames with a person): the person's frame from "
-        f"the {fit['frame']} line{', vectors over arm length' if fit['normalise'] else ''}, shrink "
+        f"\nThe fit (nine training people, {fit['n_frames']} frames with a person): "
+        + (
+            "the camera's axes"
+            if fit["frame"] == "camera"
+            else f"the person's frame from the {fit['frame']} line"
+        )
+        + (", vectors over arm length" if fit["normalise"] else "")
+        + f", {fit.get('slope', 'pooled')} slope, shrink "
         + " / ".join(f"{s:g}" for s in fit["shrink"])
         + " (x / y / z, leave-one-person-out), gains right arm "
         + " / ".join(f"{g:.2f}" for g in fit["gain"]["right"])
         + ", left arm "
         + " / ".join(f"{g:.2f}" for g in fit["gain"]["left"])
         + f". BlazePose at {det['size']} px: {det['cpu_s_per_frame'] * 1000:.0f} ms of CPU per frame "
-        f"({det['frames']} frames detected in this run).\n\n"
+        f"({det['frames']} frames detected for this record)"
+        + (
+            f"; `dirigent demo`'s stage from scratch: {f['demo_stage']['seconds'] / 60:.1f} min for "
+            f"{f['demo_stage']['frames']} frames ({f['demo_stage']['detect_seconds'] / 60:.1f} min of it "
+            "BlazePose)"
+            if f.get("demo_stage")
+            else ""
+        )
+        + ".\n\n"
     )
     verdict_head = ["who wins (nicol-sim vs retarget_fair, mm)", "x (depth)", "y (lateral)", "z (height)"]
-    return _md(head, rows) + note + _md(verdict_head, verdict) + _source([rec])
+
+    def short(row: str) -> str:
+        if row.startswith("retarget (historic"):
+            return "retarget (historic)"
+        if "first 3 s" in row:
+            return "retarget_fair + 3 s calibration"
+        return row.replace(": one recording per person", "")
+
+    best = []
+    for group, v in f.get("best_retarget", {}).items():
+        cells = [f"{short(v[a]['winner'])} ({v[a]['model_mm']:.0f} vs {v[a]['mm']:.0f}, {short(v[a]['row'])})"
+                 for a in "xyz"]  # fmt: skip
+        best.append([group, *cells])
+    best_head = [
+        "nicol-sim vs the best retargeting row per axis (mm)",
+        "x (depth)",
+        "y (lateral)",
+        "z (height)",
+    ]
+    return _md(head, rows) + note + _md(verdict_head, verdict) + "\n" + _md(best_head, best) + _source([rec])
 
 
 if __name__ == "__main__":

@@ -13,6 +13,7 @@ import pytest
 
 from dirigent.inference.retarget import ROBOT_ARM_FROM
 from dirigent.inference.retarget_fit import (
+    SHRINKS,
     RetargetFit,
     fit_retarget,
     person_vectors,
@@ -43,23 +44,24 @@ def world_of(vectors: dict[str, np.ndarray], yaw: float = 0.0) -> np.ndarray:
     return w
 
 
-def people(n_people: int = 4, frames: int = 60, noise_x: bool = False, seed: int = 0):
+def people(n_people: int = 4, frames: int = 60, noise_x: bool = False, seed: int = 0, bias: float = 0.0):
     """Arrays of `fit_retarget` for n people x 1 episode: ee = OFFSET + GAIN * v, each person turned a little.
-    With `noise_x` the depth component the detector reports is noise (uncorrelated with the truth)."""
+    With `noise_x` the depth component the detector reports is noise (uncorrelated with the truth); `bias`
+    shifts each person's reported vectors by their own constant (a between-person bias that a pooled slope
+    mistakes for motion: the people who reach further also report more)."""
     rng = np.random.default_rng(seed)
     worlds, ees, eps, who = [], [], [], []
     for p in range(n_people):
         t = np.linspace(0, 2 * np.pi, frames)
         true = {a: np.stack([0.1 * np.sin(t + k), 0.12 * np.cos(t + 2 * k), 0.1 * np.sin(2 * t + k)], 1)
                 for k, a in enumerate(("right", "left"))}  # fmt: skip
-        seen = {a: v.copy() for a, v in true.items()}
+        seen = {a: v.copy() + bias * (p - (n_people - 1) / 2) for a, v in true.items()}
         if noise_x:
             for a in seen:
                 seen[a][:, 0] = rng.normal(0, 0.1, frames)
         worlds.append(world_of(seen, yaw=0.1 * (p - 1.5)))
-        ees.append(
-            np.stack([OFFSET[a] + GAIN[a] * (true[a] + [0.0, 0.0, 0.0]) for a in ("right", "left")], 1)
-        )
+        shift = 0.05 * (p - (n_people - 1) / 2) if bias else 0.0
+        ees.append(np.stack([OFFSET[a] + GAIN[a] * (true[a] + shift) for a in ("right", "left")], 1))
         eps += [p] * frames
         who += [f"p{p}"] * frames
     world = np.concatenate(worlds)
@@ -80,7 +82,18 @@ def test_the_person_frame_undoes_the_stance_turn():
 
 def test_fit_recovers_known_per_axis_gains(nicol):
     world, found, ee, ep, who = people()
-    fit = fit_retarget(nicol, world, found, ee, ep, who, fps=15.0, frames=("shoulders",), normalise=(False,))
+    fit = fit_retarget(
+        nicol,
+        world,
+        found,
+        ee,
+        ep,
+        who,
+        fps=15.0,
+        frames=("shoulders",),
+        normalise=(False,),
+        slopes=("pooled",),
+    )
     assert fit.frame == "shoulders" and fit.people == ["p0", "p1", "p2", "p3"]
     for a in ("right", "left"):
         assert np.allclose(fit.raw_gain[a], GAIN[a], atol=1e-6)
@@ -91,12 +104,23 @@ def test_fit_recovers_known_per_axis_gains(nicol):
         nicol, world, found, ee, ep, who, fps=15.0, frames=("camera", "shoulders"), normalise=(False,)
     )
     assert both.frame == "shoulders"
-    assert sum(both.cv["shoulders"]["error_m"]) < sum(both.cv["camera"]["error_m"])
+    assert sum(both.cv["shoulders, pooled"]["error_m"]) < sum(both.cv["camera, pooled"]["error_m"])
 
 
 def test_a_noise_axis_is_shrunk_to_the_training_mean(nicol):
     world, found, ee, ep, who = people(n_people=5, noise_x=True)
-    fit = fit_retarget(nicol, world, found, ee, ep, who, fps=15.0, frames=("shoulders",), normalise=(False,))
+    fit = fit_retarget(
+        nicol,
+        world,
+        found,
+        ee,
+        ep,
+        who,
+        fps=15.0,
+        frames=("shoulders",),
+        normalise=(False,),
+        slopes=("pooled",),
+    )
     assert fit.shrink[0] <= 0.2 and fit.shrink[1] == 1.0 and fit.shrink[2] == 1.0
     for a in ("right", "left"):
         assert abs(fit.gain[a][0]) <= 0.2 * abs(fit.raw_gain[a][0]) + 1e-12
@@ -105,7 +129,7 @@ def test_a_noise_axis_is_shrunk_to_the_training_mean(nicol):
         mean_v = np.concatenate(per_episode).mean(axis=0)
         # the offset is anchored at the training means: the mean vector maps to the mean end effector
         assert np.allclose(np.asarray(fit.offset[a]) + np.asarray(fit.gain[a]) * mean_v, ee[:, i].mean(0))
-    cv = fit.cv["shoulders"]
+    cv = fit.cv["shoulders, pooled"]
     assert cv["error_m"][0] < cv["error_m_unshrunk"][0]
 
 
@@ -168,3 +192,30 @@ def test_new_person_scored_without_known_poses_and_live_equals_offline(nicol):
     other = RetargetFit(**{**fit.to_dict(), "robot": "nico"})
     with pytest.raises(ValueError, match="for robot 'nico'"):
         LiveRetargeter(nicol, Det(), fps=15.0, fit=other)
+
+
+def test_the_within_recording_slope_and_the_calibrated_offsets(nicol):
+    import torch
+
+    world, found, ee, ep, who = people(n_people=4, bias=0.1)
+    kw = dict(fps=15.0, frames=("shoulders",), normalise=(False,), shrinks=(1.0,))
+    pooled = fit_retarget(nicol, world, found, ee, ep, who, slopes=("pooled",), **kw)
+    within = fit_retarget(nicol, world, found, ee, ep, who, slopes=("within",), **kw)
+    assert within.slope == "within" and np.allclose(within.raw_gain["right"], GAIN["right"], atol=1e-6)
+    assert not np.allclose(pooled.raw_gain["right"], GAIN["right"], atol=0.05)  # the biases pull it
+    assert fit_retarget(nicol, world, found, ee, ep, who, **{**kw, "shrinks": SHRINKS}).slope == "within"
+    # each recording's first frames (known poses) set its offsets: the person's bias is calibrated away
+    calib = fit_retarget(nicol, world, found, ee, ep, who, slopes=("within",), calibration_frames=10, **kw)
+    key = "shoulders, within"  # the filter's lag stays; the biases go
+    assert calib.calibration_frames == 10
+    assert all(c < w for c, w in zip(calib.cv[key]["error_m"], within.cv[key]["error_m"], strict=True))
+    actions = np.zeros((len(world), nicol.n_actions), np.float32)
+    m = score_fair(nicol, calib, world, found, actions, ep, who, 15.0)
+    assert m["scored_mask"].sum() == len(world) - 4 * 10 and m["n_frames"] == len(world) - 40
+    assert not m["scored_mask"][:10].any() and m["scored_mask"][10:60].all()
+    q = retarget_fair_episode(nicol, calib, world[ep == 3], found[ep == 3], 15.0, calib_ee=ee[ep == 3][:10])
+    q0 = retarget_fair_episode(nicol, within, world[ep == 3], found[ep == 3], 15.0)
+    with torch.no_grad():
+        got, got0 = (nicol.forward_kinematics(torch.from_numpy(x)).position.numpy()[20:] for x in (q, q0))
+    truth = ee[ep == 3][20:]
+    assert np.abs(got - truth).mean() < np.abs(got0 - truth).mean()

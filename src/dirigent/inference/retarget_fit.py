@@ -23,7 +23,7 @@ lengths, an offset from each recording's first 3 s with known robot poses, targe
 A new person then needs no calibration frames with known poses: only their first `person_frames` frames
 with a person (their landmarks alone, any pose), which is what `LiveRetargeter` already waits for. The fit is
 a small JSON object (`RetargetFit.save` / `load`) that `dirigent imitate --method retarget --retarget-fit
-FIT.json` reuses.
+FIT.json` reuses. Cached detections and the demo report's row: `dirigent.inference.retarget_report`.
 """
 
 from __future__ import annotations
@@ -126,6 +126,10 @@ class RetargetFit:
     """[3] the factor per axis (forward/depth, lateral, up) applied to the least-squares gains."""
     frame: str = "shoulders"
     normalise: bool = False
+    slope: str = "pooled"
+    calibration_frames: int = 0
+    """0: a new person needs no known pose (the offsets above); else each recording's offsets come from its
+    first this many frames with known robot poses (the historic row's calibration), which are not scored."""
     person_frames: int = PERSON_FRAMES
     people: list[str] = dataclasses.field(default_factory=list)
     """The training people it was fitted on."""
@@ -189,6 +193,41 @@ def _filtered(targets: np.ndarray, episode: np.ndarray, fps: float) -> np.ndarra
     return out
 
 
+SLOPES = ("pooled", "within")
+"""How the gains are fitted: over all training frames (pooled), or within each recording (its means taken
+out: the slope of the motion, free of between-person offsets)."""
+
+
+def _gains(v: np.ndarray, y: np.ndarray, episode: np.ndarray, slope: str) -> tuple[np.ndarray, ...]:
+    """(gains [3], mean vector [3], mean end effector [3]) of `least_squares_gains`, `slope` as in SLOPES."""
+    if slope == "pooled":
+        return least_squares_gains(v, y)
+    dv, dy = v.copy(), y.copy()
+    for e in np.unique(episode):
+        m = episode == e
+        dv[m] -= v[m].mean(axis=0)
+        dy[m] -= y[m].mean(axis=0)
+    g = (dv * dy).sum(axis=0) / np.maximum((dv**2).sum(axis=0), 1e-12)
+    return g, v.mean(axis=0), y.mean(axis=0)
+
+
+def _predict(
+    sg: np.ndarray, mv: np.ndarray, my: np.ndarray, v: np.ndarray, ee: np.ndarray, episode: np.ndarray, c: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Targets [n, G, 3] for gains sg [G, 3] and which frames are scored: offsets anchored at the training
+    means (c = 0), or per recording the mean residual of its first c frames (known poses), not scored."""
+    t = sg * v[:, None, :]
+    keep = np.ones(len(v), bool)
+    if c == 0:
+        return t + (my - sg * mv), keep
+    for e in np.unique(episode):
+        idx = np.flatnonzero(episode == e)
+        k = max(1, min(c, len(idx) // 2))
+        t[idx] += (ee[idx[:k]][:, None, :] - t[idx[:k]]).mean(axis=0)
+        keep[idx[:k]] = False
+    return t, keep
+
+
 def fit_retarget(
     robot: Any,
     world: np.ndarray,
@@ -199,20 +238,24 @@ def fit_retarget(
     fps: float,
     frames: tuple[str, ...] = FRAMES,
     normalise: tuple[bool, ...] = (False, True),
+    slopes: tuple[str, ...] = SLOPES,
     shrinks: tuple[float, ...] = SHRINKS,
     person_frames: int = PERSON_FRAMES,
+    calibration_frames: int = 0,
 ) -> RetargetFit:
     """Fit on the training people's frames: world landmarks [N, 17, 3], whether a person was found [N], the
     robot's end-effector positions [N, arms, 3] (its known poses), episode and person per frame (frames of
-    an episode contiguous and in time order). The person's frame, the normalisation and the per-axis shrink
-    are chosen by leave-one-person-out cross-validation (mean absolute error of the held-out person's
-    filtered, clipped targets; both arms); the gains are then refitted on everyone."""
+    an episode contiguous and in time order). The person's frame, the normalisation, the slope and the
+    per-axis shrink are chosen by leave-one-person-out cross-validation (mean absolute error of the held-out
+    person's filtered, clipped targets; both arms); the gains are then refitted on everyone. With
+    `calibration_frames` > 0 a new recording's offsets come from its first frames with known robot poses (the
+    historic row's calibration), chosen and scored the same way."""
     found = np.asarray(found, dtype=bool)
     people = sorted(set(np.asarray(person).tolist()))
     arms = list(robot.arms)
     grid = np.asarray(shrinks, dtype=np.float64)
     cv: dict[str, Any] = {}
-    best: tuple[float, str, bool, np.ndarray] | None = None
+    best: tuple[float, str, bool, str, np.ndarray] | None = None
     cache: dict[tuple[str, bool], dict[str, np.ndarray]] = {}
     for frame in frames:
         for norm in normalise:
@@ -223,34 +266,34 @@ def fit_retarget(
                 for a in arms:
                     vec[a][m] = hold_last(v[a], found[m])
             cache[(frame, norm)] = vec
-            if len(people) < 2:
-                continue
-            err = np.zeros((len(grid), 3))  # summed over held-out people (each counts once) and arms
-            for p in people:
-                tr, te = (person != p) & found, person == p
-                for i, a in enumerate(arms):
-                    g, mv, my = least_squares_gains(vec[a][tr], ee[tr, i])
-                    t = my + (grid[:, None] * g) * (vec[a][te][:, None, :] - mv)  # [n, grid, 3]
-                    t = _filtered(t, episode[te], fps)
-                    lo, hi = _box(robot, a)
-                    err += np.abs(np.clip(t, lo, hi) - ee[te, i][:, None, :]).mean(axis=0)
-            err /= len(people) * len(arms)
-            k = err.argmin(axis=0)
-            chosen = err[k, np.arange(3)]
-            cv[f"{frame}{'+normalised' if norm else ''}"] = {
-                "shrink": grid[k].tolist(),
-                "error_m": chosen.tolist(),
-                "error_m_unshrunk": err[-1].tolist() if grid[-1] == 1.0 else None,
-            }
-            if best is None or chosen.sum() < best[0]:
-                best = (float(chosen.sum()), frame, norm, grid[k])
+            for slope in slopes if len(people) > 1 else ():
+                err = np.zeros((len(grid), 3))  # summed over held-out people (each counts once) and arms
+                for p in people:
+                    tr, te = (person != p) & found, person == p
+                    for i, a in enumerate(arms):
+                        g, mv, my = _gains(vec[a][tr], ee[tr, i], episode[tr], slope)
+                        t, keep = _predict(grid[:, None] * g, mv, my, vec[a][te], ee[te, i], episode[te],
+                                           calibration_frames)  # fmt: skip
+                        t = _filtered(t, episode[te], fps)
+                        lo, hi = _box(robot, a)
+                        err += np.abs(np.clip(t, lo, hi) - ee[te, i][:, None, :])[keep].mean(axis=0)
+                err /= len(people) * len(arms)
+                k = err.argmin(axis=0)
+                chosen = err[k, np.arange(3)]
+                cv[f"{frame}{'+normalised' if norm else ''}, {slope}"] = {
+                    "shrink": grid[k].tolist(),
+                    "error_m": chosen.tolist(),
+                    "error_m_unshrunk": err[-1].tolist() if grid[-1] == 1.0 else None,
+                }
+                if best is None or chosen.sum() < best[0]:
+                    best = (float(chosen.sum()), frame, norm, slope, grid[k])
     if best is None:  # one person: nothing to cross-validate; the first option, unshrunk
-        best = (float("nan"), frames[0], normalise[0], np.ones(3))
-    _, frame, norm, shrink = best
+        best = (float("nan"), frames[0], normalise[0], slopes[0], np.ones(3))
+    _, frame, norm, slope, shrink = best
     vec = cache[(frame, norm)]
     gain, offset, raw = {}, {}, {}
     for i, a in enumerate(arms):
-        g, mv, my = least_squares_gains(vec[a][found], ee[found, i])
+        g, mv, my = _gains(vec[a][found], ee[found, i], episode[found], slope)
         raw[a] = g.tolist()
         gain[a] = (shrink * g).tolist()
         offset[a] = (my - shrink * g * mv).tolist()
@@ -262,6 +305,8 @@ def fit_retarget(
         shrink=np.asarray(shrink).tolist(),
         frame=frame,
         normalise=bool(norm),
+        slope=slope,
+        calibration_frames=calibration_frames,
         person_frames=person_frames,
         people=people,
         n_frames=int(found.sum()),
@@ -296,14 +341,26 @@ def fit_on_dataset(meta: Any, frames: np.ndarray, **kw: Any) -> RetargetFit:
 
 
 def retarget_fair_episode(
-    robot: Any, fit: RetargetFit, world: np.ndarray, found: np.ndarray, fps: float
+    robot: Any,
+    fit: RetargetFit,
+    world: np.ndarray,
+    found: np.ndarray,
+    fps: float,
+    calib_ee: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Joint values [N, n] of one recording (world landmarks [N, 17, 3] in time order): no known pose."""
+    """Joint values [N, n] of one recording (world landmarks [N, 17, 3] in time order). `calib_ee` [c, arms,
+    3]: the robot's end effectors on its first c frames, which then set the offsets (a fit with
+    `calibration_frames`); without it the fit's own offsets (no known pose)."""
     from dirigent.robots.ik import arm_ik, robot_setup
 
     setup = robot_setup(robot)
-    vec = fit.vectors(world, found)
-    targets = fit.targets({a: hold_last(v, found) for a, v in vec.items()})
+    vec = {a: hold_last(v, found) for a, v in fit.vectors(world, found).items()}
+    targets = fit.targets(vec)
+    if calib_ee is not None and len(calib_ee):
+        c = len(calib_ee)
+        for i, a in enumerate(robot.arms):
+            g = np.asarray(fit.gain[a])
+            targets[a] = (calib_ee[:, i] - g * vec[a][:c]).mean(axis=0) + g * vec[a]
     q = np.zeros((len(world), robot.n_actions))
     for arm in robot.arms:
         ik = arm_ik(robot, arm)
@@ -330,7 +387,8 @@ def score_fair(
 ) -> dict[str, Any]:
     """The paper's metrics (`compute_metrics`, per participant too) of the fitted retargeting on frames with
     world landmarks [N, 17, 3], found [N], the robot's joint values [N, n], episode and person per frame
-    (each episode contiguous, in time order). Every frame is scored: no calibration frames."""
+    (each episode contiguous, in time order). Every frame is scored but, with a calibrating fit, each
+    recording's first frames (`scored_mask` says which)."""
     import torch
 
     from dirigent.evaluation.metrics import compute_metrics
@@ -339,11 +397,21 @@ def score_fair(
         raise ValueError(f"the retarget fit is for robot {fit.robot!r}, the data's is {robot.name!r}")
     if len(world) == 0:
         raise ValueError("retarget_fair: no test frames")
+    actions = np.asarray(actions, dtype=np.float32)
     preds = np.zeros((len(world), robot.n_actions), np.float32)
+    scored = np.ones(len(world), bool)
+    ee = None
+    if fit.calibration_frames:
+        with torch.no_grad():
+            ee = robot.forward_kinematics(torch.from_numpy(actions)).position.numpy().astype(np.float64)
     for e in np.unique(episode):
-        m = episode == e
-        preds[m] = retarget_fair_episode(robot, fit, world[m], found[m], fps)
-    p, t = torch.from_numpy(preds), torch.from_numpy(np.asarray(actions, dtype=np.float32))
+        idx = np.flatnonzero(episode == e)
+        calib = None
+        if ee is not None:  # the recording's first frames with known poses set its offsets, unscored
+            k = max(1, min(fit.calibration_frames, len(idx) // 2))
+            calib, scored[idx[:k]] = ee[idx[:k]], False
+        preds[idx] = retarget_fair_episode(robot, fit, world[idx], found[idx], fps, calib)
+    p, t = torch.from_numpy(preds[scored]), torch.from_numpy(actions[scored])
     with torch.no_grad():
         metrics = compute_metrics(
             robot.normalize(p),
@@ -351,10 +419,11 @@ def score_fair(
             robot.forward_kinematics(p).position,
             robot.forward_kinematics(t).position,
             list(robot.arms),
-            [str(x) for x in person],
+            [str(x) for x in np.asarray(person)[scored]],
             [i for a in robot.arms for i in robot.arm_joint_indices(a)],
         )
     metrics["fit"] = {k: v for k, v in fit.to_dict().items() if k != "cv"}
+    metrics["scored_mask"] = scored  # which frames were scored (all without calibration frames)
     return metrics
 
 
@@ -379,157 +448,6 @@ def deterministic_sd() -> dict[str, Any]:
         "ee_error_m": 0.0,
         "axis_error_m": dict.fromkeys("xyz", 0.0),
     }
-
-
-def detect_episodes(
-    meta: Any,
-    episodes: list[int],
-    cache: Path,
-    detector: Any = None,
-    size: int = 128,
-    progress_bar: bool = True,
-) -> dict[int, dict[str, np.ndarray]]:
-    """BlazePose's keypoints and world landmarks of whole episodes, each cached in CACHE/episode_NNNNNN.npz
-    (resumable: a cached episode is read back; the dataset is left as it is). `detector`: frames [N, H, W, 3]
-    -> (keypoints, world) [N, 17, 3] each (default: `dirigent.data.detect_poses.blazepose()`, made on the
-    first episode that needs it). Returns episode -> {keypoints, world, found}."""
-    from dirigent.utils.io import atomic_path
-    from dirigent.utils.progress import progress
-
-    cache.mkdir(parents=True, exist_ok=True)
-    lengths = {int(ep["episode_index"]): int(ep["length"]) for ep in meta.episodes}
-    todo = [e for e in episodes if not (cache / f"episode_{e:06d}.npz").exists()]
-    bar = progress(total=sum(lengths[e] for e in todo), unit="frame", desc="detect poses (retarget)",
-                   **({} if progress_bar else {"disable": True}))  # fmt: skip
-    out = {}
-    for e in episodes:
-        path = cache / f"episode_{e:06d}.npz"
-        if not path.exists():
-            if detector is None:
-                from dirigent.data.detect_poses import blazepose
-
-                detector = blazepose()
-            start = int(meta.episodes[e]["dataset_from_index"])
-            frames = np.stack([meta.image(start + i, size) for i in range(lengths[e])])
-            kp, world = detector(frames)
-            with atomic_path(path) as tmp, open(tmp, "wb") as f:
-                np.savez(f, keypoints=kp.astype(np.float32), world=world.astype(np.float32), size=size)
-            bar.update(lengths[e])
-        with np.load(path) as z:
-            kp, world = z["keypoints"], z["world"]
-        if len(kp) != lengths[e]:
-            raise ValueError(f"{path}: {len(kp)} frames cached, the episode has {lengths[e]}: delete {cache}")
-        found = (kp[:, :, 2].max(axis=1) > 0) & np.any(world.reshape(len(world), -1) != 0, axis=1)
-        out[e] = {"keypoints": kp, "world": world, "found": found}
-    bar.close()
-    return out
-
-
-def episodes_data(meta: Any, episodes: list[int], poses: dict[int, dict[str, np.ndarray]]) -> dict[str, Any]:
-    """The arrays `fit_retarget` / `score_fair` take, for whole episodes (their detections from `poses`)."""
-    import torch
-
-    from dirigent.data.meta import dataset_robot
-
-    robot = dataset_robot(meta)
-    frames = np.concatenate([np.flatnonzero(meta.frame_episode == e) for e in episodes])
-    actions = meta.read_column("action").astype(np.float32)[frames]
-    with torch.no_grad():
-        ee = robot.forward_kinematics(torch.from_numpy(actions)).position.numpy().astype(np.float64)
-    return {
-        "robot": robot,
-        "world": np.concatenate([poses[e]["world"] for e in episodes]),
-        "found": np.concatenate([poses[e]["found"] for e in episodes]),
-        "actions": actions,
-        "ee": ee,
-        "episode": meta.frame_episode[frames],
-        "person": meta.frame_participant[frames],
-        "frames": frames,
-    }
-
-
-def first_recordings(meta: Any, people: list[str], per_person: int | None = 1) -> list[int]:
-    """The first `per_person` episodes of each of `people` (None: all of theirs), in episode order."""
-    out: list[int] = []
-    for p in people:
-        eps = sorted({int(e) for e in meta.frame_episode[meta.frame_participant == p]})
-        out += eps if per_person is None else eps[:per_person]
-    return sorted(out)
-
-
-DEMO_LABEL = "retarget (fair, fitted on the {} training people)"
-_WORDS = ["zero", "one", "two", "three", "four", "five", "six", "seven", "eight", "nine", "ten"]
-
-
-def demo_groups(out: Path, data: Path, meta: Any, unseen: str, mode: str = "auto") -> dict[str, Any]:
-    """The demo report's fair-retargeting row for the unseen person: fitted on the first recording of each
-    training person (their robot poses known), scored on every frame of the unseen person, BlazePose at
-    128 px (detections cached in OUT/retarget/poses/, the row in OUT/retarget/row.json). `mode` auto: only
-    when the detector's environment exists (`dirigent data detect-poses --setup`); on: required; off: none."""
-    import time
-
-    from dirigent.data.detect_poses import DEFAULT_ENV, env_python
-    from dirigent.utils.io import read_json, write_json_atomic
-
-    if mode == "off" or (mode == "auto" and not env_python(DEFAULT_ENV).exists()):
-        if mode == "auto":
-            print(f"demo: no {DEFAULT_ENV} (`dirigent data detect-poses --setup`): no retargeting row")
-        return {}
-    train_people = [p for p in meta.participants if p != unseen]
-    fit_eps = first_recordings(meta, train_people)
-    test_eps = first_recordings(meta, [unseen], None)
-    key = {
-        "episodes": [fit_eps, test_eps],
-        "n_frames": int(meta.n_frames),
-        "size": 128,
-        "version": FIT_VERSION,
-    }
-    row_path = out / "retarget" / "row.json"
-    if row_path.exists() and read_json(row_path).get("key") == key:
-        return read_json(row_path)["groups"]
-    t0 = time.time()
-    poses = detect_episodes(meta, fit_eps + test_eps, out / "retarget" / "poses")
-    t_detect = time.time() - t0
-    tr = episodes_data(meta, fit_eps, poses)
-    fit = fit_retarget(tr["robot"], tr["world"], tr["found"], tr["ee"], tr["episode"], tr["person"], meta.fps)
-    fit.save(out / "retarget" / "fit.json")
-    te = episodes_data(meta, test_eps, poses)
-    m = score_fair(te["robot"], fit, te["world"], te["found"], te["actions"], te["episode"], te["person"],
-                   meta.fps)  # fmt: skip
-    group = {k: m[k] for k in ("n_frames", "joint_mse", "cartesian_mse", "axis_error_m")}
-    n = len(train_people)
-    groups = {f"{DEMO_LABEL.format(_WORDS[n] if n < len(_WORDS) else n)}: unseen person ({unseen})": group}
-    write_json_atomic(row_path, {"key": key, "groups": groups, "detect_seconds": round(t_detect, 1),
-                                 "fit": fit.to_dict()})  # fmt: skip
-    return groups
-
-
-def per_axis_verdict(groups: dict[str, Any], a: tuple[str, str], b: tuple[str, str]) -> str:
-    """'A vs B, unseen person: x (depth) 58 vs 73 mm: A; ...' for two rows of the demo's table, each given as
-    (key prefix, short name); empty when either is missing."""
-    ga = next((v for k, v in groups.items() if k.startswith(a[0]) and v), None)
-    gb = next((v for k, v in groups.items() if k.startswith(b[0]) and v), None)
-    if ga is None or gb is None:
-        return ""
-    parts = []
-    for axis, name in (("x", "x (depth)"), ("y", "y (lateral)"), ("z", "z (height)")):
-        va, vb = 1000 * ga["axis_error_m"][axis], 1000 * gb["axis_error_m"][axis]
-        parts.append(f"{name} {va:.0f} vs {vb:.0f} mm: {a[1] if va < vb else b[1]} better")
-    return f"{a[1]} vs {b[1]}: " + "; ".join(parts) + "."
-
-
-def demo_verdicts(groups: dict[str, Any], unseen: str) -> list[str]:
-    """Per axis, the demo's model (fine-tuned, and as shipped) against the fair retargeting on the unseen
-    person: the sentences the report prints."""
-    fair = ("retarget (fair, fitted on", "fair retargeting")
-    return [
-        v
-        for v in (
-            per_axis_verdict(groups, ("ours: unseen person", "ours"), fair),
-            per_axis_verdict(groups, ("pretrained, zero-shot: unseen person", "pretrained zero-shot"), fair),
-        )
-        if v
-    ]
 
 
 def score_historic(
