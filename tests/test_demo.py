@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -133,3 +134,28 @@ def test_init_from_a_folder_without_a_preset_fails_before_recording(tmp_path):
     with pytest.raises(FileNotFoundError, match="train_config.json: not found.*--preset"):
         demo(DemoConfig(out=tmp_path / "demo", init_from=str(tmp_path / "nothing")))
     assert not (tmp_path / "demo" / "data").exists()
+
+
+def test_a_fine_tune_records_and_replays_the_models_own_bodies(tmp_path, monkeypatch):
+    import shutil
+
+    from dirigent import demo as demo_module
+    from dirigent.demo import DemoConfig, _method, _replay_flags
+    from dirigent.pretrained.replay import write_replay
+
+    body = Path(__file__).parent / "fixtures" / "bodies" / "new-s13-00.npz"
+    model = tmp_path / "model"
+    write_replay(model, [body], ["--seconds", "2", "--seed", "5"])
+    calls = []
+    monkeypatch.setattr(demo_module, "_cli", calls.append)
+    cfg = DemoConfig(out=tmp_path / "demo", init_from=str(model))
+    flags = _replay_flags(cfg)
+    assert flags == ["--replay", str(tmp_path / "demo" / "replay-data"), "--replay-fraction", "0.5"]
+    (argv,) = calls
+    assert argv[:2] == ["sim", "record"] and argv[argv.index("--participants") + 1] == "1"
+    assert argv[argv.index("--participants-dir") + 1] == str(model / "replay" / "bodies")
+    assert _method([*flags, "--wise-ft", "0.5"]) == " (replaying its own bodies, WiSE-FT 0.5)"
+    # off when asked, and for a model without bodies (it says so)
+    assert _replay_flags(DemoConfig(out=tmp_path / "d2", init_from=str(model), replay=False)) == []
+    shutil.rmtree(model / "replay")
+    assert _replay_flags(cfg) == [] and len(calls) == 1

@@ -4,10 +4,12 @@ Stages, each resumable (a rerun reuses what is finished):
   1. `dirigent sim record`: ten simulated people imitating NICOL, seen by its left-eye camera.
   2. the shipped `nicol-sim` (pretrained on 150 other simulated people) scored as it comes on the held-out
      frames, then `dirigent train --init-from nicol-sim`: fine-tuned on every person but one (and 90% of
-     their frames) within a time budget, `cpu` recipe; the step count (the cosine schedule's horizon) comes
-     from timing a few training steps here first. With `--init-from none`, trained from scratch instead: the
-     preset chosen for this machine (`paper` on GPUs; `cpu` on CPUs, `small` on CPUs too slow for 5 epochs
-     of `cpu` in the budget). Training ends by fitting the hold's calibration.
+     their frames) within a time budget, `cpu` recipe, with half of its frames from 20 of nicol-sim's own
+     bodies (recorded anew: `--replay`) and the run's weights the mean of the fine-tuned and the pretrained
+     ones (`--wise-ft 0.5`), which keeps a new person's accuracy; the step count (the cosine schedule's
+     horizon) comes from timing a few training steps here first. With `--init-from none`, trained from
+     scratch instead: the preset chosen for this machine (`paper` on GPUs; `cpu` on CPUs, `small` on CPUs
+     too slow for 5 epochs of `cpu` in the budget). Training ends by fitting the hold's calibration.
   3. `dirigent eval`: the paper's metrics on the held-out frames, split into people seen in training and the
      unseen person.
   4. a report folder: the metrics table beside the paper's numbers, the trajectory figure, and frames
@@ -77,6 +79,14 @@ class DemoConfig:
     run's preset."""
     freeze_image_encoder: bool = False
     """With --init-from: keep that run's image encoder fixed (`dirigent train --freeze-image-encoder`)."""
+    replay: bool = True
+    """With --init-from a model that keeps replay bodies (nicol-sim's 20): record them with its pretraining
+    protocol and mix their frames into half of the fine-tune's (`dirigent train --replay`), so it rehearses
+    what the model learned instead of forgetting it."""
+    wise_ft: float = 0.5
+    """With --init-from: the run keeps this share of the fine-tuned weights, the rest the pretrained ones
+    (`dirigent train --wise-ft`; 1: the fine-tuned weights). Replay + 0.5 kept new people's accuracy best
+    at equal minutes (docs/pretrained.md)."""
     report_frames: int = 6
     """Frames shown in the report (half from seen people, half from the unseen person)."""
     retarget: str = "auto"
@@ -396,6 +406,23 @@ is the same from the keypoints' image positions alone, without their depths.</p>
     write_text_atomic(report / "index.html", page)
 
 
+def _replay_flags(cfg: DemoConfig) -> list[str]:
+    """Record --init-from's replay bodies (resumable) and return the `dirigent train` flags that mix them
+    in; none without --init-from, with --no-replay, or for a model that keeps no bodies."""
+    if not cfg.init_from or not cfg.replay:
+        return []
+    from dirigent.pretrained import resolve_run
+    from dirigent.pretrained.replay import replay_record_argv, replay_source
+
+    source = replay_source(resolve_run(cfg.init_from))
+    if source is None:
+        print(f"demo: {cfg.init_from} keeps no replay bodies; fine-tuning without replay", file=sys.stderr)
+        return []
+    out = cfg.out / "replay-data"
+    _cli(replay_record_argv(source, out))
+    return ["--replay", str(out), "--replay-fraction", "0.5"]
+
+
 def demo(cfg: DemoConfig) -> Path:
     """Run the demo; returns the report folder."""
     from dirigent.utils.device import cpu_label
@@ -477,6 +504,8 @@ def demo(cfg: DemoConfig) -> Path:
         str(cfg.seed),
     ] + (["--init-from", str(cfg.init_from)] if cfg.init_from else [])
     train += ["--freeze-image-encoder"] if cfg.freeze_image_encoder else []
+    train += _replay_flags(cfg)
+    train += ["--wise-ft", f"{cfg.wise_ft:g}"] if cfg.init_from and cfg.wise_ft < 1 else []
     train += ["--lr", f"{cfg.lr:g}"] if cfg.lr else []
     zero_shot = _zero_shot_groups(cfg, data, meta, split, unseen) if cfg.init_from else {}
     # An interrupted demo continues with what is left of its time budget; a spent budget is done.
@@ -519,7 +548,7 @@ def demo(cfg: DemoConfig) -> Path:
     minutes = (time.time() - t0) / 60
     summary = (
         f"{meta.n_frames} simulated frames of {len(meta.participants)} people; "
-        + (f"{cfg.init_from} fine-tuned on " if cfg.init_from else "trained on ")
+        + (f"{cfg.init_from} fine-tuned{_method(train)} on " if cfg.init_from else "trained on ")
         + f"{len(seen_people)} of them (split {split}, preset {preset}, recipe {cfg.recipe}, "
         f"{metrics['checkpoint']['step']} steps of batch {plan['batch_size']}, budget {cfg.train_minutes:g} "
         f"min), evaluated with {metrics['steps']} denoising step(s). Machine: {cpu_label(plan['cpu'])}. "
@@ -541,6 +570,14 @@ def demo(cfg: DemoConfig) -> Path:
     print(summary)
     print(f"\nreport: {(report / 'index.html').resolve()}")
     return report
+
+
+def _method(train: list[str]) -> str:
+    """How the `dirigent train` line fine-tunes, for the report's summary."""
+    parts = (["replaying its own bodies"] if "--replay" in train else []) + (
+        [f"WiSE-FT {train[train.index('--wise-ft') + 1]}"] if "--wise-ft" in train else []
+    )
+    return f" ({', '.join(parts)})" if parts else ""
 
 
 def run(args: argparse.Namespace) -> int:
