@@ -307,15 +307,28 @@ def new_person(records: Records) -> str:
         f = rec["figures"]
         runs = [f] if "people" in f else [v for _, v in sorted(f.items())]
         for run in runs:
+            label = f" ({run['run']})" if len(runs) > 1 else ""
             for person, p in sorted(run["people"].items()):
                 rows.append(
                     [
                         rec["cpu_kind"],
-                        person,
+                        person + label,
                         p["frames"],
                         " / ".join(f"{p['ours_mm'][a]:.0f}" for a in "xyz"),
                         " / ".join(f"{p['mean_pose_mm'][a]:.0f}" for a in "xyz"),
                         " / ".join(f"{p['ratio'][a]:.2f}" for a in "xyz"),
+                    ]
+                )
+            if "average" in run:  # the bars are on the average over the new people
+                avg = run["average"]
+                rows.append(
+                    [
+                        rec["cpu_kind"],
+                        f"average of {len(run['people'])}{label}",
+                        "",
+                        " / ".join(f"{avg['ours_mm'][a]:.0f}" for a in "xyz"),
+                        " / ".join(f"{avg['mean_pose_mm'][a]:.0f}" for a in "xyz"),
+                        " / ".join(f"{avg['ratio'][a]:.2f}" for a in "xyz"),
                     ]
                 )
         used.append(rec)
