@@ -182,6 +182,7 @@ def test_baseline_row_trains_the_same_samples_at_its_own_batch():
     assert flag(base, "--batch-size") * flag(base, "--max-steps") == 16 * 300
     same = _train_argv(StudyConfig(batch_size=16), by_key["horopose"], "participant:9", 0, 300)
     assert (flag(same, "--batch-size"), flag(same, "--max-steps")) == (16, 300)  # default: the rows' batch
+    assert "--no-calibrate" in base and "--no-calibrate" in ours  # scored, never imitated: no hold
 
 
 def test_fair_retarget_row_fits_on_the_fold_training_people_only(tmp_path):

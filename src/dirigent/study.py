@@ -273,7 +273,8 @@ def _train_argv(cfg: StudyConfig, row: StudyRow, split: str, seed: int, steps: i
     epochs = cfg.epochs * row.steps_factor
     batch = baseline_batch(cfg) if row.baseline else cfg.batch_size
     argv = ["--data", str(cfg.data), "--split", split, "--epochs", str(epochs)]
-    argv += ["--batch-size", str(batch), "--seed", str(seed)]
+    # --no-calibrate: the study scores rows and never imitates with them (the hold's fit took ~76 s a row)
+    argv += ["--batch-size", str(batch), "--seed", str(seed), "--no-calibrate"]
     if steps is not None:
         row_steps = baseline_steps(cfg, steps) if row.baseline else steps
         argv += ["--max-steps", str(row_steps * row.steps_factor)]
