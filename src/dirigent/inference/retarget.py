@@ -83,7 +83,7 @@ def retarget_episode(
 ) -> np.ndarray:
     """Joint values [N, n] for one recording: world landmarks [N, 17, 3] and detection scores [N] of its
     frames; calib_q [C, n]: the robot's joint values on its first C frames (the calibration)."""
-    from dirigent.robots.ik import arm_ik, link_origins, robot_setup
+    from dirigent.robots.ik import link_origins, robot_setup
 
     n = len(world)
     c = len(calib_q)
@@ -93,9 +93,8 @@ def retarget_episode(
     found = scores > 0
     setup = robot_setup(robot)
     shoulders = link_origins(robot, [setup.shoulder_link[a] for a in robot.arms])
-    q = np.zeros((n, robot.n_actions))
+    per_arm: dict[str, np.ndarray] = {}
     for i, arm in enumerate(robot.arms):
-        ik = arm_ik(robot, arm)
         ok = found[:c]
         shoulder = shoulders[setup.shoulder_link[arm]]
         if ok.sum() >= 2:
@@ -110,15 +109,47 @@ def retarget_episode(
                 last = targets[t]
             else:
                 targets[t] = last
-        lo, hi = (np.array(b) for b in setup.boxes[arm])
-        targets = np.clip(OneEuro(1.0 / fps).filter(targets), lo - 0.1, hi + 0.1)
+        per_arm[arm] = targets
+    return targets_to_joints(robot, per_arm, fps, margin=0.1)
+
+
+def targets_to_joints(
+    robot: Any, targets: dict[str, np.ndarray], fps: float, margin: float = 0.0
+) -> np.ndarray:
+    """Joint values [N, n] from each arm's hand targets [N, 3] (time order): a One-Euro filter, the work box
+    grown by `margin` (m) as the clip, the posture IK, the hands at rest, the joint limits."""
+    from dirigent.robots.ik import arm_ik, robot_setup
+
+    setup = robot_setup(robot)
+    q = np.zeros((len(next(iter(targets.values()))), robot.n_actions))
+    for arm, t in targets.items():
+        ik = arm_ik(robot, arm)
+        lo, hi = (np.array(b, dtype=np.float64) for b in setup.boxes[arm])
+        t = np.clip(OneEuro(1.0 / fps).filter(t), lo - margin, hi + margin)
         rest, rot = ik.recording_posture(np.zeros(ik.dof), np.zeros(3))
-        q[:, ik.idx], _ = ik.solve(targets, rest, rot)
+        q[:, ik.idx], _ = ik.solve(t, rest, rot)
         hands = robot.hand_motor_indices(arm)
         if hands:
             q[:, hands] = setup.hand_rest
     low, high = (x.numpy().astype(np.float64) for x in robot.limits)
     return np.clip(q, low, high).astype(np.float32)
+
+
+def score_joints(robot: Any, preds: np.ndarray, trues: np.ndarray, people: list[str]) -> dict[str, Any]:
+    """The paper's metrics (`compute_metrics`, per participant too) of predicted joint values [N, n]."""
+    from dirigent.evaluation.metrics import compute_metrics
+
+    p, t = (torch.from_numpy(np.asarray(x, dtype=np.float32)) for x in (preds, trues))
+    with torch.no_grad():
+        return compute_metrics(
+            robot.normalize(p),
+            robot.normalize(t),
+            robot.forward_kinematics(p).position,
+            robot.forward_kinematics(t).position,
+            list(robot.arms),
+            list(people),
+            [i for a in robot.arms for i in robot.arm_joint_indices(a)],
+        )
 
 
 CALIBRATION_SECONDS = 3.0
@@ -131,7 +162,6 @@ def evaluate_retarget(
     `calibration_s` seconds calibrate, the rest are scored."""
     from dirigent.data.keypoints import DETECTED_3D_KEY, DETECTED_KEY
     from dirigent.data.meta import dataset_robot
-    from dirigent.evaluation.metrics import compute_metrics
 
     robot = dataset_robot(meta)
     actions = meta.read_column("action").astype(np.float32)
@@ -151,17 +181,7 @@ def evaluate_retarget(
         people += [str(meta.frame_participant[frames[0]])] * (len(frames) - c)
     if not preds:
         raise ValueError("retarget: no test episode of at least 4 frames")
-    p, t = torch.from_numpy(np.concatenate(preds)), torch.from_numpy(np.concatenate(trues))
-    with torch.no_grad():
-        metrics = compute_metrics(
-            robot.normalize(p),
-            robot.normalize(t),
-            robot.forward_kinematics(p).position,
-            robot.forward_kinematics(t).position,
-            list(robot.arms),
-            people,
-            [i for a in robot.arms for i in robot.arm_joint_indices(a)],
-        )
+    metrics = score_joints(robot, np.concatenate(preds), np.concatenate(trues), people)
     metrics["calibration_s"] = calibration_s
     return metrics
 

@@ -35,7 +35,15 @@ from typing import Any
 
 import numpy as np
 
-from dirigent.inference.retarget import L_SHOULDER, R_SHOULDER, ROBOT_ARM_FROM, OneEuro, arm_lengths
+from dirigent.inference.retarget import (
+    L_SHOULDER,
+    R_SHOULDER,
+    ROBOT_ARM_FROM,
+    OneEuro,
+    arm_lengths,
+    score_joints,
+    targets_to_joints,
+)
 
 L_HIP, R_HIP = 11, 12
 FRAMES = ("camera", "shoulders", "hips")
@@ -351,9 +359,6 @@ def retarget_fair_episode(
     """Joint values [N, n] of one recording (world landmarks [N, 17, 3] in time order). `calib_ee` [c, arms,
     3]: the robot's end effectors on its first c frames, which then set the offsets (a fit with
     `calibration_frames`); without it the fit's own offsets (no known pose)."""
-    from dirigent.robots.ik import arm_ik, robot_setup
-
-    setup = robot_setup(robot)
     vec = {a: hold_last(v, found) for a, v in fit.vectors(world, found).items()}
     targets = fit.targets(vec)
     if calib_ee is not None and len(calib_ee):
@@ -361,18 +366,7 @@ def retarget_fair_episode(
         for i, a in enumerate(robot.arms):
             g = np.asarray(fit.gain[a])
             targets[a] = (calib_ee[:, i] - g * vec[a][:c]).mean(axis=0) + g * vec[a]
-    q = np.zeros((len(world), robot.n_actions))
-    for arm in robot.arms:
-        ik = arm_ik(robot, arm)
-        lo, hi = _box(robot, arm)
-        t = np.clip(OneEuro(1.0 / fps).filter(targets[arm]), lo, hi)
-        rest, rot = ik.recording_posture(np.zeros(ik.dof), np.zeros(3))
-        q[:, ik.idx], _ = ik.solve(t, rest, rot)
-        hands = robot.hand_motor_indices(arm)
-        if hands:
-            q[:, hands] = setup.hand_rest
-    low, high = (x.numpy().astype(np.float64) for x in robot.limits)
-    return np.clip(q, low, high).astype(np.float32)
+    return targets_to_joints(robot, {a: targets[a] for a in robot.arms}, fps)
 
 
 def score_fair(
@@ -390,8 +384,6 @@ def score_fair(
     (each episode contiguous, in time order). Every frame is scored but, with a calibrating fit, each
     recording's first frames (`scored_mask` says which)."""
     import torch
-
-    from dirigent.evaluation.metrics import compute_metrics
 
     if fit.robot != robot.name:
         raise ValueError(f"the retarget fit is for robot {fit.robot!r}, the data's is {robot.name!r}")
@@ -411,17 +403,8 @@ def score_fair(
             k = max(1, min(fit.calibration_frames, len(idx) // 2))
             calib, scored[idx[:k]] = ee[idx[:k]], False
         preds[idx] = retarget_fair_episode(robot, fit, world[idx], found[idx], fps, calib)
-    p, t = torch.from_numpy(preds[scored]), torch.from_numpy(actions[scored])
-    with torch.no_grad():
-        metrics = compute_metrics(
-            robot.normalize(p),
-            robot.normalize(t),
-            robot.forward_kinematics(p).position,
-            robot.forward_kinematics(t).position,
-            list(robot.arms),
-            [str(x) for x in np.asarray(person)[scored]],
-            [i for a in robot.arms for i in robot.arm_joint_indices(a)],
-        )
+    people = [str(x) for x in np.asarray(person)[scored]]
+    metrics = score_joints(robot, preds[scored], actions[scored], people)
     metrics["fit"] = {k: v for k, v in fit.to_dict().items() if k != "cv"}
     metrics["scored_mask"] = scored  # which frames were scored (all without calibration frames)
     return metrics
@@ -462,9 +445,7 @@ def score_historic(
 ) -> tuple[dict[str, Any], np.ndarray]:
     """The study's historic `retarget` row on the same arrays as `score_fair`: per episode its first
     `calibration_s` (known robot poses) calibrate, the rest is scored. Returns (metrics, scored mask)."""
-    import torch
 
-    from dirigent.evaluation.metrics import compute_metrics
     from dirigent.inference.retarget import retarget_episode
 
     want = max(2, int(round(calibration_s * fps)))
@@ -477,15 +458,5 @@ def score_historic(
             continue
         q = retarget_episode(robot, world[idx], found[idx].astype(float), actions[idx[:c]], fps)
         preds[idx[c:]], scored[idx[c:]] = q[c:], True
-    p, t = torch.from_numpy(preds[scored]), torch.from_numpy(np.asarray(actions, np.float32)[scored])
-    with torch.no_grad():
-        metrics = compute_metrics(
-            robot.normalize(p),
-            robot.normalize(t),
-            robot.forward_kinematics(p).position,
-            robot.forward_kinematics(t).position,
-            list(robot.arms),
-            [str(x) for x in np.asarray(person)[scored]],
-            [i for a in robot.arms for i in robot.arm_joint_indices(a)],
-        )
-    return metrics, scored
+    people = [str(x) for x in np.asarray(person)[scored]]
+    return score_joints(robot, preds[scored], np.asarray(actions)[scored], people), scored

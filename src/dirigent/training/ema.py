@@ -9,7 +9,7 @@ weights into the module for a `with` block (validation, saving) and restores the
 from __future__ import annotations
 
 import contextlib
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 
 import torch
 from torch import nn
@@ -31,19 +31,8 @@ class EMA:
         torch._foreach_lerp_(self.shadow, params, 1.0 - self.current_decay())
         self.updates += 1
 
-    @contextlib.contextmanager
-    def swapped(self, module: nn.Module) -> Iterator[nn.Module]:
-        params = list(module.parameters())
-        backup = [p.detach().clone() for p in params]
-        with torch.no_grad():
-            for p, s in zip(params, self.shadow, strict=True):
-                p.copy_(s)
-        try:
-            yield module
-        finally:
-            with torch.no_grad():
-                for p, b in zip(params, backup, strict=True):
-                    p.copy_(b)
+    def swapped(self, module: nn.Module) -> contextlib.AbstractContextManager[nn.Module]:
+        return _swapped(module, lambda _: self.shadow)
 
 
 class WiseFT:
@@ -57,17 +46,28 @@ class WiseFT:
             raise ValueError(f"WiSE-FT alpha must be in (0, 1], got {alpha}")
         self.initial, self.alpha, self.ema = [t.detach().float() for t in initial], alpha, ema
 
-    @contextlib.contextmanager
-    def swapped(self, module: nn.Module) -> Iterator[nn.Module]:
-        params = list(module.parameters())
-        backup = [p.detach().clone() for p in params]
-        tuned = self.ema.shadow if self.ema is not None else [b.float() for b in backup]
+    def swapped(self, module: nn.Module) -> contextlib.AbstractContextManager[nn.Module]:
+        def mix(trained: list[torch.Tensor]) -> list[torch.Tensor]:
+            tuned = self.ema.shadow if self.ema is not None else [w.float() for w in trained]
+            pairs = zip(self.initial, tuned, strict=True)
+            return [torch.lerp(w0, w.to(w0.device), self.alpha) for w0, w in pairs]
+
+        return _swapped(module, mix)
+
+
+@contextlib.contextmanager
+def _swapped(
+    module: nn.Module, weights: Callable[[list[torch.Tensor]], list[torch.Tensor]]
+) -> Iterator[nn.Module]:
+    """`module` with `weights(its trained weights)` for a `with` block; the trained ones go back after."""
+    params = list(module.parameters())
+    backup = [p.detach().clone() for p in params]
+    with torch.no_grad():
+        for p, w in zip(params, weights(backup), strict=True):
+            p.copy_(w)
+    try:
+        yield module
+    finally:
         with torch.no_grad():
-            for p, w0, w in zip(params, self.initial, tuned, strict=True):
-                p.copy_(torch.lerp(w0, w.to(w0.device), self.alpha))
-        try:
-            yield module
-        finally:
-            with torch.no_grad():
-                for p, b in zip(params, backup, strict=True):
-                    p.copy_(b)
+            for p, b in zip(params, backup, strict=True):
+                p.copy_(b)
