@@ -159,3 +159,12 @@ def test_a_fine_tune_records_and_replays_the_models_own_bodies(tmp_path, monkeyp
     assert _replay_flags(DemoConfig(out=tmp_path / "d2", init_from=str(model), replay=False)) == []
     shutil.rmtree(model / "replay")
     assert _replay_flags(cfg) == [] and len(calls) == 1
+
+
+def test_the_demos_wise_ft_share_is_what_its_sweep_chose():
+    """`make demo`'s alpha is the one benchmarks/wise_alpha.py's rule chose in its newest record."""
+    from dirigent.demo import DemoConfig
+
+    records = sorted((Path(__file__).resolve().parents[1] / "docs" / "results" / "wise_alpha").glob("*.json"))
+    newest = max(records, key=lambda p: json.loads(p.read_text())["date"])
+    assert json.loads(newest.read_text())["figures"]["chosen"] == DemoConfig().wise_ft

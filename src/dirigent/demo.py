@@ -5,8 +5,8 @@ Stages, each resumable (a rerun reuses what is finished):
   2. the shipped `nicol-sim` (pretrained on 150 other simulated people) scored as it comes on the held-out
      frames, then `dirigent train --init-from nicol-sim`: fine-tuned on every person but one (and 90% of
      their frames) within a time budget, `cpu` recipe, with half of its frames from 20 of nicol-sim's own
-     bodies (recorded anew: `--replay`) and the run's weights the mean of the fine-tuned and the pretrained
-     ones (`--wise-ft 0.5`), which keeps a new person's accuracy; the step count (the cosine schedule's
+     bodies (recorded anew: `--replay`) and the run's weights 0.3 x the fine-tuned + 0.7 x the pretrained
+     ones (`--wise-ft 0.3`), which keeps a new person's accuracy; the step count (the cosine schedule's
      horizon) comes from timing a few training steps here first. With `--init-from none`, trained from
      scratch instead: the preset chosen for this machine (`paper` on GPUs; `cpu` on CPUs, `small` on CPUs
      too slow for 5 epochs of `cpu` in the budget). Training ends by fitting the hold's calibration.
@@ -83,10 +83,11 @@ class DemoConfig:
     """With --init-from a model that keeps replay bodies (nicol-sim's 20): record them with its pretraining
     protocol and mix their frames into half of the fine-tune's (`dirigent train --replay`), so it rehearses
     what the model learned instead of forgetting it."""
-    wise_ft: float = 0.5
+    wise_ft: float = 0.3
     """With --init-from: the run keeps this share of the fine-tuned weights, the rest the pretrained ones
-    (`dirigent train --wise-ft`; 1: the fine-tuned weights). Replay + 0.5 kept new people's accuracy best
-    at equal minutes (docs/pretrained.md)."""
+    (`dirigent train --wise-ft`; 1: the fine-tuned weights). Replay + WiSE-FT kept new people's accuracy
+    best at equal minutes; 0.3 is the largest share within 3 % of nicol-sim on new people
+    (benchmarks/wise_alpha.py, docs/pretrained.md)."""
     report_frames: int = 6
     """Frames shown in the report (half from seen people, half from the unseen person)."""
     retarget: str = "auto"
