@@ -86,7 +86,7 @@ class DemoConfig:
     wise_ft: float = 0.3
     """With --init-from: the run keeps this share of the fine-tuned weights, the rest the pretrained ones
     (`dirigent train --wise-ft`; 1: the fine-tuned weights). Replay + WiSE-FT kept new people's accuracy
-    best at equal minutes; 0.3 is the largest share within 3 % of nicol-sim on new people
+    best at equal minutes; 0.3 is the largest share within 3 per cent of nicol-sim on new people
     (benchmarks/wise_alpha.py, docs/pretrained.md)."""
     report_frames: int = 6
     """Frames shown in the report (half from seen people, half from the unseen person)."""
