@@ -67,8 +67,10 @@ def plot(points: list[dict[str, Any]], path: Path) -> Path:
     fig, axes = plt.subplots(1, 3, figsize=(12, 3.6))
     for ax, axis, title in zip(axes, "xyz", ("x (depth)", "y (lateral)", "z (height)"), strict=True):
         for group in GROUPS:
-            ax.plot(xs, [p["scores"][group]["ratio"][axis] for p in points], marker="o", label=group)
+            label = f"{group} (seed {points[0]['new_people_seed']})" if group == "new people" else group
+            ax.plot(xs, [p["scores"][group]["ratio"][axis] for p in points], marker="o", label=label)
         ax.set_xscale("log")
+        ax.minorticks_off()
         ax.set_xticks(xs, [str(x) for x in xs])
         ax.set_title(title)
         ax.set_xlabel("simulated bodies trained on")
