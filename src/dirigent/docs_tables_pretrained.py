@@ -227,3 +227,44 @@ def wise_alpha(records: Records) -> str:
         )
     head = ["CPU kind", "alpha", "seen people x / y / z mm", "participant-09", "new people (average)"]
     return _md(head, rows) + "\n" + "".join(f"{n}\n" for n in notes) + _source(recs)
+
+
+BARS = {"x": 0.85, "y": 0.40, "z": 0.45}
+"""The bars for new people (x the mean pose), on participant-09 and on new-seed people's average."""
+
+
+@table("new-people-bars")
+def new_people_bars(records: Records) -> str:
+    """The shipped model and the demo's fine-tuned run against the bars, per CPU kind where both a demo record
+    and a new_person record scoring both exist: participant-09 (demo record), the new-seed people's average
+    (new_person record) and the seen people's held-out frames."""
+    from dirigent.docs_tables import _demo_records, _group
+
+    demos = {r["cpu_kind"]: r for r in newest(_demo_records(records))}
+    rows, used = [], []
+    for rec in newest(records.get("new_person", [])):
+        f, demo = rec["figures"], demos.get(rec["cpu_kind"])
+        run = next((k for k in f if k.endswith("demo/run")), None)
+        if demo is None or "nicol-sim" not in f or run is None:
+            continue
+        groups = demo["figures"]["groups"]
+        ref09 = _group(groups, "reference, mean pose: unseen person")[1]["axis_error_m"]
+        for label, model, prefix in (("`nicol-sim` (zero-shot)", "nicol-sim", "pretrained, zero-shot"),
+                                     ("the demo's fine-tuned run", run, "ours")):  # fmt: skip
+            p09 = _group(groups, f"{prefix}: unseen person")[1]["axis_error_m"]
+            seen = _group(groups, f"{prefix}: held-out frames")[1]["axis_error_m"]
+            avg = f[model]["average"]
+            cells = [
+                " / ".join(f"{p09[a] / ref09[a]:.2f}x" for a in "xyz"),
+                " / ".join(f"{avg['ratio'][a]:.2f}x" for a in "xyz"),
+                " / ".join(f"{1000 * seen[a]:.0f}" for a in "xyz"),
+            ]
+            rows.append([rec["cpu_kind"], label, *cells])
+        rows.append([rec["cpu_kind"], "bars", " / ".join(f"{BARS[a]:.2f}x" for a in "xyz"),
+                     " / ".join(f"{BARS[a]:.2f}x" for a in "xyz"), "below nicol-sim's"])  # fmt: skip
+        used += [demo, rec]
+    if not rows:
+        return "_No record yet: a demo record, and a new_person one of nicol-sim and the demo's run._\n"
+    head = ["CPU kind", "model", "participant-09 x / y / z (x the mean pose)", "new-seed people (average)",
+            "seen people's held-out frames (mm)"]  # fmt: skip
+    return _md(head, rows) + _source(used)
