@@ -31,8 +31,11 @@ MAINTAINED = {
     "imitate_soak",
     "finetune",
     "retarget_fair",
+    "wise_alpha",
+    "bodies_curve",
+    "render_profile",
 }
-RECORDS = MAINTAINED
+RECORDS = MAINTAINED - {"render_profile"}  # a profile printed for whoever works on the render, no record
 
 
 def test_top_level_holds_only_maintained_benchmarks():
@@ -394,3 +397,10 @@ def test_retarget_fair_tiny(quiet_results, tmp_path, monkeypatch):
     assert _record(quiet_results, "retarget_fair")["figures"] == result
     assert "retarget_fair" in _table(quiet_results, "retarget-fair")
     assert main(argv) == 0 and len(calls) == 8  # a rerun reads the cached detections
+
+
+def test_render_profile_splits_a_frame_into_its_stages():
+    profile = runpy.run_path(str(BENCHMARKS / "render_profile.py"))["profile"]
+    out = profile(64, 3)
+    assert out["skin_faces"] > 0 and out["skin_vertices"] > 0
+    assert all(out[k] > 0 for k in ("scene update", "draw", "draw, no person", "render()"))
