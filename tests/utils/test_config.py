@@ -80,3 +80,18 @@ def test_read_json_names_file(tmp_path):
     bad.write_text("{oops")
     with pytest.raises(ValueError, match="bad.json"):
         read_json(bad)
+
+
+@dataclass
+class Percent:
+    share: float = 0.3
+    """Within 3 % of the pretrained model (a literal per-cent sign, not a format)."""
+    label: str = "50%"
+    """A default with a per-cent sign."""
+
+
+def test_a_per_cent_sign_in_a_docstring_or_default_is_help_text():
+    p = argparse.ArgumentParser()
+    add_dataclass_arguments(p, Percent)
+    text = p.format_help()
+    assert "Within 3 % of" in text and "(default: 50%)" in text

@@ -79,14 +79,14 @@ def add_dataclass_arguments(
         tp, optional = _base_type(hints[f.name])
         flag = "--" + prefix + f.name.replace("_", "-")
         dest = (prefix + f.name).replace(".", "__")
-        help_ = docs.get(f.name, "")
+        help_ = docs.get(f.name, "").replace("%", "%%")  # argparse %-formats help texts
         if dataclasses.is_dataclass(tp):
             add_dataclass_arguments(parser, tp, prefix=f"{prefix}{f.name}.")
             continue
         default = f.default if f.default is not dataclasses.MISSING else None
         if f.default_factory is not dataclasses.MISSING:  # type: ignore[misc]
             default = f.default_factory()  # type: ignore[misc]
-        shown = f" (default: {default})" if default not in (None, "", ()) else ""
+        shown = f" (default: {default})".replace("%", "%%") if default not in (None, "", ()) else ""
         kw: dict[str, Any] = {"dest": dest, "default": argparse.SUPPRESS, "help": help_ + shown}
         origin = typing.get_origin(tp)
         if tp is bool:
