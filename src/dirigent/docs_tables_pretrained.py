@@ -1,12 +1,13 @@
 """The results tables of the pretrained model's pages (docs/pretrained.md): `dirigent pretrain`'s zero-shot
 scores, the bodies curve, the fine-tune comparison and its WiSE-FT alpha, new people scored by a demo run, and
-the fair retargeting baseline. Registered in `dirigent.docs_tables` (which imports this module)."""
+the fair retargeting baseline. They register in `dirigent.utils.tables.TABLES`; `dirigent.docs_tables` imports
+this module."""
 
 from __future__ import annotations
 
 from typing import Any
 
-from dirigent.docs_tables import Records, _md, _source, newest, table
+from dirigent.utils.tables import Records, _demo_records, _group, _md, _source, newest, table
 
 
 @table("new-person")
@@ -238,8 +239,6 @@ def new_people_bars(records: Records) -> str:
     """The shipped model and the demo's fine-tuned run against the bars, per CPU kind where both a demo record
     and a new_person record scoring both exist: participant-09 (demo record), the new-seed people's average
     (new_person record) and the seen people's held-out frames."""
-    from dirigent.docs_tables import _demo_records, _group
-
     demos = {r["cpu_kind"]: r for r in newest(_demo_records(records))}
     rows, used = [], []
     for rec in newest(records.get("new_person", [])):
