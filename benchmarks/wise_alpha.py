@@ -38,6 +38,8 @@ def mixed_run(run: Path, init: Path, alpha: float, dest: Path) -> Path:
     from dirigent.training.checkpoint import EMA_WEIGHTS_FILE, PRETRAINED, RAW_WEIGHTS_FILE
     from dirigent.utils.io import read_json, write_json_atomic
 
+    if dest.exists():  # written by an earlier call (renamed into place when complete)
+        return dest
     last = run / "checkpoints" / "last"
     if not (run / "train_config.json").exists():
         raise FileNotFoundError(f"{run}/train_config.json: not there; not a `dirigent train --init-from` run")
@@ -51,8 +53,6 @@ def mixed_run(run: Path, init: Path, alpha: float, dest: Path) -> Path:
     saved = load_file(str(last / PRETRAINED / WEIGHTS_NAME))
     if set(tuned) != set(start) or set(saved) - set(tuned):
         raise ValueError(f"{run} and {init}: the weights differ in names; not a fine-tune of it")
-    if dest.exists():
-        return dest
     tmp = dest.with_name(dest.name + ".tmp")
     shutil.rmtree(tmp, ignore_errors=True)
     shutil.copytree(last / PRETRAINED, tmp / "checkpoints" / "last" / PRETRAINED)

@@ -87,6 +87,14 @@ def pretrained_table(records: Records) -> str:
     return _md(head, rows) + note + _source([rec])
 
 
+def _ratio_cells(s: dict[str, Any], groups: tuple[str, ...]) -> list[str]:
+    """mm (x the mean pose) per axis, one cell per group of a scores dict."""
+    return [
+        " / ".join(f"{1000 * s[g]['model_m'][a]:.0f} ({s[g]['ratio'][a]:.2f}x)" for a in "xyz")
+        for g in groups
+    ]
+
+
 @table("finetune")
 def finetune_table(records: Records) -> str:
     """`benchmarks/finetune.py`: fine-tune methods of the pretrained model at equal minutes."""
@@ -96,11 +104,8 @@ def finetune_table(records: Records) -> str:
     rows, used = [], []
     for rec in recs:
         for name, v in rec["figures"]["variants"].items():
-            s = v["scores"]
-            cells = [
-                " / ".join(f"{1000 * s[g]['model_m'][a]:.0f} ({s[g]['ratio'][a]:.2f}x)" for a in "xyz")
-                for g in ("seen people (held-out frames)", "participant-09", "new people (average)")
-            ]
+            groups = ("seen people (held-out frames)", "participant-09", "new people (average)")
+            cells = _ratio_cells(v["scores"], groups)
             rows.append([rec["cpu_kind"], name, v.get("steps") or "", v.get("train_minutes") or "", *cells])
         used.append(rec)
     head = ["CPU kind", "fine-tune", "steps", "minutes", "seen people x / y / z mm", "participant-09",
@@ -181,13 +186,6 @@ def retarget_fair_table(records: Records) -> str:
         "z (height)",
     ]
     return _md(head, rows) + note + _md(verdict_head, verdict) + "\n" + _md(best_head, best) + _source([rec])
-
-
-def _ratio_cells(s: dict[str, Any], groups: tuple[str, ...]) -> list[str]:
-    return [
-        " / ".join(f"{1000 * s[g]['model_m'][a]:.0f} ({s[g]['ratio'][a]:.2f}x)" for a in "xyz")
-        for g in groups
-    ]
 
 
 @table("bodies-curve")
