@@ -331,12 +331,40 @@ def sim_speed(records: Records) -> str:
             stages = ", ".join(f"{k} {v:.2f}" for k, v in sorted(r.get("ms_per_frame", {}).items()))
             size = f"{res} px" if res else ""
             fps = f"{r['frames_per_s']:.1f}"
-            rows.append([rec["cpu_kind"], size, workers, r.get("frames", ""), fps, stages])
+            rows.append([rec["cpu_kind"], _named(rec), size, workers, r.get("frames", ""), fps, stages])
         used.append(rec)
     if not rows:
         return "_No record yet: `python benchmarks/sim_fps.py --record`._\n"
-    head = ["CPU kind", "resolution", "workers", "frames", "frames/s", "ms per frame by stage"]
+    head = ["CPU kind", "run", "resolution", "workers", "frames", "frames/s", "ms per frame by stage"]
     return _md(head, rows) + _source(used)
+
+
+@table("sim-floors")
+def sim_floors(records: Records) -> str:
+    """`sim difficulty`'s floors per seed, before and after a change of the simulator's code."""
+    rows, used = [], []
+    for rec in records.get("sim_floors", []):
+        f = rec["figures"]
+        against = f.get("against")
+        verdict = (
+            ""
+            if against is None
+            else ("within" if not against["failures"] else "; ".join(against["failures"]))
+        )
+        for r in f["seeds"]:
+            cells = [" / ".join(f"{r['floors_mm'][k][a]:.1f}" for a in "xyz") for k in FLOOR_SPLITS]
+            rows.append(
+                [rec["cpu_kind"], f"`{rec.get('git_commit')}`", r["seed"], r["frames"], *cells, verdict]
+            )
+        used.append(rec)
+    if not rows:
+        return "_No record yet: `python benchmarks/sim_floors.py --record`._\n"
+    head = ["CPU kind", "commit", "seed", "frames", "unseen person (MLP)", "each person left out (MLP)",
+            "random 90:10 (3-NN)", "against the earlier seeds' spread"]  # fmt: skip
+    return _md(head, rows) + _source(used)
+
+
+FLOOR_SPLITS = ("unseen_person", "each_person_left_out", "random")
 
 
 def pages(root: Path) -> list[Path]:

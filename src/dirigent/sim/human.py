@@ -1,4 +1,4 @@
-"""The simulated person's arms: a 6-DOF hinge model per arm (numpy FK) and a small batched numeric IK.
+"""The simulated person's arms: a 6-DOF hinge model per arm (numpy FK) and its numeric IK (`arm_ik`).
 
 Joint order per arm: shoulder flexion, shoulder abduction, humeral rotation, elbow flexion, wrist flexion,
 wrist deviation. Joint zero = arm hanging straight down. Axes are in the person frame (x = the person's
@@ -11,6 +11,8 @@ import dataclasses
 
 import numpy as np
 
+from . import arm_ik
+from .arm_ik import HIGH, LOW  # noqa: F401  (the joint limits, used by callers of this module)
 from .participants import SIDES, Participant
 
 N_ARM = 6
@@ -31,22 +33,6 @@ class Guides:
         return dataclasses.replace(
             self, elbow=self.elbow[sel].reshape(-1, 3), wrist=self.wrist[sel].reshape(-1, 3)
         )
-
-
-# Limits (rad) relative to the hanging arm.
-LOW = np.array([-0.6, -0.35, -1.3, 0.0, -0.9, -0.35])
-HIGH = np.array([2.9, 2.5, 1.3, 2.45, 0.9, 0.35])
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise cross product of [..., 3] arrays (np.cross's axis handling dominates these small solves)."""
-    if a.shape != b.shape:
-        a, b = np.broadcast_arrays(a, b)
-    out = np.empty(a.shape)
-    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
-    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
-    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
-    return out
 
 
 def side_sign(side: str) -> float:
@@ -134,6 +120,10 @@ class ArmModel:
         ]
         return pts, world_axes
 
+    def _geometry(self, side: str) -> tuple[np.ndarray, ...]:
+        K, KK = self._skews[side]
+        return self.rest[side], self.axes[side], K, KK
+
     def ik(
         self,
         targets: np.ndarray,
@@ -145,48 +135,22 @@ class ArmModel:
         q_init: np.ndarray | None = None,
         guides: Guides | None = None,
     ) -> np.ndarray:
-        """Joint values [N, 6] putting the palm centre at targets [N, 3].
+        """Joint values [N, 6] putting the palm centre at targets [N, 3] (each row solved alone, `arm_ik`).
 
         Damped Gauss-Newton with a pull towards the personal posture q_pref [N, 6]. Without `guides` the four
         proximal joints are solved (the pull resolves the elbow redundancy) and the wrist keeps q_pref's
         values; with guides the elbow and wrist are also pulled towards their guide points and all six joints
-        are solved. The search starts at q_init (default: q_pref).
+        are solved, and then the palm is refined with the wrist held. The search starts at q_init (default:
+        q_pref).
         """
-        t = np.asarray(targets, dtype=np.float64).reshape(-1, 3)
-        pref = np.broadcast_to(np.asarray(q_pref, dtype=np.float64), (len(t), N_ARM)).copy()
-        q = pref.copy() if q_init is None else np.array(q_init, dtype=np.float64).reshape(len(t), N_ARM)
-        k = 4 if guides is None else N_ARM
-        if guides is None:
-            q[:, 4:] = pref[:, 4:]
-        w = (np.array([0.3, 1.0, 1.0, 0.2, 0.5, 0.5]) * reg)[:k]
-        for _ in range(iterations):
-            pts, axes = self.fk(q, side)
-            S, E, W, P = (pts[:, i] for i in range(4))
-            # All joints' columns in one cross product (elementwise the same numbers as one call per joint).
-            ax_k = np.stack(axes[:k])
-            piv = np.stack([S, S, S, E, W, W][:k])
-            J = np.ascontiguousarray(np.moveaxis(_cross(ax_k, P - piv), 0, 2))
-            e = t - P
-            A = np.einsum("nki,nkj->nij", J, J) + np.diag(w + damping)
-            g = np.einsum("nki,nk->ni", J, e) - w * (q[:, :k] - pref[:, :k])
-            if guides is not None:
-                for point, goal, weight, n_joints in (
-                    (E, guides.elbow, guides.elbow_weight, 3),
-                    (W, guides.wrist, guides.wrist_weight, 4),
-                ):
-                    Jp = np.zeros((len(t), 3, k))
-                    Jp[:, :, :n_joints] = np.moveaxis(_cross(ax_k[:n_joints], point - piv[:n_joints]), 0, 2)
-                    ww = weight**2
-                    A = A + ww * np.einsum("nki,nkj->nij", Jp, Jp)
-                    g = g + ww * np.einsum("nki,nk->ni", Jp, goal - point)
-            dq = np.linalg.solve(A, g[..., None])[..., 0]
-            q[:, :k] = np.clip(q[:, :k] + dq, LOW[:k], HIGH[:k])
-        if guides is not None:
-            # The palm comes first: refine it with the wrist held, pulled towards the guided posture.
-            q = self.ik(
-                t, side, q, iterations=max(4, iterations // 3), reg=reg * 0.1, damping=damping, q_init=q
-            )
-        return q
+        t = _rows(targets, 3)
+        pref = _rows(np.broadcast_to(np.asarray(q_pref, dtype=np.float64), (len(t), N_ARM)), N_ARM)
+        q0 = pref if q_init is None else _rows(q_init, N_ARM)
+        el, wr, ew, ww = _guide_rows(guides, len(t))
+        return arm_ik.solve(
+            t, pref, q0, guides is not None, el, wr, ew, ww, int(iterations), float(reg), float(damping),
+            *self._geometry(side),
+        )  # fmt: skip
 
     def track(
         self,
@@ -202,77 +166,30 @@ class ArmModel:
 
         Every `stride`-th frame is solved warm-started from the previous one; all frames then start from
         the interpolation of those. Frames that still miss their target or jump away from their
-        predecessor are solved again from it.
+        predecessor are solved again from it (`arm_ik.track`).
         """
-        t = np.asarray(targets, dtype=np.float64).reshape(-1, 3)
-        n = len(t)
-        pref = np.broadcast_to(np.asarray(q_pref, dtype=np.float64), (n, N_ARM))
-        keys = np.unique(np.append(np.arange(0, n, max(1, stride)), n - 1))
-        g = (lambda sel: None) if guides is None else guides.rows
-        prev = self.ik(t[:1], side, pref[:1], iterations=40, guides=g(slice(0, 1)))
-        qk = np.zeros((len(keys), N_ARM))
-        for j, k in enumerate(keys):
-            prev, _ = self._best(t[k], side, pref[k], prev[0], 5, tolerance, g(k))
-            qk[j] = prev[0]
-        init = np.stack([np.interp(np.arange(n), keys, qk[:, i]) for i in range(N_ARM)], axis=1)
-        q = self.ik(t, side, pref, iterations=6, q_init=init, guides=guides)
-        err = np.linalg.norm(self.fk(q, side)[0][:, 3] - t, axis=1)
-        moving = slice(0, 4) if guides is None else slice(0, N_ARM)
-        for k in range(1, n):
-            jump = np.abs(q[k, moving] - q[k - 1, moving]).max()
-            if err[k] <= tolerance and jump <= max_jump:
-                continue
-            # First the nearest solution: from the previous frame, pulled towards it (near the shoulder's
-            # gimbal, at 90 degrees of abduction, flexion and humeral rotation trade off freely).
-            cand = self.ik(t[k : k + 1], side, q[k - 1 : k], 10, reg=1e-2, q_init=q[k - 1 : k], guides=g(k))
-            cand_err = float(np.linalg.norm(self.fk(cand, side)[0][0, 3] - t[k]))
-            cand_jump = np.abs(cand[0, moving] - q[k - 1, moving]).max()
-            # A person does not flip their arm over to get a centimetre closer.
-            if cand_jump <= max_jump and cand_err <= max(err[k], tolerance) + 1e-2:
-                q[k], err[k] = cand[0], cand_err
-                continue
-            cand, cand_err = self._best(t[k], side, pref[k], q[k - 1], 12, tolerance, g(k))
-            if cand_err <= max(err[k], tolerance):
-                q[k], err[k] = cand[0], cand_err
-        return q
-
-    def _best(
-        self,
-        target: np.ndarray,
-        side: str,
-        pref: np.ndarray,
-        prev: np.ndarray,
-        iterations: int,
-        tolerance: float,
-        guides: Guides | None = None,
-    ) -> tuple[np.ndarray, float]:
-        """Solve one frame from the previous posture; if that gets stuck (e.g. at a joint limit), restart from
-        a spread of postures and keep the accurate solution nearest the previous posture."""
-        q = self.ik(target[None], side, pref[None], iterations=iterations, q_init=prev[None], guides=guides)
-        e = float(np.linalg.norm(self.fk(q, side)[0][0, 3] - target))
-        if e <= tolerance:
-            return q, e
-        inits = np.concatenate([prev[None], pref[None], RESTARTS])
-        inits[:, 4:] = pref[4:]
-        many = self.ik(
-            np.tile(target, (len(inits), 1)),
-            side,
-            np.tile(pref, (len(inits), 1)),
-            iterations=30,
-            q_init=inits,
-            guides=None if guides is None else guides.rows(np.zeros(len(inits), dtype=int)),
-        )
-        errs = np.linalg.norm(self.fk(many, side)[0][:, 3] - target, axis=1)
-        ok = errs <= max(errs.min() + 1e-3, tolerance)
-        dist = np.where(ok, np.abs(many[:, :4] - prev[:4]).max(axis=1), np.inf)
-        k = int(np.argmin(dist))
-        return many[k : k + 1], float(errs[k])
+        t = _rows(targets, 3)
+        pref = _rows(np.broadcast_to(np.asarray(q_pref, dtype=np.float64), (len(t), N_ARM)), N_ARM)
+        el, wr, ew, ww = _guide_rows(guides, len(t))
+        return arm_ik.track(
+            t, pref, guides is not None, el, wr, ew, ww, int(stride), float(max_jump), float(tolerance),
+            *self._geometry(side),
+        )  # fmt: skip
 
 
-# Postures to restart a stuck arm IK from: flexion x abduction x humeral rotation, elbow half bent.
-RESTARTS = np.array(
-    [[f, a, r, 1.0, 0.0, 0.0] for f in (0.2, 1.2) for a in (0.3, 1.5) for r in (-0.8, 0.6)], dtype=np.float64
-)
+def _rows(a: np.ndarray, width: int) -> np.ndarray:
+    """A C-contiguous float64 [N, width] copy (the compiled solver gets one array type only)."""
+    return np.array(a, dtype=np.float64, order="C").reshape(-1, width)
+
+
+def _guide_rows(guides: Guides | None, n: int) -> tuple[np.ndarray, np.ndarray, float, float]:
+    if guides is None:
+        z = np.zeros((1, 3))
+        return z, z, 0.0, 0.0
+    el, wr = _rows(guides.elbow, 3), _rows(guides.wrist, 3)
+    if len(el) != n or len(wr) != n:
+        raise ValueError(f"guides: {len(el)} elbow and {len(wr)} wrist points for {n} targets")
+    return el, wr, float(guides.elbow_weight), float(guides.wrist_weight)
 
 
 def reachable(

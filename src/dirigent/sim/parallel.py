@@ -93,6 +93,9 @@ def _single_threaded_children() -> Iterator[None]:
 
 
 def _in_workers(robot, settings, people, todo, plans, ref, camera_pose, timer, bar, workers):
+    from .arm_ik import warm_up
+
+    warm_up()  # the workers then load the compiled IK from numba's cache
     ctx = mp.get_context("spawn")  # fork would copy this process's GL and torch thread state
     n = min(workers, len(todo))
     queues = [ctx.Queue(maxsize=QUEUE_CHUNKS) for _ in range(n)]

@@ -23,6 +23,10 @@ import mujoco  # noqa: E402  (the GL backend must be chosen first)
 fix_offscreen_context()
 
 SKIN_GROUP = 1
+PLANE_GRID = 0.5
+"""Metres between the grid lines MuJoCo draws a plane with (its lighting is per vertex of that grid). At 0.1
+the floor and wall were 30k quads, a third of a 128 px frame's draw; at 0.5 a frame differs by at most 1 level
+of 255 (benchmarks/render_profile.py, Zen 3: 2.3 ms less a frame)."""
 
 
 @dataclasses.dataclass
@@ -214,8 +218,8 @@ def scene_xml(
     parts.append(f"""<worldbody>
 <light name="key" directional="true" castshadow="{shadows}" dir="{_fmt(style.light_dir)}" pos="0 0 4"
  diffuse="{diffuse}" specular="0.1 0.1 0.1"/>
-<geom name="floor" type="plane" size="8 8 0.1" material="floor"/>
-<geom name="wall" type="plane" size="4 3 0.1" pos="{wall_x:.4f} 0 3" zaxis="-1 0 0" material="wall"/>
+<geom name="floor" type="plane" size="8 8 {PLANE_GRID}" material="floor"/>
+<geom name="wall" type="plane" size="4 3 {PLANE_GRID}" pos="{wall_x:.4f} 0 3" zaxis="-1 0 0" material="wall"/>
 <camera name="eye" pos="{_fmt(cam[:3, 3])}" xyaxes="{_fmt(cx)} {_fmt(cy)}" fovy="{style.fovy:.3f}"/>
 <body name="torso" pos="{_fmt(t)}" quat="{_fmt(root_quat)}">
 <inertial pos="0 0 1" mass="60" diaginertia="5 5 1"/>
