@@ -71,14 +71,15 @@ def test_sim_fps_tiny_writes_a_record(tmp_path, monkeypatch, capsys):
 def test_sim_floors_tiny_passes_against_itself_and_flags_a_moved_floor(tmp_path, monkeypatch):
     monkeypatch.setenv("DIRIGENT_RESULTS_DIR", str(tmp_path / "results"))
     mod = runpy.run_path(str(BENCHMARKS / "sim_floors.py"))
-    tiny = ["--participants", "2", "--seconds", "3", "--resolution", "32", "--steps", "50", "--seeds", "0", "1"]
+    tiny = ["--participants", "2", "--seconds", "3", "--resolution", "32", "--steps", "50"]
+    tiny += ["--seeds", "0", "1"]
     assert mod["main"]([*tiny, "--out", str(tmp_path / "a"), "--record", "--record-name", "before"]) == 0
     (before,) = (tmp_path / "results" / "sim_floors").glob("*before.json")
     # The same code again (the datasets re-recorded in a new folder): every floor is where it was.
     assert mod["main"]([*tiny, "--out", str(tmp_path / "b"), "--against", str(before)]) == 0
     old = json.loads(before.read_text())["figures"]["seeds"]
     moved = json.loads(json.dumps(old))
-    moved[0]["floors_mm"]["unseen_person"]["x"] += 50.0
+    moved[0]["floors_mm"]["unseen_person"]["x"] += 1e4  # far outside any spread of two tiny seeds
     (bad,) = mod["check"](moved, old)
     assert bad.startswith("seed 0 unseen_person x")
 

@@ -7,10 +7,11 @@ from pathlib import Path
 
 import pytest
 
+from dirigent.sim import parallel
 from dirigent.sim.parallel import AUTO_MIN_FRAMES, auto_workers
 from dirigent.sim.recorder import RecordSettings, record
 
-# 2 people x 2 recordings: with 2 workers each person's recordings go to both workers.
+# 2 people x 2 recordings: with 2 workers each person's recordings go to both processes.
 SIZE = dict(participants=2, recordings=2, seconds=2.0, seed=7, resolution=32)
 
 
@@ -23,13 +24,18 @@ def digest(root: Path) -> dict[str, str]:
 
 
 @pytest.mark.slow
-def test_workers_write_the_same_files(tmp_path, robot):
+def test_workers_write_the_same_files(tmp_path, robot, monkeypatch):
     one = record(tmp_path / "w1", RecordSettings(**SIZE), robot=robot, progress_bar=False, workers=1)
+    # This process takes what a starting worker has not begun: with recordings this small, most of them.
     two = record(tmp_path / "w2", RecordSettings(**SIZE), robot=robot, progress_bar=False, workers=2)
     assert one["frames"] == two["frames"] > 0
     assert digest(tmp_path / "w1") == digest(tmp_path / "w2")
-    assert "wait" in two["stages"] and "wait" not in one["stages"]
-    assert {"ik", "imitation", "render", "encode/write"} <= set(two["stages"])
+    # The worker renders its share (recordings 1 and 3) when nothing is taken from it.
+    monkeypatch.setattr(parallel, "STEAL", False)
+    three = record(tmp_path / "w3", RecordSettings(**SIZE), robot=robot, progress_bar=False, workers=2)
+    assert digest(tmp_path / "w1") == digest(tmp_path / "w3")
+    assert "wait" in three["stages"] and "wait" not in one["stages"]
+    assert {"ik", "imitation", "render", "encode/write"} <= set(three["stages"])
 
 
 @pytest.mark.slow

@@ -1,9 +1,11 @@
-"""The recordings `record` writes, simulated in this process or in worker processes (`workers`).
+"""The recordings `record` writes, simulated in this process or also in worker processes (`workers`).
 
 Each recording depends on (seed, person, recording) alone (its plan, random streams and renderer are its
-own), so a worker can simulate and render it anywhere: the dataset does not depend on the worker count.
-Workers take the recordings round-robin and send the frames back in chunks through bounded queues; this
-process hands them to the writer in dataset order (the writer's JPEG encoding stays here).
+own), so any process can simulate and render it: the dataset does not depend on the worker count. With
+`workers` = N, this process simulates every N-th recording itself (it has everything imported, so it renders
+while the others start, ~6 s on a 2-core Zen 3) and N - 1 worker processes take the rest round-robin, sending
+the frames back in chunks through bounded queues; this process hands them to the writer in dataset order (the
+writer's JPEG encoding stays here).
 """
 
 from __future__ import annotations
@@ -24,8 +26,14 @@ Key = tuple[int, int]
 
 CHUNK = 16
 """Frames per message from a worker."""
-QUEUE_CHUNKS = 6
-"""Messages a worker may have waiting: bounds the memory of frames not yet written."""
+QUEUE_BYTES = 256 * 2**20
+"""Frames a worker may have waiting, in bytes (at least 6 chunks): a whole recording at 256 px, so that a
+worker renders its next recording while this process renders its own."""
+NOT_STARTED, STARTED, TAKEN = 0, 1, 2
+"""The states of a worker's recording (`_in_workers`)."""
+STEAL = True
+"""This process takes a worker's recording that the worker has not started when it is to be written (off only
+in a test that makes the workers do their share)."""
 AUTO_MIN_FRAMES = 1500
 """`workers=None` uses workers from this many frames on (a worker takes ~10 s to start)."""
 
@@ -56,7 +64,6 @@ def recordings(
 
 def _in_process(robot, settings, people, todo, plans, ref, camera_pose, timer, bar):
     from .demonstration import solve_demonstrations
-    from .recording import render_frames, simulate_recording
 
     for i, person in enumerate(people):
         mine = [r for (pi, r) in todo if pi == i]
@@ -68,15 +75,20 @@ def _in_process(robot, settings, people, todo, plans, ref, camera_pose, timer, b
             solved = solve_demonstrations(robot, [plans[(i, r)] for r in mine])
             demos = dict(zip(mine, solved, strict=True))
         for r in mine:
-            rec, renderer = simulate_recording(
-                robot, person, demos[r], settings, i, r, ref, camera_pose, timer
-            )
-            yield (i, r), rec, render_frames(rec, renderer, timer, bar)
+            yield (i, r), *_here(robot, settings, person, demos[r], i, r, ref, camera_pose, timer, bar)
+
+
+def _here(robot, settings, person, demo, i, r, ref, camera_pose, timer, bar):
+    """(SimRecording, its frames) of recording (i, r), simulated and rendered in this process."""
+    from .recording import render_frames, simulate_recording
+
+    rec, renderer = simulate_recording(robot, person, demo, settings, i, r, ref, camera_pose, timer)
+    return rec, render_frames(rec, renderer, timer, bar)
 
 
 @contextlib.contextmanager
-def _single_threaded_children() -> Iterator[None]:
-    """Spawned workers inherit os.environ: one BLAS / OpenMP / llvmpipe thread each, as the workers already
+def _single_threaded() -> Iterator[None]:
+    """Spawned workers inherit os.environ: one BLAS / OpenMP / llvmpipe thread each, as the processes already
     fill the CPUs (extra threads only contend with them)."""
     names = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "LP_NUM_THREADS")
     saved = {n: os.environ.get(n) for n in names}
@@ -93,28 +105,55 @@ def _single_threaded_children() -> Iterator[None]:
 
 
 def _in_workers(robot, settings, people, todo, plans, ref, camera_pose, timer, bar, workers):
+    import torch
+
+    # This process simulates too: one thread per process fills the CPUs (llvmpipe's count holds where this
+    # process had no GL context yet).
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        with _single_threaded():
+            yield from _shared(robot, settings, people, todo, plans, ref, camera_pose, timer, bar, workers)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _shared(robot, settings, people, todo, plans, ref, camera_pose, timer, bar, workers):
     from .arm_ik import warm_up
+    from .demonstration import solve_demonstrations
 
     warm_up()  # the workers then load the compiled IK from numba's cache
     ctx = mp.get_context("spawn")  # fork would copy this process's GL and torch thread state
     n = min(workers, len(todo))
-    queues = [ctx.Queue(maxsize=QUEUE_CHUNKS) for _ in range(n)]
+    chunk_bytes = CHUNK * settings.resolution**2 * 3
+    queues = [ctx.Queue(maxsize=max(6, QUEUE_BYTES // chunk_bytes)) for _ in range(n - 1)]
+    # Recording j belongs to worker j % n - 1 (j % n == 0: to this process), but a worker that has not started
+    # it when its turn to be written comes (as while the workers start up) loses it to this process.
+    state = ctx.Array("b", len(todo))  # NOT_STARTED, STARTED (by its worker) or TAKEN (by this process)
     procs = []
-    with _single_threaded_children():
-        for w in range(n):
-            jobs = todo[w::n]
-            args = (robot, settings, people, jobs, {k: plans[k] for k in jobs}, ref, camera_pose, queues[w])
-            p = ctx.Process(target=_work, args=args, daemon=True, name=f"sim-record-{w}")
-            p.start()
-            procs.append(p)
+    for w in range(n - 1):
+        jobs = list(range(w + 1, len(todo), n))
+        args = (robot, settings, people, todo, jobs, plans, ref, camera_pose, queues[w], state)
+        p = ctx.Process(target=_work, args=args, daemon=True, name=f"sim-record-{w}")
+        p.start()
+        procs.append(p)
     try:
         for j, key in enumerate(todo):
-            q, proc = queues[j % n], procs[j % n]
-            kind, rec = _get(q, proc, timer)
-            assert kind == "rec", kind
+            with state.get_lock():
+                if j % n == 0 or (STEAL and state[j] == NOT_STARTED):
+                    state[j] = TAKEN
+            if state[j] == TAKEN:
+                i, r = key
+                with timer("ik"):
+                    demo = solve_demonstrations(robot, [plans[key]])[0]
+                yield key, *_here(robot, settings, people[i], demo, i, r, ref, camera_pose, timer, bar)
+                continue
+            q, proc = queues[j % n - 1], procs[j % n - 1]
+            kind, payload = _get(q, proc, timer)
+            assert kind == "rec" and payload[0] == j, (kind, j)
             done: dict[str, Any] = {}
             frames = _frames(q, proc, timer, bar, done)
-            yield key, rec, frames
+            yield key, payload[1], frames
             for _ in frames:  # a consumer that stopped early: drain up to this recording's end
                 pass
             # Added only now, so that `record` does not count the workers' concurrent seconds as its own.
@@ -167,8 +206,9 @@ def _get(q, proc, timer) -> tuple[str, Any]:
     return kind, payload
 
 
-def _work(robot, settings, people, jobs, plans, ref, camera_pose, out) -> None:
-    """Worker process: simulate and render `jobs` in order, sending each recording, its frames, its stages."""
+def _work(robot, settings, people, todo, jobs, plans, ref, camera_pose, out, state) -> None:
+    """Worker process: simulate and render the recordings `jobs` (indices into `todo`) that the parent has not
+    taken, in order, sending each (its index and SimRecording), its frames and its stages."""
     import torch
 
     from .demonstration import solve_demonstrations
@@ -176,14 +216,19 @@ def _work(robot, settings, people, jobs, plans, ref, camera_pose, out) -> None:
 
     torch.set_num_threads(1)
     try:
-        for i, r in jobs:
+        for j in jobs:
+            with state.get_lock():
+                if state[j] == TAKEN:
+                    continue
+                state[j] = STARTED
+            i, r = todo[j]
             timer = StageTimer()
             with timer("ik"):
                 demo = solve_demonstrations(robot, [plans[(i, r)]])[0]
             rec, renderer = simulate_recording(
                 robot, people[i], demo, settings, i, r, ref, camera_pose, timer
             )
-            out.put(("rec", rec))
+            out.put(("rec", (j, rec)))
             chunk: list[np.ndarray] = []
             for img in render_frames(rec, renderer, timer):
                 chunk.append(img)
