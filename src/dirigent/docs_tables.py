@@ -343,7 +343,8 @@ def sim_speed(records: Records) -> str:
 def sim_floors(records: Records) -> str:
     """`sim difficulty`'s floors per seed, before and after a change of the simulator's code."""
     rows, used = [], []
-    for rec in records.get("sim_floors", []):
+    # The records measured before a change first, then those checked against them.
+    for rec in sorted(records.get("sim_floors", []), key=lambda r: ("against" in r["figures"], r["path"])):
         f = rec["figures"]
         against = f.get("against")
         verdict = (

@@ -48,8 +48,8 @@ class RecordConfig:
     """K/N: record only shard K of N (K from 0; DIRI only) into --out: of the unsharded run's recordings
     (person-major order), every N-th from the K-th, identical to its; `dirigent data merge` joins them."""
     workers: int | None = None
-    """Processes simulating and rendering recordings in parallel (DIRI only; default: one per idle CPU from
-    1500 frames on, else 1: in this process); the files are the same for any count."""
+    """Processes simulating and rendering recordings in parallel, this one included (DIRI only; default: one
+    per idle CPU from 1500 frames on, else 1: this process alone); the files are the same for any count."""
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
