@@ -131,7 +131,7 @@ def demo_by_cpu(records: Records) -> str:
 
 @table("demo-robots")
 def demo_robots(records: Records) -> str:
-    """`dirigent demo --robot` on imported robots (demo records named robot-NAME), newest per robot, CPU."""
+    """`dirigent demo --robot` on imported robots (records robot-NAME[-VARIANT]), newest per name and CPU."""
     rows, used = [], []
     for rec in newest(records.get("demo", []), by_name=True):
         if not _named(rec).startswith("robot-"):
@@ -153,7 +153,7 @@ def demo_robots(records: Records) -> str:
             ours, mean = cells[0][1]["axis_error_m"], cells[1][1]["axis_error_m"]
             beats = ", ".join(f"{a} {ours[a] / mean[a]:.2f}x" for a in "xyz")
         rows.append(
-            [f.get("robot", _named(rec)[6:]), rec["cpu_kind"], rec["date"],
+            [_named(rec)[6:], rec["cpu_kind"], rec["date"],
              f"`{plan.get('preset', '?')}`, {plan.get('steps', '?')}", *mm, beats, f.get("minutes", "")]
         )  # fmt: skip
         used.append(rec)

@@ -281,3 +281,29 @@ def test_empty_rooms_are_seen_from_the_robots_eye(imported):
         renderer.render({"l": np.zeros(6), "r": np.zeros(6)}, person_visible=False), ours[0]
     )
     renderer.close()
+
+
+@pytest.mark.parametrize("name", ROBOTS)
+def test_sim_boxes_are_deep_enough_to_read_depth(imported, name):
+    """Every box is BOX_MIN_DEPTH deep or more; G1's NICOL-scaled box is deepened towards the body."""
+    from dirigent.robots.ik import robot_setup
+    from dirigent.robots.workspace import BOX_MIN_DEPTH, DEPTH_SLACK
+
+    boxes = robot_setup(load_robot(imported[name].spec_path)).boxes
+    for lo, hi in boxes.values():
+        assert hi[0] - lo[0] >= BOX_MIN_DEPTH - DEPTH_SLACK
+    deepened = any("deepened towards the body" in d for d in imported[name].decisions)
+    assert deepened == (name == "g1")  # G1's arm is 0.42 m long: its scaled box is 12 cm deep
+
+
+def test_shallow_boxes_stay_when_deepening_would_hit_the_body(monkeypatch):
+    import dirigent.robots.workspace as ws
+
+    boxes = {"right": [[0.2, -0.4, 1.0], [0.3, -0.2, 1.1]], "left": [[0.2, 0.2, 1.0], [0.3, 0.4, 1.1]]}
+    monkeypatch.setattr(ws, "_reach_error", lambda robot, arm, goals: np.zeros(len(goals)))
+    monkeypatch.setattr(ws, "_demo_free", lambda robot, b, collision: 0.9)
+    kept, free, notes = ws._deepen(None, boxes, 1.0, {}, 0.2)
+    assert kept is boxes and free == 1.0 and "90% of poses are clear" in notes[0]
+    monkeypatch.setattr(ws, "_demo_free", lambda robot, b, collision: 0.97)
+    deep, free, notes = ws._deepen(None, boxes, 1.0, {}, 0.2)
+    assert deep["right"][0][0] == pytest.approx(0.1) and free == 0.97 and "deepened" in notes[0]

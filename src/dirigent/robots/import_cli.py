@@ -12,6 +12,7 @@ from pathlib import Path
 
 from .examples import EXAMPLES, example_urdf
 from .importer import ImportOptions, import_urdf
+from .workspace import BOX_MIN_DEPTH
 
 
 def _pairs(values: list[str], flag: str) -> dict[str, str]:
@@ -76,6 +77,14 @@ def configure(parser: argparse.ArgumentParser) -> None:
         default=60_000,
         help="decimate the visual meshes to about this many faces in all (0: keep them)",
     )
+    parser.add_argument(
+        "--box-depth",
+        type=float,
+        default=BOX_MIN_DEPTH,
+        metavar="M",
+        help="the least depth of the boxes the arms move through in a recording, metres (0: NICOL's boxes "
+        "scaled by the arm's length alone)",
+    )
     parser.add_argument("--list-examples", action="store_true", help="list the example-robot-data humanoids")
 
 
@@ -108,6 +117,7 @@ def run(args: argparse.Namespace) -> int:
         root_rpy=_vector(args.root_rpy, "--root-rpy"),
         package_dirs={k: Path(v) for k, v in _pairs(args.package_dir, "--package-dir").items()},
         max_faces=args.max_faces or None,
+        box_depth=args.box_depth,
     )
     try:
         result = import_urdf(urdf, args.out, opts)

@@ -30,7 +30,7 @@ from scipy.spatial.transform import Rotation
 from .capsules import build_model, link_points, save
 from .meshes import bring, face_count
 from .urdf_tree import UrdfTree, words
-from .workspace import sim_setup
+from .workspace import BOX_MIN_DEPTH, sim_setup
 
 SIDES = ("right", "left")
 HAND_WORDS = {"hand", "palm", "gripper"}
@@ -62,6 +62,7 @@ class ImportOptions:
     root_rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
     package_dirs: dict[str, Path] = field(default_factory=dict)
     max_faces: int | None = 60_000  # visual faces in all (None: keep them; fewer broke Baxter's pedestal)
+    box_depth: float = BOX_MIN_DEPTH  # the sim boxes' least depth (m; 0: NICOL's boxes scaled alone)
 
 
 @dataclass
@@ -354,7 +355,7 @@ def import_urdf(urdf: str | Path, out: str | Path, opts: ImportOptions | None = 
         model = build_model(first, tree)
         save(model, out / "collision.json")
         spec["collision"] = "collision.json"
-        spec["sim"], sim_notes = sim_setup(first, tree, arm_joints, hands, model)
+        spec["sim"], sim_notes = sim_setup(first, tree, arm_joints, hands, model, opts.box_depth)
         decisions.extend(sim_notes)
         checks.append("the sim boxes (robot.yaml sim.boxes) are where the robot should move in a recording")
         write_spec()

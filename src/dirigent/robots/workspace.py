@@ -16,6 +16,13 @@ SIDES = ("right", "left")
 # NICOL's DIRI boxes relative to its right shoulder, in units of its arm length (shoulder -> hand tip,
 # 0.92 m): 0.36-0.68 ahead, 0.015 inwards to 0.56 outwards, 0.28 below to 0.16 above.
 BOX_AHEAD, BOX_OUT, BOX_UP = (0.36, 0.68), (-0.015, 0.56), (-0.28, 0.16)
+BOX_MIN_DEPTH = 0.2
+"""The least depth (m, along x) of a box: a shorter arm's box is deepened towards the body. A person judges a
+hand's depth with centimetres of error (sim/participants.py: perception noise 1-3 cm, 1.3-2.2x worse along the
+view) whatever the robot's size; G1's NICOL-scaled box is 12 cm deep, where even a pose oracle on the person's
+exact 3D keypoints reads depth no better than the mean pose (32 against 30 mm; 28 against 53 at 21 cm deep:
+`dirigent sim record --robot ... --participants 10 --recordings 1 --seconds 30 --resolution 64` and
+`dirigent sim difficulty --per-participant false`, 2026-12-21, Zen 3)."""
 
 
 def _point(tree: UrdfTree, arm: list[str], word: str, fallback: int) -> str:
@@ -80,6 +87,33 @@ def _demo_free(robot, boxes: dict, collision: dict | None, n: int = 4) -> float:
     return float((gaps.min(dim=1).values >= 0.01).float().mean())
 
 
+DEPTH_SLACK = 0.01
+"""A box this much shallower than the least depth is left as it is (TALOS's is 0.198 m deep)."""
+
+
+def _deepen(robot, boxes: dict, free: float, collision: dict | None, min_depth: float):
+    """Boxes shallower than `min_depth` deepened towards the body, where every corner stays reachable and at
+    least 95 % of the demonstration poses keep clear of the body; else the boxes as they were."""
+    if all(hi[0] - lo[0] >= min_depth - DEPTH_SLACK for lo, hi in boxes.values()):
+        return boxes, free, []
+    deep = {s: [[min(lo[0], hi[0] - min_depth), *lo[1:]], list(hi)] for s, (lo, hi) in boxes.items()}
+    for s, (lo, hi) in deep.items():
+        corners = np.array(
+            [[a, b, d] for a in (lo[0], hi[0]) for b in (lo[1], hi[1]) for d in (lo[2], hi[2])]
+        )
+        if not (_reach_error(robot, s, corners) < 0.005).all():
+            return boxes, free, [f"sim boxes kept {_depths(boxes)} deep: the arm cannot reach {min_depth} m"]
+    deep_free = _demo_free(robot, deep, collision)
+    if deep_free < 0.95:
+        note = f"sim boxes kept {_depths(boxes)} deep: {min_depth} m deep, {deep_free:.0%} of poses are clear"
+        return boxes, free, [note]
+    return deep, deep_free, [f"sim boxes deepened towards the body from {_depths(boxes)} to {min_depth} m"]
+
+
+def _depths(boxes: dict) -> str:
+    return "/".join(f"{hi[0] - lo[0]:.3f}" for lo, hi in boxes.values()) + " m"
+
+
 def _posture_solve(
     robot, arm: str, goals: np.ndarray, centre: np.ndarray, iterations: int = 60
 ) -> np.ndarray:
@@ -103,10 +137,11 @@ def sim_setup(
     arm_joints: dict[str, list[str]],
     hands: dict[str, str],
     collision: dict | None = None,
+    min_depth: float = BOX_MIN_DEPTH,
 ) -> tuple[dict, list[str]]:
-    """The spec's `sim` section: NICOL's boxes scaled by the arm's length, shrunk until 20k random arm
-    poses reach every corner (within 3 % of the arm's length); the person mirrors each arm and stands where
-    `dirigent.sim.placement.person_distance` puts them."""
+    """The spec's `sim` section: NICOL's boxes scaled by the arm's length, at least `min_depth` deep (deepened
+    towards the body), shrunk until IK from random arm poses reaches every corner; the person mirrors each arm
+    and stands where `dirigent.sim.placement.person_distance` puts them."""
     import torch
 
     zero = robot.link_poses(torch.zeros(1, robot.n_actions, dtype=torch.float64))
@@ -161,6 +196,8 @@ def sim_setup(
         if free >= 0.99:
             break
     free, boxes, notes = best
+    boxes, free, deep_notes = _deepen(robot, boxes, free, collision, min_depth)
+    notes.extend(deep_notes)
     notes.append(f"sim: {free:.0%} of demonstration poses over the boxes keep clear of the robot's body")
     motors = [m for s in SIDES for m in robot.spec.arms[SIDES.index(s)].hand_motors]
     low, high = (t.numpy() for t in robot.limits)
