@@ -35,6 +35,7 @@ MAINTAINED = {
     "bodies_curve",
     "render_profile",
     "sim_floors",
+    "deploy_check",
 }
 RECORDS = MAINTAINED - {"render_profile"}  # a profile printed for whoever works on the render, no record
 
@@ -421,3 +422,28 @@ def test_render_profile_splits_a_frame_into_its_stages():
     out = profile(64, 3)
     assert out["skin_faces"] > 0 and out["skin_vertices"] > 0
     assert all(out[k] > 0 for k in ("scene update", "draw", "draw, no person", "render()"))
+
+
+def test_deploy_check_tiny_imitates_exports_and_records(tmp_path, monkeypatch):
+    monkeypatch.setenv("DIRIGENT_PROGRESS", "0")
+    monkeypatch.setenv("DIRIGENT_RESULTS_DIR", str(tmp_path / "results"))
+    from dirigent.cli import main as cli
+
+    data, run = tmp_path / "data", tmp_path / "run"
+    assert cli(["sim", "record", "--out", str(data), "--participants", "2", "--recordings", "1",
+                "--seconds", "2", "--resolution", "32", "--camera-fps", "5"]) == 0  # fmt: skip
+    assert cli(["train", "--data", str(data), "--out", str(run), "--preset", "tiny", "--max-steps", "2",
+                "--epochs", "1", "--no-calibrate", "--num-workers", "0",
+                "--val-frames", "0"]) == 0  # fmt: skip
+    bench = runpy.run_path(str(BENCHMARKS / "deploy_check.py"))["main"]
+    out = tmp_path / "deploy"
+    argv = ["--run", str(run), "--data", str(data), "--person", "participant-01", "--frames", "6",
+            "--out", str(out), "--no-hold", "--record"]  # fmt: skip
+    assert bench(argv) == 0
+    (path,) = (tmp_path / "results" / "deploy_check").glob("*.json")
+    f = json.loads(path.read_text())["figures"]
+    assert f["video"]["frames"] == 6 and f["imitate"]["frames"] == 6 and f["imitate"]["collision_check"]
+    assert f["side_by_side"]["frames"] == 6 and (out / "side_by_side.png").is_file()
+    assert f["onnx"]["within_bar"] and f["onnx"]["max_abs_diff_vs_torch"] < 1e-4
+    with pytest.raises(ValueError, match="no frames of 'nobody'"):
+        bench([*argv[:4], "--person", "nobody", "--out", str(tmp_path / "d2")])

@@ -136,6 +136,35 @@ def test_init_from_a_folder_without_a_preset_fails_before_recording(tmp_path):
     assert not (tmp_path / "demo" / "data").exists()
 
 
+def test_the_demo_fine_tunes_the_shipped_model_of_its_robot(tmp_path, capsys):
+    """`--init-from auto` (the default): nicol-sim for NICOL, g1-sim for its G1 (anywhere, and within
+    FLOAT_TOLERANCE: then the model's own copy records), scratch for a robot no shipped model has; a model
+    of another robot fails before anything is recorded."""
+    import re
+    import shutil
+
+    import pytest
+
+    from dirigent import pretrained
+    from dirigent.demo import DemoConfig, _model_for_robot, _robot_of_model, demo
+
+    assert _model_for_robot(DemoConfig()).init_from == "nicol-sim"
+    assert _model_for_robot(DemoConfig(robot="nico")).init_from is None
+    assert "no shipped model is pretrained for robot nico" in capsys.readouterr().err
+    g1 = tmp_path / "g1"
+    shutil.copytree(pretrained.robot_copy("g1-sim"), g1)
+    cfg = _model_for_robot(DemoConfig(robot=str(g1)))
+    assert cfg.init_from == "g1-sim" and _robot_of_model(cfg).robot == str(g1)
+    spec = g1 / "robot.yaml"
+    text = spec.read_text()
+    box = re.search(r"- (0\.\d{12,})\n", text.split("boxes:")[1]).group(1)  # a sim box's first corner
+    spec.write_text(text.replace(f"- {box}\n", f"- {float(box) + 1e-12!r}\n", 1))
+    assert _robot_of_model(cfg).robot == str(pretrained.robot_copy("g1-sim"))  # only the last digits differ
+    with pytest.raises(ValueError, match="--init-from nicol-sim was trained for another robot"):
+        demo(DemoConfig(out=tmp_path / "demo", robot=str(g1), init_from="nicol-sim"))
+    assert not (tmp_path / "demo" / "data").exists()
+
+
 def test_a_fine_tune_records_and_replays_the_models_own_bodies(tmp_path, monkeypatch):
     import shutil
 

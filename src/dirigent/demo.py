@@ -40,7 +40,7 @@ class DemoConfig:
     """Demo folder: data/, run/ and report/ are written inside it."""
     robot: str = "nicol"
     """The robot: nicol, or a robot folder / spec from `dirigent robots import` (its own simulated data, no
-    paper rows in the report, trained from scratch unless --init-from names a run of that robot)."""
+    paper rows in the report; fine-tuned from the shipped model for it if there is one, see --init-from)."""
     participants: int = 10
     """Simulated people to record; the last one is never seen in training."""
     recordings: int = 2
@@ -72,11 +72,12 @@ class DemoConfig:
     """Optimizer steps (default: what fits the time budget, from timing a few steps on this machine)."""
     seed: int = 0
     """Seed of the recording, split and training."""
-    init_from: str | None = "nicol-sim"
+    init_from: str | None = "auto"
     """Fine-tune from this run's weights and action normalisation (`dirigent train --init-from`): by default
-    the shipped `nicol-sim` (pretrained on 150 simulated people of other phenotype seeds, scored zero-shot
-    in the report first); a run folder; or `none` to train from scratch. `--preset auto` then means that
-    run's preset."""
+    (`auto`) the shipped model pretrained for the robot (`nicol-sim` for NICOL, `g1-sim` for the G1 that
+    `dirigent robots import example-robot-data:g1` writes; 150 simulated people of other phenotype seeds,
+    scored zero-shot in the report first), else from scratch; a shipped name or run folder; or `none` to
+    train from scratch. `--preset auto` then means that run's preset."""
     freeze_image_encoder: bool = False
     """With --init-from: keep that run's image encoder fixed (`dirigent train --freeze-image-encoder`)."""
     replay: bool = True
@@ -420,8 +421,41 @@ def _replay_flags(cfg: DemoConfig) -> list[str]:
         print(f"demo: {cfg.init_from} keeps no replay bodies; fine-tuning without replay", file=sys.stderr)
         return []
     out = cfg.out / "replay-data"
-    _cli(replay_record_argv(source, out))
+    _cli(replay_record_argv(source, out, cfg.robot))
     return ["--replay", str(out), "--replay-fraction", "0.5"]
+
+
+def _model_for_robot(cfg: DemoConfig) -> DemoConfig:
+    """`--init-from auto`: the shipped model pretrained for the robot, else from scratch (said)."""
+    from dirigent.pretrained import for_robot
+
+    if cfg.init_from != "auto":
+        return cfg
+    name = for_robot(cfg.robot)
+    if name is None:
+        print(f"demo: no shipped model is pretrained for robot {cfg.robot}; training from scratch. "
+              f"`dirigent pretrain --robot {cfg.robot}` makes one (45 min on a 2-core CPU), then give it "
+              "as --init-from", file=sys.stderr)  # fmt: skip
+    return replace(cfg, init_from=name)
+
+
+def _robot_of_model(cfg: DemoConfig) -> DemoConfig:
+    """A model of another robot is refused before anything is recorded; one whose robot equals this one
+    only to FLOAT_TOLERANCE records with its own copy, which it accepts."""
+    from dirigent.pretrained import FLOAT_TOLERANCE, robot_copy, robot_match
+
+    match = robot_match(cfg.init_from, cfg.robot)
+    if match is None:
+        raise ValueError(
+            f"--init-from {cfg.init_from} was trained for another robot than --robot {cfg.robot} (or "
+            "another version of it): give a model of this robot, or --init-from none"
+        )
+    if match == "close":
+        copy = robot_copy(cfg.init_from)
+        print(f"demo: robot {cfg.robot} is {cfg.init_from}'s robot with numbers within {FLOAT_TOLERANCE:g} "
+              f"(not byte for byte); recording with its copy {copy}", file=sys.stderr)  # fmt: skip
+        cfg = replace(cfg, robot=str(copy))
+    return cfg
 
 
 def demo(cfg: DemoConfig) -> Path:
@@ -431,15 +465,15 @@ def demo(cfg: DemoConfig) -> Path:
     t0 = time.time()
     if str(cfg.init_from).lower() in ("none", ""):
         cfg = replace(cfg, init_from=None)
-    if cfg.robot != "nicol" and cfg.init_from == "nicol-sim":
-        print(f"demo: nicol-sim is a NICOL model; robot {cfg.robot} is trained from scratch", file=sys.stderr)
-        cfg = replace(cfg, init_from=None)
+    cfg = _model_for_robot(cfg)
     if cfg.train_minutes is None:
         cfg = replace(cfg, train_minutes=FINETUNE_MINUTES if cfg.init_from else SCRATCH_MINUTES)
     if cfg.init_from and cfg.preset == "auto":  # before recording: a wrong folder fails at once
         from dirigent.pretrained import resolve_run
 
         cfg = replace(cfg, preset=_run_preset(resolve_run(cfg.init_from)))
+    if cfg.init_from:
+        cfg = _robot_of_model(cfg)
     data, run, report = cfg.out / "data", cfg.out / "run", cfg.out / "report"
     _cli(
         [

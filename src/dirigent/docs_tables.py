@@ -177,6 +177,29 @@ def demo_robots(records: Records) -> str:
     return _md(head, rows) + _source(used)
 
 
+@table("deploy-check")
+def deploy_check(records: Records) -> str:
+    """`benchmarks/deploy_check.py`: a run imitating a video (side-by-side, collision check) and exported."""
+    rows, used = [], []
+    for rec in newest(records.get("deploy_check", []), by_name=True):
+        f = rec["figures"]
+        im, onnx, side = f["imitate"], f["onnx"], f["side_by_side"]
+        rows.append(
+            [_named(rec) or f["robot"], rec["cpu_kind"], rec["date"], f"{f['person']}, {im['frames']}",
+             f"{im['frames_per_s']:.1f}", f"{im['latency_ms_median']:.1f}",
+             "on" if im["collision_check"] else "**off**", im["self_collisions_stopped"], im["held"],
+             f"{side['frames']} x {side['width']}x{side['height']}",
+             f"{onnx['max_abs_diff_vs_torch']:.1e} (bar {onnx['bar']:g})"]
+        )  # fmt: skip
+        used.append(rec)
+    if not rows:
+        return "_No record yet: `python benchmarks/deploy_check.py --run RUN --data DATA --record`._\n"
+    head = ["run", "CPU kind", "date", "video (person, frames)", "imitate frames/s",
+            "model latency median (ms)", "collision check", "self-collisions stopped", "frames held",
+            "side_by_side.mp4", "ONNX Runtime vs PyTorch (rad)"]  # fmt: skip
+    return _md(head, rows) + _source(used)
+
+
 @table("model-speed")
 def model_speed(records: Records) -> str:
     """Inference latency and training throughput per preset and precision, newest per CPU kind and batch."""

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from dirigent.utils.tables import Records, _demo_records, _group, _md, _source, newest, table
+from dirigent.utils.tables import Records, _demo_records, _group, _md, _named, _source, newest, table
 
 
 @table("new-person")
@@ -61,7 +61,7 @@ def pretrained_table(records: Records) -> str:
     """The shipped model zero-shot (`dirigent pretrain`'s scores): the ten default people, new-seed people."""
     from dirigent.pretrained.card import PAPER_FOLD10_M
 
-    recs = newest(records.get("pretrained", []))
+    recs = newest([r for r in records.get("pretrained", []) if not _named(r)])  # NICOL's (unnamed)
     if not recs:
         return "_No record yet: run `dirigent pretrain`, then record its summary._\n"
     rec = max(recs, key=lambda r: (r["date"], r["path"]))
@@ -85,6 +85,31 @@ def pretrained_table(records: Records) -> str:
         "the mean pose is that of the demo's nine training people.\n"
     )
     return _md(head, rows) + note + _source([rec])
+
+
+@table("pretrained-robots")
+def pretrained_robots(records: Records) -> str:
+    """`dirigent pretrain --robot` for imported robots (records named after the model), zero-shot."""
+    rows, used = [], []
+    for rec in newest([r for r in records.get("pretrained", []) if _named(r)], by_name=True):
+        s, info = rec["figures"]["scores"], rec["figures"]["info"]
+        cfg, model = info["config"], _named(rec)
+        unseen = s["default_people"]["participant-09"]
+        average = s["new_people_average"]
+        budget = f"{cfg['bodies']} bodies, {info['steps']} steps, {info['train_minutes']} min"
+        rows.append([model, rec["cpu_kind"], "participant-09 (the demo's unseen person)", budget,
+                     *_person_cells(unseen)])  # fmt: skip
+        label = f"average of {len(s['new_people'])} new people (seed {s['new_people_seed']})"
+        rows.append([model, rec["cpu_kind"], label, "", *_person_cells(average)])
+        used.append(rec)
+    if not rows:
+        return (
+            "_No record yet: run `dirigent pretrain --robot DIR --name NAME`, then "
+            "`python -m dirigent.utils.records pretrained OUT/summary.json --name NAME`._\n"
+        )
+    head = ["model", "CPU kind", "person", "pretraining", "x (depth) / y / z mm", "mean pose x / y / z mm",
+            "x the mean pose"]  # fmt: skip
+    return _md(head, rows) + _source(used)
 
 
 def _ratio_cells(s: dict[str, Any], groups: tuple[str, ...]) -> list[str]:

@@ -255,6 +255,8 @@ def regression(cfg: PretrainConfig, run: Path) -> dict[str, Any]:
     (person,) = person_scores(run, ev / "regression", reference, precision="fp32").values()
     shown = ["dirigent", *argv]
     shown[shown.index("--out") + 1], shown[shown.index("--participants-dir") + 1] = "DATA", "BODIES"
+    if "--robot" in shown:  # a robot folder of this machine: the model's own copy where it is used
+        shown[shown.index("--robot") + 1] = "ROBOT"
     return {"body": first.name, "command": " ".join(shown), "n_frames": person["n_frames"],
             "model_m": {a: round(v, 6) for a, v in person["model_m"].items()}}  # fmt: skip
 

@@ -1,6 +1,6 @@
 """Models shipped inside the package, loaded by name: nothing is downloaded.
 
-    Imitator.from_pretrained("nicol-sim")         # or any run folder
+    Imitator.from_pretrained("nicol-sim")         # or any run folder; "g1-sim" for Unitree's G1
     dirigent imitate --run nicol-sim ...          # eval --run, demo --init-from, train --init-from too
 
 A shipped model is a small run folder (``train_config.json``, ``checkpoints/last/pretrained_model/`` with
@@ -18,7 +18,7 @@ from pathlib import Path
 import yaml
 
 ROOT = Path(__file__).resolve().parent
-NAMES: dict[str, str] = {"nicol-sim": "nicol-sim"}
+NAMES: dict[str, str] = {"nicol-sim": "nicol-sim", "g1-sim": "g1-sim"}
 """Shipped name -> folder under dirigent/pretrained/."""
 CARD = "README.md"
 POLICY = Path("checkpoints") / "last" / "pretrained_model"
@@ -95,5 +95,73 @@ def name_of(path: str | os.PathLike) -> str | None:
     resolved = Path(path).resolve()
     for name, sub in NAMES.items():
         if resolved == (ROOT / sub).resolve():
+            return name
+    return None
+
+
+def robot_sha(run: str | os.PathLike) -> str:
+    """The content hash of the robot a run, checkpoint or shipped model was trained for (its config.json's
+    robot record; a built-in robot recorded by name is that robot as installed)."""
+    from dirigent.robots.bundle import builtin_sha
+    from dirigent.utils.io import read_json
+
+    folder = resolve_run(run)
+    for candidate in (folder / POLICY, folder / "pretrained_model", folder):
+        if (candidate / "config.json").is_file():
+            record = read_json(candidate / "config.json")["robot"]
+            return record.get("sha256") or builtin_sha(record["name"])
+    raise FileNotFoundError(f"{folder}: no config.json in it, in pretrained_model/ or in {POLICY}/")
+
+
+NUMBER = re.compile(rb"[-+]?(?:\d+\.\d*|\.\d+|\d+)(?:[eE][-+]?\d+)?")
+FLOAT_TOLERANCE = 1e-9
+"""How far apart (m, rad) two numbers of a robot's text files may be and the robots still count as one: a
+fresh `dirigent robots import` on another CPU kind may differ from the shipped copy in the last digits."""
+
+
+def _same_file(path: str, a: bytes, b: bytes) -> bool:
+    """Equal bytes, or (spec, URDF, collision model) equal text whose numbers differ by FLOAT_TOLERANCE."""
+    if a == b:
+        return True
+    text = Path(path).suffix.lower() in (".yaml", ".yml", ".json", ".urdf")
+    if not text or NUMBER.split(a) != NUMBER.split(b):
+        return False
+    pairs = zip(NUMBER.findall(a), NUMBER.findall(b), strict=True)  # as many: the rest of the text is equal
+    return all(abs(float(x) - float(y)) <= FLOAT_TOLERANCE for x, y in pairs)
+
+
+def robot_copy(run: str | os.PathLike) -> Path | None:
+    """The robot folder that travels with a run, checkpoint or shipped model (None for a built-in robot)."""
+    folder = resolve_run(run)
+    for candidate in (folder / POLICY, folder / "pretrained_model", folder):
+        if (candidate / "robot").is_dir() and (candidate / "config.json").is_file():
+            return candidate / "robot"
+    return None
+
+
+def robot_match(run: str | os.PathLike, robot: str | os.PathLike) -> str | None:
+    """How the robot a run, checkpoint or shipped model was trained for compares with `robot` (a built-in
+    name, spec file or robot folder): "same" (byte for byte), "close" (file for file, every number within
+    FLOAT_TOLERANCE: a fresh `dirigent robots import` of the same URDF with the same choices on another
+    CPU), else None. A checkpoint accepts only "same": record a "close" robot's data with its
+    `robot_copy(run)`."""
+    from dirigent.robots.bundle import bundle_files, content_sha, folder_files
+
+    files = bundle_files(robot)
+    if robot_sha(run) == content_sha(files):
+        return "same"
+    copy = robot_copy(run)
+    if copy is None:
+        return None
+    theirs = folder_files(copy)
+    close = theirs.keys() == files.keys() and all(_same_file(k, files[k], theirs[k]) for k in files)
+    return "close" if close else None
+
+
+def for_robot(robot: str | os.PathLike) -> str | None:
+    """The name of the shipped model pretrained for `robot` (`robot_match` "same" or "close"), None when no
+    shipped model is."""
+    for name, sub in NAMES.items():  # unverified folders: resolve_run checks the weights on use
+        if robot_match(ROOT / sub, robot):
             return name
     return None

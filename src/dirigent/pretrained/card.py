@@ -26,16 +26,36 @@ def _metrics(rows: dict[str, Any], prefix: str) -> list[dict[str, Any]]:
     return out
 
 
+def _robot(info: dict[str, Any]) -> Any:
+    """The robot the model was pretrained for (a built-in name or the spec `dirigent pretrain` was given)."""
+    from dirigent.robots import load_robot
+
+    return load_robot(str(info["config"].get("robot", "nicol")))
+
+
+def _shown(name: str) -> str:
+    return name.upper() if name in ("nicol", "nico") else name
+
+
+def _robot_lines(robot: Any) -> tuple[str, str]:
+    """(what goes in and out, a short name) of the card's first paragraph."""
+    name = _shown(robot.name)
+    hands = {arm: len(robot.hand_motor_indices(arm)) for arm in robot.arms}
+    arms = {arm: len(robot.arm_joint_indices(arm)) for arm in robot.arms}
+    if len(set(arms.values())) == 1 and len(set(hands.values())) == 1:
+        a, h = next(iter(arms.values())), next(iter(hands.values()))
+        parts = f"{len(robot.arms)} arms x ({a} arm joints + {h} hand motors)"
+    else:
+        parts = ", ".join(f"{arm}: {arms[arm]} arm joints + {hands[arm]} hand motors" for arm in robot.arms)
+    return f"{name}'s {robot.n_actions} joint values ({parts})", name
+
+
 def front_matter(name: str, scores: dict[str, Any], info: dict[str, Any], sha: str) -> dict[str, Any]:
     unseen = scores["default_people"]["participant-09"]
-    robot = str(info["config"].get("robot", "nicol"))
-    if robot != "nicol":
-        from dirigent.robots import load_robot
-
-        robot = load_robot(robot).name
+    robot = _robot(info).name
     task = {
         "type": "robotics",
-        "name": f"imitating a person's arm pose ({robot.upper() if robot == 'nicol' else robot})",
+        "name": f"imitating a person's arm pose ({_shown(robot)})",
     }
     return {
         "library_name": "dirigent",
@@ -90,24 +110,39 @@ def write_card(folder: Path, name: str, scores: dict[str, Any], info: dict[str, 
     new = dict(scores["new_people"])
     new["average"] = scores["new_people_average"]
     paper = PAPER_FOLD10_M
+    robot = _robot(info)
+    values, shown = _robot_lines(robot)
+    builtin = robot.name in ("nicol", "nico")
+    eye = f"{shown}'s eye camera (`{robot.spec.camera_link}`)" if robot.spec.camera_link else "the camera"
+    demo_flags = "" if builtin else "--robot ROBOT "
+    robot_note = (
+        ""
+        if builtin
+        else (
+            f"\n\nThe robot travels with the weights (`{POLICY}/robot/`: spec, URDF and meshes, their\n"
+            "sha256 in config.json). ROBOT below is that folder, or the same robot elsewhere (a fresh\n"
+            "`dirigent robots import` of the same URDF with the same choices); `dirigent demo` picks this\n"
+            "model for it by itself."
+        )
+    )
     text = f"""---
 {head.strip()}
 ---
 
-# {name}: DIRIGENt for NICOL, pretrained on {cfg["bodies"]} simulated people
+# {name}: DIRIGENt for {shown}, pretrained on {cfg["bodies"]} simulated people
 
-One RGB frame of a person seen by NICOL's left eye in, NICOL's 26 joint values (2 arms x (8 arm joints + 5
-hand motors)) out, so that NICOL takes the person's arm pose. A `{cfg["preset"]}` DIRIGENt network
+One RGB frame of a person seen by {eye} in,
+{values} out, so that {shown} takes the person's arm pose. A `{cfg["preset"]}` DIRIGENt network
 (dirigent/models) trained on simulated people only: none of the ten people `make demo` records, none of
-the phenotype seeds the project's tests use, and none of the demo's robot motion.
+the phenotype seeds the project's tests use, and none of the demo's robot motion.{robot_note}
 
     from dirigent.inference import Imitator
     imitator = Imitator.from_pretrained("{name}")
-    q = imitator("frame.jpg")          # np.float32 [26], inside NICOL's joint limits
+    q = imitator("frame.jpg")          # np.float32 [{robot.n_actions}], inside {shown}'s joint limits
 
     dirigent imitate --run {name} --video person.mp4 --out outputs/imitate
     dirigent eval --run {name} --data DATASET --split all
-    dirigent demo --init-from {name}   # fine-tune on the demo's nine people
+    dirigent demo {demo_flags}--init-from {name}   # fine-tune on the demo's nine people
 
 ## Training
 
@@ -122,7 +157,7 @@ the phenotype seeds the project's tests use, and none of the demo's robot motion
 ## Zero-shot: the ten default people
 
 The demo's recording of its ten people (`make demo`'s protocol: seed 0, 2 x {cfg["eval_seconds"]:g} s
-each), every frame, one denoising step. Mean end-effector distance per axis in NICOL's frame (x: depth
+each), every frame, one denoising step. Mean end-effector distance per axis in {shown}'s frame (x: depth
 from the camera, y: lateral, z: height), both arms; "mean pose" is a model that always answers the mean
 pose of the demo's nine training people (participant-00..08): 1.00x means the image told the model
 nothing.

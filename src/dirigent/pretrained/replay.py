@@ -62,7 +62,14 @@ def replay_source(model_dir: str | Path) -> dict[str, Any] | None:
     return {"bodies": root / "bodies", "names": sorted(meta["bodies"]), "record_flags": meta["record_flags"]}
 
 
-def replay_record_argv(source: dict[str, Any], out: Path) -> list[str]:
-    """The `dirigent sim record` line that records the replay bodies into `out`."""
+def replay_record_argv(source: dict[str, Any], out: Path, robot: str | None = None) -> list[str]:
+    """The `dirigent sim record` line that records the replay bodies into `out`; `robot` (the fine-tune's
+    own robot, which must be the model's byte for byte) replaces the pretraining's --robot, a path that
+    need not exist where the model is used."""
+    flags = list(source["record_flags"])
+    if robot is not None and "--robot" in flags:
+        flags[flags.index("--robot") + 1] = str(robot)
+    elif robot is not None and robot != "nicol":
+        flags += ["--robot", str(robot)]
     return ["sim", "record", "--out", str(out), "--participants", str(len(source["names"])),
-            *source["record_flags"], "--participants-dir", str(source["bodies"])]  # fmt: skip
+            *flags, "--participants-dir", str(source["bodies"])]  # fmt: skip

@@ -66,6 +66,11 @@ SETUPS = {
 }
 
 
+def box_corners(lo, hi) -> np.ndarray:
+    """The 8 corners [8, 3] of the axis-aligned box from `lo` to `hi` (x slowest, z fastest)."""
+    return np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+
+
 def robot_setup(robot) -> RobotSetup:
     """The built-in setup of NICOL / NICO, or the one in the robot's spec (`sim:`, which `robots import`
     writes)."""

@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from .capsules import CapsuleChecker
+from .ik import box_corners
 from .urdf_tree import UrdfTree, words
 
 SIDES = ("right", "left")
@@ -98,9 +99,7 @@ def _deepen(robot, boxes: dict, free: float, collision: dict | None, min_depth: 
         return boxes, free, []
     deep = {s: [[min(lo[0], hi[0] - min_depth), *lo[1:]], list(hi)] for s, (lo, hi) in boxes.items()}
     for s, (lo, hi) in deep.items():
-        corners = np.array(
-            [[a, b, d] for a in (lo[0], hi[0]) for b in (lo[1], hi[1]) for d in (lo[2], hi[2])]
-        )
+        corners = box_corners(lo, hi)
         if not (_reach_error(robot, s, corners) < 0.005).all():
             return boxes, free, [f"sim boxes kept {_depths(boxes)} deep: the arm cannot reach {min_depth} m"]
     deep_free = _demo_free(robot, deep, collision)
@@ -171,9 +170,7 @@ def sim_setup(
             hi = np.array([sh[0] + ahead[1] * length, y[1], sh[2] + BOX_UP[1] * length])
             for shrink in range(8):
                 c, h = (lo + hi) / 2, (hi - lo) / 2 * 0.9**shrink
-                corners = np.array(
-                    [c + h * np.array([a, b, d]) for a in (-1, 1) for b in (-1, 1) for d in (-1, 1)]
-                )
+                corners = box_corners(c - h, c + h)
                 if (_reach_error(robot, s, np.concatenate([corners, c[None]])) < 0.005).all():
                     break
             else:

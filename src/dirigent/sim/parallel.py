@@ -35,7 +35,7 @@ STEAL = True
 """This process takes a worker's recording that the worker has not started when it is to be written (off only
 in a test that makes the workers do their share)."""
 AUTO_MIN_FRAMES = 1500
-"""`workers=None` uses workers from this many frames on (a worker takes ~10 s to start)."""
+"""`workers=None` uses workers from this many frames on (a worker takes about 6 s to start)."""
 
 
 def auto_workers(jobs: int, frames: int) -> int:
@@ -140,9 +140,10 @@ def _shared(robot, settings, people, todo, plans, ref, camera_pose, timer, bar, 
     try:
         for j, key in enumerate(todo):
             with state.get_lock():
-                if j % n == 0 or (STEAL and state[j] == NOT_STARTED):
+                mine = j % n == 0 or (STEAL and state[j] == NOT_STARTED)
+                if mine:
                     state[j] = TAKEN
-            if state[j] == TAKEN:
+            if mine:
                 i, r = key
                 with timer("ik"):
                     demo = solve_demonstrations(robot, [plans[key]])[0]

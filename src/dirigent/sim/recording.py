@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from dirigent.data.merge import recording_name as _recording_name
-from dirigent.robots.ik import RobotSetup
+from dirigent.robots.ik import RobotSetup, box_corners
 
 from .demonstration import (
     Demonstration,
@@ -90,9 +90,7 @@ def robot_reference(robot, setup: RobotSetup | None = None) -> RobotReference:
     reach = {}
     for a in robot.arms:
         lo, hi = (np.array(c) for c in setup.boxes[a])
-        corners = np.array(
-            [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
-        )
+        corners = box_corners(lo, hi)
         reach[a] = float(np.linalg.norm(corners - shoulder[a], axis=1).max() / 0.9)
     centre = {a: (np.array(setup.boxes[a][0]) + np.array(setup.boxes[a][1])) / 2 for a in robot.arms}
     return RobotReference(shoulder=shoulder, reach=reach, mirror=dict(setup.mirror), centre=centre)
