@@ -11,8 +11,9 @@
    - with another Python (`--python`; lerobot 0.5 and newer need 3.12), the project's torch build
      (torch==2.13.0+cpu) is installed first, from whatever index pip is configured with; where it is not
      there the build stops with pip's error, which the result (and a --record) keeps, and lerobot is not
-     run. PyPI's torchvision 0.28 is a CUDA build whose compiled ops do not load against CPU torch, so a
-     second .pth skips its fake-op registrations (lerobot needs only torchvision's Python transforms).
+     run; `--torch torch==2.13.0` opts into PyPI's CUDA build (several GB) instead. PyPI's torchvision
+     0.28 is a CUDA build whose compiled ops do not load against CPU torch, so a second .pth skips its
+     fake-op registrations (lerobot needs only torchvision's Python transforms).
    Either way the fields lerobot's `DatasetInfo` knows (read from its source, also when it could not be
    installed) are compared with the dataset's meta/info.json: lerobot 0.6+ warns `Unknown fields in
    DatasetInfo` for any other field and drops it when one of its tools rewrites the file.
@@ -129,9 +130,17 @@ json.dump(res, open(out_path, "w"), indent=2)
 RRD_CHECK = r"""
 import sys, json
 import rerun as rr
-rec = rr.dataframe.load_recording(sys.argv[1])
-table = rec.view(index="frame_index", contents="/**").select().read_all()
-json.dump({"rows": table.num_rows, "rerun": rr.__version__}, open(sys.argv[2], "w"))
+if hasattr(rr, "dataframe"):  # rerun-sdk up to 0.2x
+    rec = rr.dataframe.load_recording(sys.argv[1])
+    rows = rec.view(index="frame_index", contents="/**").select().read_all().num_rows
+else:  # rerun-sdk 0.4x: chunks (its DataFrame reader needs datafusion, which lerobot does not install)
+    from rerun.chunk import RrdReader
+    frames = set()
+    for chunk in RrdReader(sys.argv[1]).stream():
+        if "frame_index" in chunk.timeline_names:
+            frames.update(chunk.to_record_batch().column("frame_index").to_pylist())
+    rows = len(frames)
+json.dump({"rows": rows, "rerun": rr.__version__}, open(sys.argv[2], "w"))
 """
 
 
@@ -187,9 +196,12 @@ def _versions(py: Path) -> dict[str, str]:
     )
 
 
-def build_env(env: Path, python: str | Path = sys.executable, lerobot: str = DEFAULT_LEROBOT) -> dict:
-    """Create (once) the lerobot environment of `lerobot` on `python`; returns what it holds. Raises
-    EnvError where pip cannot install it (the environment is then left without its stamp)."""
+def build_env(
+    env: Path, python: str | Path = sys.executable, lerobot: str = DEFAULT_LEROBOT, torch: str | None = None
+) -> dict:
+    """Create (once) the lerobot environment of `lerobot` on `python`; returns what it holds. `torch`: the
+    pip requirement of torch on another Python (default: the project's own build). Raises EnvError where pip
+    cannot install it (the environment is then left without its stamp)."""
     stamp = env / ".dirigent-interop.json"
     version = _python_version(python)
     if stamp.exists():
@@ -207,7 +219,7 @@ def build_env(env: Path, python: str | Path = sys.executable, lerobot: str = DEF
     else:
         # Another Python cannot share compiled packages: the project's own torch build first, so that
         # nothing below pulls PyPI's CUDA build (torch + nvidia-* libraries, several GB).
-        _pip(py, [f"torch=={importlib.metadata.version('torch')}"])
+        _pip(py, [torch or f"torch=={importlib.metadata.version('torch')}"])
     if lerobot == DEFAULT_LEROBOT:
         _pip(py, ["--no-deps", f"lerobot=={lerobot}", TORCHVISION])
         _pip(py, DEPS)
@@ -218,6 +230,7 @@ def build_env(env: Path, python: str | Path = sys.executable, lerobot: str = DEF
     info = {
         "lerobot": lerobot,
         "python": version,
+        "torch_requirement": torch,
         "versions": _versions(py),
         "build_s": round(time.perf_counter() - t0, 1),
     }
@@ -353,6 +366,12 @@ def main(argv: list[str] | None = None) -> int:
         "--python", default=sys.executable, help="the interpreter the lerobot environment runs on"
     )
     ap.add_argument("--lerobot", default=DEFAULT_LEROBOT, help="the lerobot version to check")
+    ap.add_argument(
+        "--torch",
+        default=None,
+        help="with --python: the torch requirement to install there instead of the project's CPU build, e.g. "
+        "torch==2.13.0 (PyPI's CUDA build with its nvidia-* libraries: several GB) where no CPU build exists",
+    )
     ap.add_argument("--out", type=Path, default=Path("outputs/lerobot_interop"))
     ap.add_argument("--json", type=Path, default=None, help="also copy the result here")
     ap.add_argument("--participants", type=int, default=2)
@@ -377,7 +396,7 @@ def main(argv: list[str] | None = None) -> int:
     env: dict | None = None
     env_error: str | None = None
     try:
-        env = build_env(env_dir, args.python, args.lerobot)
+        env = build_env(env_dir, args.python, args.lerobot, args.torch)
         print(f"lerobot environment {env_dir}: {env['versions']}")
     except EnvError as e:
         env_error = str(e)

@@ -92,6 +92,10 @@ def test_another_python_installs_the_projects_torch_first_or_stops(script, tmp_p
     from importlib.metadata import version
 
     assert calls == [[f"torch=={version('torch')}"]]  # nothing after it: no CUDA build pulled in
+    calls.clear()
+    with pytest.raises(script.EnvError):  # --torch: what the user opted into instead
+        script.build_env(tmp_path / "env", "/usr/bin/python3.12", "0.7.1", "torch==2.13.0")
+    assert calls == [["torch==2.13.0"]]
     assert not (tmp_path / "env" / ".dirigent-interop.json").exists()
     # This project's Python shares its torch through a .pth; 0.4.4 gets its pinned dependencies.
     calls.clear()
@@ -110,7 +114,7 @@ def test_a_run_that_cannot_install_lerobot_is_recorded_as_not_run(script, tmp_pa
     monkeypatch.setenv("DIRIGENT_RESULTS_DIR", str(tmp_path / "results"))
     monkeypatch.chdir(tmp_path)
 
-    def fail(env, python, lerobot):
+    def fail(env, python, lerobot, torch=None):
         raise script.EnvError(PIP_ERROR)
 
     monkeypatch.setattr(script, "build_env", fail)
