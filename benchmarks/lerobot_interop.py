@@ -206,14 +206,25 @@ def build_env(
     version = _python_version(python)
     if stamp.exists():
         info = json.loads(stamp.read_text())
-        built = (info.get("lerobot", DEFAULT_LEROBOT), info.get("python", version))
-        if built != (lerobot, version):
-            raise EnvError(f"{env}: built for lerobot {built[0]} on Python {built[1]}; choose another --env")
+        built = (
+            info.get("lerobot", DEFAULT_LEROBOT),
+            info.get("python", version),
+            info.get("torch_requirement"),
+        )
+        if built != (lerobot, version, torch):
+            raise EnvError(
+                f"{env}: built for lerobot {built[0]} on Python {built[1]} (torch requirement {built[2]}); "
+                "choose another --env"
+            )
         return info
     t0 = time.perf_counter()
     site = _make_venv(python, env)
     py = env / "bin" / "python"
     if version.split(".")[:2] == [str(v) for v in sys.version_info[:2]]:
+        if torch:
+            raise EnvError(
+                f"--torch {torch}: only for another --python (this one shares the project's torch)"
+            )
         # the project's site-packages after the environment's own: torch, numpy, pyarrow come from there
         Path(site, "dirigent_project_site.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
     else:

@@ -150,7 +150,8 @@ def test_the_demo_fine_tunes_the_shipped_model_of_its_robot(tmp_path, capsys):
 
     assert _model_for_robot(DemoConfig()).init_from == "nicol-sim"
     assert _model_for_robot(DemoConfig(robot="nico")).init_from is None
-    assert "no shipped model is pretrained for robot nico" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "no shipped model is pretrained for robot nico" in err and "pretrain --robot" not in err  # EMIL's
     g1 = tmp_path / "g1"
     shutil.copytree(pretrained.robot_copy("g1-sim"), g1)
     cfg = _model_for_robot(DemoConfig(robot=str(g1)))
@@ -160,6 +161,10 @@ def test_the_demo_fine_tunes_the_shipped_model_of_its_robot(tmp_path, capsys):
     box = re.search(r"- (0\.\d{12,})\n", text.split("boxes:")[1]).group(1)  # a sim box's first corner
     spec.write_text(text.replace(f"- {box}\n", f"- {float(box) + 1e-12!r}\n", 1))
     assert _robot_of_model(cfg).robot == str(pretrained.robot_copy("g1-sim"))  # only the last digits differ
+    spec.write_text(text.replace(f"- {box}\n", f"- {float(box) + 1e-3!r}\n", 1))  # another box: scratch
+    assert _model_for_robot(DemoConfig(robot=str(g1))).init_from is None
+    err = capsys.readouterr().err
+    assert "g1-sim's robot 'g1'" in err and "differs in robot.yaml" in err  # says which file
     with pytest.raises(ValueError, match="--init-from nicol-sim was trained for another robot"):
         demo(DemoConfig(out=tmp_path / "demo", robot=str(g1), init_from="nicol-sim"))
     assert not (tmp_path / "demo" / "data").exists()

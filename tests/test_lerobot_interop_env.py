@@ -94,8 +94,8 @@ def test_another_python_installs_the_projects_torch_first_or_stops(script, tmp_p
     assert calls == [[f"torch=={version('torch')}"]]  # nothing after it: no CUDA build pulled in
     calls.clear()
     with pytest.raises(script.EnvError):  # --torch: what the user opted into instead
-        script.build_env(tmp_path / "env", "/usr/bin/python3.12", "0.7.1", "torch==2.13.0")
-    assert calls == [["torch==2.13.0"]]
+        script.build_env(tmp_path / "env", "/usr/bin/python3.12", "0.7.1", "torch==9.9.9")
+    assert calls == [["torch==9.9.9"]]
     assert not (tmp_path / "env" / ".dirigent-interop.json").exists()
     # This project's Python shares its torch through a .pth; 0.4.4 gets its pinned dependencies.
     calls.clear()

@@ -168,3 +168,20 @@ def test_the_shipped_model_has_its_replay_bodies():
 
     source = replay_source(resolve_run("nicol-sim"))
     assert len(source["names"]) == REPLAY_BODIES and source["record_flags"][-2:] == ["--seed", "5"]
+
+
+def test_replay_records_with_the_fine_tunes_own_robot():
+    """The pretraining's --robot (a path of its machine) gives way to the fine-tune's robot."""
+    from pathlib import Path
+
+    from dirigent.pretrained.replay import replay_record_argv
+
+    source = {"names": ["b.npz"], "bodies": Path("B"), "record_flags": ["--seed", "5", "--robot", "/x/g1"]}
+    tail = ["--participants-dir", "B"]
+    assert replay_record_argv(source, Path("O"))[-5:] == ["5", "--robot", "/x/g1", *tail]  # as recorded
+    assert replay_record_argv(source, Path("O"), "here/g1")[-5:] == ["5", "--robot", "here/g1", *tail]
+    assert replay_record_argv(source, Path("O"), "nicol")[-3:] == ["5", *tail]
+    source["record_flags"] = ["--robot=/x/g1", "--seed", "5"]
+    assert replay_record_argv(source, Path("O"), "nicol")[-3:] == ["5", *tail]
+    source["record_flags"] = ["--seed", "5"]
+    assert replay_record_argv(source, Path("O"), "here/g1")[-5:] == ["5", "--robot", "here/g1", *tail]

@@ -427,15 +427,18 @@ def _replay_flags(cfg: DemoConfig) -> list[str]:
 
 def _model_for_robot(cfg: DemoConfig) -> DemoConfig:
     """`--init-from auto`: the shipped model pretrained for the robot, else from scratch (said)."""
-    from dirigent.pretrained import for_robot
+    from dirigent.pretrained import for_robot, why_not
+    from dirigent.robots import BUILTIN
 
     if cfg.init_from != "auto":
         return cfg
     name = for_robot(cfg.robot)
     if name is None:
-        print(f"demo: no shipped model is pretrained for robot {cfg.robot}; training from scratch. "
-              f"`dirigent pretrain --robot {cfg.robot}` makes one (45 min on a 2-core CPU), then give it "
-              "as --init-from", file=sys.stderr)  # fmt: skip
+        near = why_not(cfg.robot)
+        pretrain = f" `dirigent pretrain --robot {cfg.robot}` makes one (45 min on a 2-core CPU)"
+        hint = "" if cfg.robot in BUILTIN else pretrain + ", then give it as --init-from."
+        print(f"demo: no shipped model is pretrained for robot {cfg.robot}"
+              f"{f' ({near})' if near else ''}; training from scratch.{hint}", file=sys.stderr)  # fmt: skip
     return replace(cfg, init_from=name)
 
 
@@ -453,7 +456,8 @@ def _robot_of_model(cfg: DemoConfig) -> DemoConfig:
     if match == "close":
         copy = robot_copy(cfg.init_from)
         print(f"demo: robot {cfg.robot} is {cfg.init_from}'s robot with numbers within {FLOAT_TOLERANCE:g} "
-              f"(not byte for byte); recording with its copy {copy}", file=sys.stderr)  # fmt: skip
+              f"(not byte for byte); recording with its copy {copy}, which the run then carries: use the run "
+              "without --robot", file=sys.stderr)  # fmt: skip
         cfg = replace(cfg, robot=str(copy))
     return cfg
 

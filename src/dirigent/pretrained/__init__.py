@@ -11,6 +11,7 @@ the weights against both the model card and config.json, so a damaged install is
 
 from __future__ import annotations
 
+import math
 import os
 import re
 from pathlib import Path
@@ -99,44 +100,66 @@ def name_of(path: str | os.PathLike) -> str | None:
     return None
 
 
-def robot_sha(run: str | os.PathLike) -> str:
-    """The content hash of the robot a run, checkpoint or shipped model was trained for (its config.json's
-    robot record; a built-in robot recorded by name is that robot as installed)."""
-    from dirigent.robots.bundle import builtin_sha
+def _robot_record(run: str | os.PathLike) -> tuple[Path, dict]:
+    """(the pretrained_model folder, its config.json's robot record) of a run, checkpoint or shipped model."""
     from dirigent.utils.io import read_json
 
     folder = resolve_run(run)
     for candidate in (folder / POLICY, folder / "pretrained_model", folder):
         if (candidate / "config.json").is_file():
-            record = read_json(candidate / "config.json")["robot"]
-            return record.get("sha256") or builtin_sha(record["name"])
+            return candidate, read_json(candidate / "config.json")["robot"]
     raise FileNotFoundError(f"{folder}: no config.json in it, in pretrained_model/ or in {POLICY}/")
 
 
-NUMBER = re.compile(rb"[-+]?(?:\d+\.\d*|\.\d+|\d+)(?:[eE][-+]?\d+)?")
+def robot_sha(run: str | os.PathLike) -> str:
+    """The content hash of the robot a run, checkpoint or shipped model was trained for (its config.json's
+    robot record; a built-in robot recorded by name is that robot as installed)."""
+    from dirigent.robots import BUILTIN
+    from dirigent.robots.bundle import builtin_sha
+
+    where, record = _robot_record(run)
+    if record.get("sha256"):
+        return record["sha256"]
+    if record.get("name") in BUILTIN:
+        return builtin_sha(record["name"])
+    raise ValueError(
+        f"{where / 'config.json'}: its robot {record.get('name')!r} is neither built in nor copied"
+    )
+
+
+NUMBER = re.compile(rb"(?<![\w.])[-+]?(?:\d+\.\d*|\.\d+|\d+)(?:[eE][-+]?\d+)?(?![\w.])")
 FLOAT_TOLERANCE = 1e-9
-"""How far apart (m, rad) two numbers of a robot's text files may be and the robots still count as one: a
-fresh `dirigent robots import` on another CPU kind may differ from the shipped copy in the last digits."""
+"""How far apart, relatively (1e-12 absolute near zero), two decimal numbers of a robot's text files may be
+and the robots still count as one: a fresh `dirigent robots import` on another CPU kind may differ from the
+shipped copy in the last digits. Integers, and numbers inside names or versions, must be equal as text."""
+
+
+def _close(x: bytes, y: bytes) -> bool:
+    if x == y:
+        return True
+    if not any(c in x + y for c in b".eE"):  # integers: counts, indices
+        return False
+    return math.isclose(float(x), float(y), rel_tol=FLOAT_TOLERANCE, abs_tol=1e-12)  # abs: computed zeros
 
 
 def _same_file(path: str, a: bytes, b: bytes) -> bool:
-    """Equal bytes, or (spec, URDF, collision model) equal text whose numbers differ by FLOAT_TOLERANCE."""
+    """Equal bytes, or (spec, URDF, collision model) equal text whose decimal numbers are `_close`."""
     if a == b:
         return True
     text = Path(path).suffix.lower() in (".yaml", ".yml", ".json", ".urdf")
     if not text or NUMBER.split(a) != NUMBER.split(b):
         return False
     pairs = zip(NUMBER.findall(a), NUMBER.findall(b), strict=True)  # as many: the rest of the text is equal
-    return all(abs(float(x) - float(y)) <= FLOAT_TOLERANCE for x, y in pairs)
+    return all(_close(x, y) for x, y in pairs)
 
 
 def robot_copy(run: str | os.PathLike) -> Path | None:
-    """The robot folder that travels with a run, checkpoint or shipped model (None for a built-in robot)."""
-    folder = resolve_run(run)
-    for candidate in (folder / POLICY, folder / "pretrained_model", folder):
-        if (candidate / "robot").is_dir() and (candidate / "config.json").is_file():
-            return candidate / "robot"
-    return None
+    """The robot folder that travels with a run, checkpoint or shipped model (None for a built-in robot
+    recorded by name)."""
+    where, record = _robot_record(run)
+    if not (record.get("bundle") and record.get("sha256")):
+        return None
+    return where / record["bundle"]
 
 
 def robot_match(run: str | os.PathLike, robot: str | os.PathLike) -> str | None:
@@ -164,4 +187,23 @@ def for_robot(robot: str | os.PathLike) -> str | None:
     for name, sub in NAMES.items():  # unverified folders: resolve_run checks the weights on use
         if robot_match(ROOT / sub, robot):
             return name
+    return None
+
+
+def why_not(robot: str | os.PathLike) -> str | None:
+    """For a robot no shipped model matches: which shipped model has a robot of that name, and the first of
+    its files that differs (None when none has that name)."""
+    from dirigent.robots import load_robot
+    from dirigent.robots.bundle import bundle_files, folder_files
+
+    name, files = load_robot(robot).name, bundle_files(robot)
+    for model, sub in NAMES.items():
+        copy = robot_copy(ROOT / sub)
+        if copy is None or load_robot(copy).name != name:
+            continue
+        theirs = folder_files(copy)
+        differ = sorted(set(files) ^ set(theirs)) or [
+            k for k in sorted(files) if not _same_file(k, files[k], theirs[k])
+        ]
+        return f"{model}'s robot {name!r} ({copy}) differs in {differ[0]}"
     return None

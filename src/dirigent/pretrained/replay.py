@@ -67,9 +67,11 @@ def replay_record_argv(source: dict[str, Any], out: Path, robot: str | None = No
     own robot, which must be the model's byte for byte) replaces the pretraining's --robot, a path that
     need not exist where the model is used."""
     flags = list(source["record_flags"])
-    if robot is not None and "--robot" in flags:
-        flags[flags.index("--robot") + 1] = str(robot)
-    elif robot is not None and robot != "nicol":
-        flags += ["--robot", str(robot)]
+    if robot is not None:
+        kept: list[str] = []
+        for i, a in enumerate(flags):  # drop `--robot X` and `--robot=X`
+            if not (a == "--robot" or a.startswith("--robot=") or (i and flags[i - 1] == "--robot")):
+                kept.append(a)
+        flags = kept + (["--robot", str(robot)] if str(robot) != "nicol" else [])
     return ["sim", "record", "--out", str(out), "--participants", str(len(source["names"])),
             *flags, "--participants-dir", str(source["bodies"])]  # fmt: skip
