@@ -162,30 +162,44 @@ def robot_copy(run: str | os.PathLike) -> Path | None:
     return where / record["bundle"]
 
 
+def _differing(files: dict[str, bytes], copy: Path) -> list[str]:
+    """The files in which a robot's bundle (`files`) and the robot folder `copy` differ (`_same_file`)."""
+    from dirigent.robots.bundle import folder_files
+
+    theirs = folder_files(copy)
+    return sorted(set(files) ^ set(theirs)) or [
+        k for k in sorted(files) if not _same_file(k, files[k], theirs[k])
+    ]
+
+
+def _match(run: str | os.PathLike, files: dict[str, bytes]) -> str | None:
+    from dirigent.robots.bundle import content_sha
+
+    if robot_sha(run) == content_sha(files):
+        return "same"
+    copy = robot_copy(run)
+    return "close" if copy is not None and not _differing(files, copy) else None
+
+
 def robot_match(run: str | os.PathLike, robot: str | os.PathLike) -> str | None:
     """How the robot a run, checkpoint or shipped model was trained for compares with `robot` (a built-in
     name, spec file or robot folder): "same" (byte for byte), "close" (file for file, every number within
     FLOAT_TOLERANCE: a fresh `dirigent robots import` of the same URDF with the same choices on another
     CPU), else None. A checkpoint accepts only "same": record a "close" robot's data with its
     `robot_copy(run)`."""
-    from dirigent.robots.bundle import bundle_files, content_sha, folder_files
+    from dirigent.robots.bundle import bundle_files
 
-    files = bundle_files(robot)
-    if robot_sha(run) == content_sha(files):
-        return "same"
-    copy = robot_copy(run)
-    if copy is None:
-        return None
-    theirs = folder_files(copy)
-    close = theirs.keys() == files.keys() and all(_same_file(k, files[k], theirs[k]) for k in files)
-    return "close" if close else None
+    return _match(run, bundle_files(robot))
 
 
 def for_robot(robot: str | os.PathLike) -> str | None:
     """The name of the shipped model pretrained for `robot` (`robot_match` "same" or "close"), None when no
     shipped model is."""
+    from dirigent.robots.bundle import bundle_files
+
+    files = bundle_files(robot)
     for name, sub in NAMES.items():  # unverified folders: resolve_run checks the weights on use
-        if robot_match(ROOT / sub, robot):
+        if _match(ROOT / sub, files):
             return name
     return None
 
@@ -194,16 +208,11 @@ def why_not(robot: str | os.PathLike) -> str | None:
     """For a robot no shipped model matches: which shipped model has a robot of that name, and the first of
     its files that differs (None when none has that name)."""
     from dirigent.robots import load_robot
-    from dirigent.robots.bundle import bundle_files, folder_files
+    from dirigent.robots.bundle import bundle_files
 
     name, files = load_robot(robot).name, bundle_files(robot)
     for model, sub in NAMES.items():
         copy = robot_copy(ROOT / sub)
-        if copy is None or load_robot(copy).name != name:
-            continue
-        theirs = folder_files(copy)
-        differ = sorted(set(files) ^ set(theirs)) or [
-            k for k in sorted(files) if not _same_file(k, files[k], theirs[k])
-        ]
-        return f"{model}'s robot {name!r} ({copy}) differs in {differ[0]}"
+        if copy is not None and load_robot(copy).name == name:
+            return f"{model}'s robot {name!r} ({copy}) differs in {_differing(files, copy)[0]}"
     return None

@@ -34,7 +34,9 @@ def _robot(info: dict[str, Any]) -> Any:
 
 
 def _shown(name: str) -> str:
-    return name.upper() if name in ("nicol", "nico") else name
+    from dirigent.robots import BUILTIN
+
+    return name.upper() if name in BUILTIN else name
 
 
 def _robot_lines(robot: Any) -> tuple[str, str]:
@@ -99,6 +101,7 @@ def write_card(folder: Path, name: str, scores: dict[str, Any], info: dict[str, 
     from dirigent.evaluation.zero_shot import markdown_table
     from dirigent.models.checkpoint import WEIGHTS_NAME, sha256
     from dirigent.pretrained import POLICY
+    from dirigent.robots import BUILTIN
     from dirigent.utils.device import cpu_label
 
     sha = sha256(folder / POLICY / WEIGHTS_NAME)
@@ -112,7 +115,7 @@ def write_card(folder: Path, name: str, scores: dict[str, Any], info: dict[str, 
     paper = PAPER_FOLD10_M
     robot = _robot(info)
     values, shown = _robot_lines(robot)
-    builtin = robot.name in ("nicol", "nico")
+    builtin = robot.name in BUILTIN
     eye = f"{shown}'s eye camera (`{robot.spec.camera_link}`)" if robot.spec.camera_link else "the camera"
     demo_flags = "" if builtin else "--robot ROBOT "
     robot_note = (
